@@ -1,0 +1,201 @@
+"""Suit files (TOML): which IMU sits on which body segment, and what frame it reports in.
+
+Example (``examples/upperlimb_imu_optical/suit.toml``)::
+
+    name = "upperlimb_imu_optical"
+    format = "movella_dot"        # reader used for the per-sensor files of a trial folder
+    ecs = "ENU"                   # fusion earth frame: ENU, NWU (z up) or NED (z down)
+
+    [vcs]                         # the heading-free virtual frame of thesis Eq. 3
+    segment = "chest"             # the IMU whose mounting is known
+    forward_axis = "-z"           # axis of that IMU's case that points anteriorly when worn
+
+    [segments]
+    chest = "1TRK_*"              # file-name glob, or a sensor id
+    right_upper_arm = "3RUA_*"
+
+    [subject]                     # optional
+    height_m = 1.75
+    model = "drillis_contini"     # or "deleva_male", "deleva_female"
+    [subject.lengths_m]           # measured lengths override the model
+    right_forearm = 0.27
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .recording import InputError, Recording
+
+__all__ = ["Suit", "load_suit", "parse_axis", "ECS_UP"]
+
+#: Up direction (opposite to gravity) in each supported fusion earth frame.
+ECS_UP: dict[str, tuple[float, float, float]] = {
+    "ENU": (0.0, 0.0, 1.0),
+    "NWU": (0.0, 0.0, 1.0),
+    "NED": (0.0, 0.0, -1.0),
+    "YUP": (0.0, 1.0, 0.0),  # e.g. Shadow: x south, y up, z west
+}
+
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+def parse_axis(text: str, where: str = "axis") -> np.ndarray:
+    """Parse ``"x"``, ``"-z"`` … into a unit 3-vector; a list of 3 numbers is accepted too.
+
+    Parameters
+    ----------
+    text : str or sequence of float
+    where : str
+        Field name for error messages.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3,)
+    """
+    if isinstance(text, (list, tuple)):
+        v = np.asarray(text, dtype=float)
+        if v.shape != (3,) or not np.linalg.norm(v) > 0:
+            raise InputError(f"{where}: expected 3 numbers with non-zero length, got {text!r}")
+        return v / np.linalg.norm(v)
+    t = str(text).strip().lower()
+    sign = -1.0 if t.startswith("-") else 1.0
+    t = t.lstrip("+-")
+    if t not in _AXES:
+        raise InputError(f"{where}: expected one of x, y, z, -x, -y, -z, got {text!r}")
+    v = np.zeros(3)
+    v[_AXES[t]] = sign
+    return v
+
+
+@dataclass(frozen=True)
+class Suit:
+    """A parsed suit file.
+
+    Attributes
+    ----------
+    name : str
+    segments : dict of str to str
+        Segment name -> sensor id or file-name glob.
+    ecs : str
+        Fusion earth frame convention (key of :data:`ECS_UP`).
+    vcs_segment : str
+        Segment whose IMU defines the virtual frame VCS.
+    vcs_forward_axis : numpy.ndarray, shape (3,)
+        Axis of that IMU (in its TRF) that points anteriorly.
+    format : str or None
+        Reader for per-sensor files.
+    subject : dict
+        Optional ``height_m``, ``mass_kg``, ``model``, ``lengths_m``.
+    path : Path or None
+        Where the suit was read from.
+    """
+
+    name: str
+    segments: dict[str, str]
+    ecs: str = "ENU"
+    vcs_segment: str = "pelvis"
+    vcs_forward_axis: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
+    format: str | None = None
+    subject: dict[str, Any] = field(default_factory=dict)
+    path: Path | None = None
+
+    @property
+    def ecs_up(self) -> np.ndarray:
+        """Unit up vector in the fusion earth frame."""
+        return np.array(ECS_UP[self.ecs])
+
+    def match(self, recording: Recording) -> dict[str, int]:
+        """Map every segment of the suit to a column of ``recording``.
+
+        A segment's entry matches a sensor whose id equals it, or whose id or file
+        name (``recording.source["files"]``) matches it as a glob.
+
+        Raises
+        ------
+        InputError
+            If a segment matches no sensor or several.
+        """
+        files = recording.source.get("files") or [""] * len(recording.sensor_ids)
+        out: dict[str, int] = {}
+        for seg, pat in self.segments.items():
+            hits = [
+                j
+                for j, (sid, f) in enumerate(zip(recording.sensor_ids, files))
+                if sid == pat or fnmatch.fnmatch(sid, pat) or fnmatch.fnmatch(Path(str(f)).name, pat)
+            ]
+            where = f"suit {self.path or self.name}: segments.{seg} = {pat!r}"
+            if not hits:
+                raise InputError(
+                    f"{where} matches no sensor of the trial; it has ids {list(recording.sensor_ids)}"
+                    + (f" and files {[Path(str(f)).name for f in files]}" if any(files) else "")
+                )
+            if len(hits) > 1:
+                raise InputError(f"{where} matches several sensors: {[recording.sensor_ids[j] for j in hits]}")
+            out[seg] = hits[0]
+        return out
+
+
+def load_suit(path: str | Path) -> Suit:
+    """Read a suit TOML file.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    Suit
+
+    Raises
+    ------
+    InputError
+        Naming the file and the field that is missing or malformed.
+    """
+    from ..body.model import SEGMENTS  # local import: body depends on nothing in io
+
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(f"suit file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(f"suit file {path}: not valid TOML: {e}") from None
+    segs = data.get("segments")
+    if not isinstance(segs, dict) or not segs:
+        raise InputError(f"suit file {path}: needs a [segments] table mapping segment names to sensor ids or globs")
+    for seg, pat in segs.items():
+        if seg not in SEGMENTS:
+            raise InputError(f"suit file {path}: segments.{seg}: unknown segment; expected one of {list(SEGMENTS)}")
+        if not isinstance(pat, str) or not pat:
+            raise InputError(f"suit file {path}: segments.{seg}: expected a sensor id or file glob string")
+    ecs = str(data.get("ecs", "ENU")).upper()
+    if ecs not in ECS_UP:
+        raise InputError(f"suit file {path}: ecs = {ecs!r}: expected one of {list(ECS_UP)}")
+    vcs = data.get("vcs", {})
+    vseg = vcs.get("segment", "pelvis" if "pelvis" in segs else "chest")
+    if vseg not in segs:
+        raise InputError(f"suit file {path}: vcs.segment = {vseg!r} has no sensor in [segments]")
+    fwd = parse_axis(vcs.get("forward_axis", "x"), where=f"suit file {path}: vcs.forward_axis")
+    subject = data.get("subject", {})
+    if not isinstance(subject, dict):
+        raise InputError(f"suit file {path}: [subject] must be a table")
+    for seg in subject.get("lengths_m", {}):
+        if seg not in SEGMENTS:
+            raise InputError(f"suit file {path}: subject.lengths_m.{seg}: unknown segment")
+    return Suit(
+        name=str(data.get("name", path.stem)),
+        segments=dict(segs),
+        ecs=ecs,
+        vcs_segment=vseg,
+        vcs_forward_axis=fwd,
+        format=data.get("format"),
+        subject=subject,
+        path=path,
+    )
