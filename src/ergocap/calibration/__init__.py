@@ -1,0 +1,23 @@
+"""Sensor-to-segment calibration (thesis ch. 2.2.2-2.3.1): VCS, static poses, functional axes."""
+
+from .artifact import FORMAT, VERSION, BodyCalibration, SegmentCalibration
+from .sensor_to_segment import (
+    MOVEMENTS,
+    POSES,
+    TABLE5_VARIANTS,
+    Movement,
+    calibrate,
+    cpose_angle_rad,
+    estimate_vcs,
+    functional_axis,
+    mean_static,
+    pose_orientation,
+    refine_functional,
+    static_pose,
+)
+
+__all__ = [
+    "FORMAT", "VERSION", "BodyCalibration", "SegmentCalibration", "MOVEMENTS", "POSES", "TABLE5_VARIANTS",
+    "Movement", "calibrate", "cpose_angle_rad", "estimate_vcs", "functional_axis", "mean_static",
+    "pose_orientation", "refine_functional", "static_pose",
+]

@@ -1,0 +1,153 @@
+"""The body-calibration artifact: versioned JSON with units, provenance and quality."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..io.recording import InputError
+from ..rotations import normalize
+
+__all__ = ["BodyCalibration", "SegmentCalibration", "FORMAT", "VERSION"]
+
+FORMAT = "ergocap.body_calibration"
+VERSION = 1
+
+
+@dataclass
+class SegmentCalibration:
+    """Sensor-to-segment result for one segment.
+
+    Attributes
+    ----------
+    q_TRF_BCS : numpy.ndarray, shape (4,)
+        Orientation of the segment frame in the IMU case frame.
+    method : str
+        What produced it, e.g. ``"npose"`` or ``"mean(tpose,npose)+elbow_flexion+elbow_pronation"``.
+    quality : dict
+        Figures per step: ``spread_deg`` (RMS angle of the averaged quaternions around
+        their mean, static poses), ``planarity`` (λ1/Σλ of the axis scatter, functional
+        movements: 1 = a clean single-axis motion), ``axis_vs_static_deg`` (angle
+        between the functional axis and the static estimate), ``range_deg`` …
+    """
+
+    q_TRF_BCS: np.ndarray
+    method: str
+    quality: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class BodyCalibration:
+    """Everything kinematics needs besides the orientations: VCS and sensor-to-segment.
+
+    Attributes
+    ----------
+    q_ECS_VCS : numpy.ndarray, shape (4,)
+        Virtual frame in the fusion earth frame (thesis Eq. 3).
+    segments : dict of str to SegmentCalibration
+    vcs : dict
+        ``segment``, ``forward_axis`` and ``quality`` of the VCS estimate.
+    sources : list of dict
+        Every trial and window the calibration came from.
+    body : dict
+        Anthropometry used (``height_m``, ``model``, ``lengths_m``).
+    created : str
+        ISO time stamp (UTC).
+    """
+
+    q_ECS_VCS: np.ndarray
+    segments: dict[str, SegmentCalibration]
+    vcs: dict[str, Any] = field(default_factory=dict)
+    sources: list[dict[str, Any]] = field(default_factory=list)
+    body: dict[str, Any] = field(default_factory=dict)
+    created: str = field(default_factory=lambda: datetime.now(timezone.utc).isoformat(timespec="seconds"))
+
+    def q_TRF_BCS(self, segments: list[str] | tuple[str, ...]) -> np.ndarray:
+        """``(K, 4)`` sensor-to-segment quaternions in the given segment order."""
+        missing = [s for s in segments if s not in self.segments]
+        if missing:
+            raise InputError(f"the body calibration has no entry for segments {missing}; it has {list(self.segments)}")
+        return np.stack([self.segments[s].q_TRF_BCS for s in segments])
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary."""
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "units": {"quaternion": "[w, x, y, z] Hamilton, q_A_B maps B to A", "angles": "deg", "lengths": "m"},
+            "created": self.created,
+            "q_ECS_VCS": [float(x) for x in self.q_ECS_VCS],
+            "vcs": _jsonable(self.vcs),
+            "segments": {
+                k: {"q_TRF_BCS": [float(x) for x in v.q_TRF_BCS], "method": v.method, "quality": _jsonable(v.quality)}
+                for k, v in self.segments.items()
+            },
+            "sources": _jsonable(self.sources),
+            "body": _jsonable(self.body),
+        }
+
+    def save(self, path: str | Path) -> None:
+        """Write the artifact as indented JSON."""
+        Path(path).write_text(json.dumps(self.to_dict(), indent=2) + "\n")
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any], where: str = "calibration") -> "BodyCalibration":
+        """Parse and validate a dictionary produced by :meth:`to_dict`."""
+        if d.get("format") != FORMAT:
+            raise InputError(f"{where}: field 'format' is {d.get('format')!r}, expected {FORMAT!r}")
+        if d.get("version") != VERSION:
+            raise InputError(f"{where}: field 'version' is {d.get('version')!r}; this ergocap reads version {VERSION}")
+
+        def quat(v: Any, field_name: str) -> np.ndarray:
+            a = np.asarray(v, dtype=float) if isinstance(v, list) else np.array([])
+            if a.shape != (4,) or not np.all(np.isfinite(a)) or abs(np.linalg.norm(a) - 1) > 1e-3:
+                raise InputError(f"{where}: field {field_name!r}: expected a unit quaternion [w, x, y, z], got {v!r}")
+            return normalize(a)
+
+        segs = d.get("segments")
+        if not isinstance(segs, dict) or not segs:
+            raise InputError(f"{where}: field 'segments' must be a non-empty object")
+        return cls(
+            q_ECS_VCS=quat(d.get("q_ECS_VCS"), "q_ECS_VCS"),
+            segments={
+                k: SegmentCalibration(quat(v.get("q_TRF_BCS"), f"segments.{k}.q_TRF_BCS"), str(v.get("method", "")), dict(v.get("quality", {})))
+                for k, v in segs.items()
+            },
+            vcs=dict(d.get("vcs", {})),
+            sources=list(d.get("sources", [])),
+            body=dict(d.get("body", {})),
+            created=str(d.get("created", "")),
+        )
+
+    @classmethod
+    def load(cls, path: str | Path) -> "BodyCalibration":
+        """Read an artifact written by :meth:`save`."""
+        path = Path(path)
+        try:
+            d = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise InputError(f"calibration file {path} does not exist") from None
+        except json.JSONDecodeError as e:
+            raise InputError(f"calibration file {path}: not valid JSON (line {e.lineno}): {e.msg}") from None
+        return cls.from_dict(d, where=f"calibration file {path}")
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        return None if not np.isfinite(x) else float(x)
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, Path):
+        return str(x)
+    return x

@@ -1,0 +1,486 @@
+"""Sensor-to-segment calibration from static poses and functional movements (thesis 2.2.2-2.3.1).
+
+Pipeline:
+
+1. :func:`estimate_vcs` — the heading-free virtual frame from the root IMU (Eq. 3):
+   z up (from the fusion's gravity-aligned earth frame, or the accelerometer), x the
+   horizontal projection of the IMU axis that the suit file says points forward.
+2. :func:`static_pose` — ``q_TRF_BCS = q_ECS_TRF(0*)* ⊗ q_ECS_VCS ⊗ q_VCS_BCS(pose)``
+   per segment (Eq. 5, 7, 10), the orientation averaged over the pose window with the
+   Markley mean; :func:`mean_static` averages several poses per segment.
+3. :func:`functional_axis` + :func:`refine_functional` — joint axes from the
+   quaternion derivative (Eq. 11-13) replace axes of the static estimate (Eq. 17-21).
+
+Where the thesis's printed cross products (Eq. 19, 21) would not give a right-handed
+frame with the axes it names, the construction here keeps the primary axis exact, makes
+the secondary one orthogonal to it (Gram-Schmidt) and completes the frame with a cross
+product; see ``docs/calibration.md``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable, Mapping
+
+import numpy as np
+
+from ..body.model import SEGMENTS, BodyModel
+from ..io.recording import InputError, Recording
+from ..io.suit import Suit
+from ..rotations import (
+    angle,
+    as_matrix,
+    axis_mean,
+    conjugate,
+    from_axis_angle,
+    from_matrix,
+    identity,
+    markley_mean,
+    multiply,
+    relative,
+    rotate,
+    rotation_axes,
+    spread_rad,
+)
+from .artifact import BodyCalibration, SegmentCalibration
+
+__all__ = [
+    "POSES",
+    "MOVEMENTS",
+    "Movement",
+    "TABLE5_VARIANTS",
+    "estimate_vcs",
+    "pose_orientation",
+    "static_pose",
+    "mean_static",
+    "functional_axis",
+    "refine_functional",
+    "cpose_angle_rad",
+    "calibrate",
+]
+
+POSES = ("npose", "tpose", "cpose")
+
+
+@dataclass(frozen=True)
+class Movement:
+    """A functional calibration movement.
+
+    Attributes
+    ----------
+    name : str
+    segment_kind : str
+        Segment whose IMU carries the axis (the distal segment of the joint).
+    bcs_axis : int
+        Which BCS axis (0 x, 1 y, 2 z) the movement's rotation axis is.
+    primary : bool
+        Primary axes are kept exact; secondary ones are orthogonalised against the
+        primary (thesis Eq. 18-21 build the frame from the primary movement first).
+    """
+
+    name: str
+    segment_kind: str
+    bcs_axis: int
+    primary: bool
+
+
+#: Axes in the neutral-pose BCS (x anterior, y left, z up; palms face the thighs):
+#: elbow flexion turns about the medio-lateral y, pronation about the long axis z;
+#: wrist flexion (palm medial) about the antero-posterior x, deviation about y; knee and
+#: ankle flexion about y, ankle inversion about the foot's long axis x.
+MOVEMENTS: dict[str, Movement] = {
+    m.name: m
+    for m in [
+        Movement("elbow_flexion", "forearm", 1, True),
+        Movement("elbow_pronation", "forearm", 2, False),
+        Movement("wrist_flexion", "hand", 0, True),
+        Movement("wrist_deviation", "hand", 1, False),
+        Movement("knee_flexion", "shank", 1, True),
+        Movement("ankle_flexion", "foot", 1, True),
+        Movement("ankle_inversion", "foot", 0, False),
+    ]
+}
+
+#: The thesis's Table 5 calibration procedures: (static poses, functional movements).
+TABLE5_VARIANTS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "T": (("tpose",), ()),
+    "N": (("npose",), ()),
+    "C": (("cpose",), ()),
+    "Mean Static": (("tpose", "npose", "cpose"), ()),
+    "Elbow": (("tpose",), ("elbow_flexion", "elbow_pronation")),
+    "Wrist": (("tpose",), ("wrist_flexion", "wrist_deviation")),
+    "Functional 1": (("tpose", "npose", "cpose"), ("elbow_flexion", "elbow_pronation", "wrist_flexion", "wrist_deviation")),
+}
+
+_ARM_KINDS = ("shoulder", "upper_arm", "forearm", "hand")
+
+
+def _window_quats(rec: Recording, col: int, where: str) -> np.ndarray:
+    q = rec.quat[:, col]
+    ok = np.all(np.isfinite(q), axis=-1)
+    if ok.sum() < 3:
+        raise InputError(f"{where}: fewer than 3 valid orientation samples in the window")
+    return q[ok]
+
+
+def estimate_vcs(
+    recording: Recording,
+    suit: Suit,
+    use_accelerometer: bool = False,
+) -> tuple[np.ndarray, dict]:
+    """Virtual frame VCS from the root IMU over a static window (thesis Eq. 3).
+
+    Parameters
+    ----------
+    recording : Recording
+        The static window (already cut).
+    suit : Suit
+        Names the VCS segment and the forward axis of its IMU case.
+    use_accelerometer : bool
+        Take "up" from the averaged accelerometer (specific force) instead of the
+        fusion's gravity-aligned earth frame.
+
+    Returns
+    -------
+    q_ECS_VCS : numpy.ndarray, shape (4,)
+    quality : dict
+        ``spread_deg`` of the averaged orientation, ``forward_tilt_deg`` (how far the
+        nominal forward axis is from horizontal), ``up_source``.
+    """
+    cols = suit.match(recording)
+    seg = suit.vcs_segment
+    where = f"VCS from segment {seg!r} ({recording.source.get('path', 'trial')})"
+    q = _window_quats(recording, cols[seg], where)
+    qm = markley_mean(q)
+    if use_accelerometer:
+        if recording.acc is None:
+            raise InputError(f"{where}: use_accelerometer needs accelerometer data in the trial")
+        a = recording.acc[:, cols[seg]]
+        a = a[np.all(np.isfinite(a), axis=-1) & (np.linalg.norm(a, axis=-1) > 1.0)]
+        if len(a) < 3:
+            raise InputError(f"{where}: no valid accelerometer samples in the window")
+        up = rotate(qm, a.mean(axis=0))
+        up = up / np.linalg.norm(up)
+        source = "accelerometer"
+    else:
+        up = suit.ecs_up
+        source = f"ecs:{suit.ecs}"
+    fwd = rotate(qm, suit.vcs_forward_axis)
+    h = fwd - np.dot(fwd, up) * up
+    tilt = float(np.degrees(np.arcsin(np.clip(abs(np.dot(fwd, up)), 0, 1))))
+    if np.linalg.norm(h) < np.sin(np.radians(20)):
+        raise InputError(
+            f"{where}: the forward axis {suit.vcs_forward_axis.tolist()} of the IMU is {tilt:.0f}° from horizontal; "
+            "expected the axis that points anteriorly (check vcs.forward_axis in the suit file)"
+        )
+    x = h / np.linalg.norm(h)
+    y = np.cross(up, x)
+    R_ECS_VCS = np.stack([x, y, up], axis=-1)
+    return from_matrix(R_ECS_VCS), {
+        "spread_deg": float(np.degrees(spread_rad(q, qm))),
+        "forward_tilt_deg": tilt,
+        "up_source": source,
+    }
+
+
+def cpose_angle_rad(body: BodyModel) -> float:
+    """Arm angle θ of the C-pose (thesis Eq. 8): ``π − acos(half shoulder width / arm length)``.
+
+    The arm is measured from the shoulder to the centre of the hand (upper arm +
+    forearm + half the hand), since the hands touch palm to palm in front of the chest.
+    """
+    L = body.lengths
+    arm = L.upper_arm + L.forearm + 0.5 * L.hand
+    return float(np.pi - np.arccos(np.clip(0.5 * L.shoulder_width / arm, -1, 1)))
+
+
+def pose_orientation(pose: str, segment: str, body: BodyModel | None = None) -> np.ndarray:
+    """``q_VCS_BCS`` a segment is assumed to have during a static pose (see docs/conventions.md).
+
+    Parameters
+    ----------
+    pose : {"npose", "tpose", "cpose"}
+    segment : str
+    body : BodyModel, optional
+        Needed for the C-pose angle.
+
+    Returns
+    -------
+    numpy.ndarray, shape (4,)
+    """
+    if pose not in POSES:
+        raise InputError(f"unknown static pose {pose!r}; expected one of {POSES}")
+    d = SEGMENTS[segment]
+    if pose == "npose" or d.kind not in _ARM_KINDS:
+        return identity()
+    sgn = -1.0 if d.side == "right" else 1.0
+    q = from_axis_angle([1.0, 0, 0], sgn * np.pi / 2)  # arm abducted to horizontal, palm down
+    if pose == "cpose":
+        if body is None:
+            raise InputError("the C-pose needs a body model (segment lengths) for Eq. 8")
+        q = multiply(from_axis_angle([0, 0, 1.0], -sgn * cpose_angle_rad(body)), q)
+    return q
+
+
+def static_pose(
+    recording: Recording,
+    suit: Suit,
+    pose: str,
+    body: BodyModel | None = None,
+    q_ECS_VCS: np.ndarray | None = None,
+    use_accelerometer: bool = False,
+) -> BodyCalibration:
+    """Calibrate every segment from one static pose.
+
+    Parameters
+    ----------
+    recording : Recording
+        The pose window (cut beforehand, e.g. with ``Recording.window``).
+    suit : Suit
+    pose : {"npose", "tpose", "cpose"}
+    body : BodyModel, optional
+        Required for the C-pose.
+    q_ECS_VCS : numpy.ndarray, optional
+        Use this VCS instead of estimating one from this window.
+    use_accelerometer : bool
+        Passed to :func:`estimate_vcs`.
+
+    Returns
+    -------
+    BodyCalibration
+    """
+    cols = suit.match(recording)
+    if q_ECS_VCS is None:
+        q_ECS_VCS, vq = estimate_vcs(recording, suit, use_accelerometer)
+    else:
+        vq = {"from": "given"}
+    segs: dict[str, SegmentCalibration] = {}
+    for seg, col in cols.items():
+        where = f"{pose} calibration, segment {seg!r} ({recording.source.get('path', 'trial')})"
+        q = _window_quats(recording, col, where)
+        qm = markley_mean(q)
+        q_TRF_BCS = multiply(multiply(conjugate(qm), q_ECS_VCS), pose_orientation(pose, seg, body))
+        segs[seg] = SegmentCalibration(q_TRF_BCS, pose, {"spread_deg": float(np.degrees(spread_rad(q, qm)))})
+    src = {
+        "kind": "static",
+        "pose": pose,
+        "trial": str(recording.source.get("path", "")),
+        "window_s": [float(recording.time_s[0]), float(recording.time_s[-1])],
+        "window_offset_s": float(recording.source.get("window_offset_s", 0.0)),
+    }
+    return BodyCalibration(
+        q_ECS_VCS=q_ECS_VCS,
+        segments=segs,
+        vcs={"segment": suit.vcs_segment, "forward_axis": suit.vcs_forward_axis.tolist(), "quality": vq},
+        sources=[src],
+    )
+
+
+def mean_static(calibrations: Iterable[BodyCalibration]) -> BodyCalibration:
+    """Markley mean, per segment, of several static calibrations ("Mean Static", Table 5).
+
+    ``q_TRF_BCS`` lives in the IMU case frame, so poses recorded in separate trials can be
+    averaged. The VCS of the first calibration is kept.
+    """
+    cals = list(calibrations)
+    if not cals:
+        raise InputError("mean_static needs at least one calibration")
+    if len(cals) == 1:
+        return cals[0]
+    segs: dict[str, SegmentCalibration] = {}
+    for seg in cals[0].segments:
+        parts = [c.segments[seg] for c in cals if seg in c.segments]
+        qs = np.stack([p.q_TRF_BCS for p in parts])
+        qm = markley_mean(qs)
+        segs[seg] = SegmentCalibration(
+            qm,
+            "mean(" + ",".join(p.method for p in parts) + ")",
+            {
+                "spread_deg": float(np.degrees(spread_rad(qs, qm))),
+                "poses": {p.method: p.quality for p in parts},
+            },
+        )
+    return BodyCalibration(cals[0].q_ECS_VCS, segs, cals[0].vcs, [s for c in cals for s in c.sources], cals[0].body)
+
+
+def functional_axis(
+    recording: Recording,
+    suit: Suit,
+    segment: str,
+    parent: str | None = None,
+    min_range_deg: float = 20.0,
+) -> tuple[np.ndarray, dict]:
+    """Rotation axis of a functional movement, in the segment IMU's TRF (Eq. 11-13).
+
+    The axis of each step ``q(t)* ⊗ q(t+1)`` is averaged with the scatter-matrix
+    eigenvector (Eq. 12-13), each step weighted by its rotation angle and steps slower
+    than 20 % of the 95th-percentile speed discarded (they carry mostly noise). When the
+    parent segment has an IMU its motion is removed first (the relative orientation
+    ``q_TRFp_TRFc``), so the proximal segment need not stay still; without one this is
+    the thesis's single-IMU Eq. 11.
+
+    Parameters
+    ----------
+    recording : Recording
+    suit : Suit
+    segment : str
+        The moving segment.
+    parent : str, optional
+        The proximal segment of the joint, if it carries an IMU.
+    min_range_deg : float
+        Reject trials whose relative rotation spans less than this.
+
+    Returns
+    -------
+    axis : numpy.ndarray, shape (3,)
+        Unit axis in the segment's TRF (sign arbitrary).
+    quality : dict
+        ``planarity``, ``range_deg``, ``n_samples``, ``relative_to``.
+    """
+    cols = suit.match(recording)
+    where = f"functional trial {recording.source.get('path', '')}: segment {segment!r}"
+    if segment not in cols:
+        raise InputError(f"{where}: the suit has no IMU on this segment")
+    q = recording.quat[:, cols[segment]]
+    if parent is not None and parent in cols:
+        q = relative(recording.quat[:, cols[parent]], q)
+    ok = np.all(np.isfinite(q), axis=-1)
+    q = q[ok]
+    if len(q) < 10:
+        raise InputError(f"{where}: fewer than 10 valid samples")
+    # Range of motion: largest angle from the mean orientation (robust to where the trial starts).
+    rom = float(np.degrees(np.percentile(angle(multiply(conjugate(markley_mean(q)), q)), 98) * 2))
+    if rom < min_range_deg:
+        raise InputError(
+            f"{where}: too little motion ({rom:.1f}° of rotation); expected repeated movements of at least "
+            f"{min_range_deg:.0f}° about the joint axis"
+        )
+    axes, step = rotation_axes(q)
+    fast = step > 0.2 * np.percentile(step, 95)
+    res = axis_mean(axes[fast], weights=step[fast])
+    return res.axis, {
+        "planarity": res.planarity,
+        "range_deg": rom,
+        "n_samples": res.n_samples,
+        "relative_to": parent if (parent is not None and parent in cols) else None,
+    }
+
+
+def _joint_parent(segment: str, present: Iterable[str]) -> str | None:
+    """The proximal segment of the joint a movement calibrates (if it has an IMU)."""
+    p = SEGMENTS[segment].parent
+    return p if p in set(present) else None
+
+
+def refine_functional(
+    static: BodyCalibration,
+    trials: Mapping[str, Recording],
+    suit: Suit,
+    min_range_deg: float = 20.0,
+) -> BodyCalibration:
+    """Replace axes of a static calibration with functional axes (thesis Eq. 17-21).
+
+    Parameters
+    ----------
+    static : BodyCalibration
+        The static estimate; it resolves the sign of every functional axis and supplies
+        the axes that no movement gives (e.g. the knee's z, Eq. 20).
+    trials : mapping of movement name to Recording
+        Keys of :data:`MOVEMENTS`. A movement applies to every side whose segment has an IMU.
+    suit : Suit
+    min_range_deg : float
+        Passed to :func:`functional_axis`.
+
+    Returns
+    -------
+    BodyCalibration
+        A new calibration; untouched segments keep the static result.
+    """
+    by_seg: dict[str, dict[int, tuple[np.ndarray, Movement, dict, Recording]]] = {}
+    for name, rec in trials.items():
+        if name not in MOVEMENTS:
+            raise InputError(f"unknown functional movement {name!r}; expected one of {list(MOVEMENTS)}")
+        mv = MOVEMENTS[name]
+        targets = [s for s in suit.segments if SEGMENTS[s].kind == mv.segment_kind]
+        if not targets:
+            raise InputError(f"functional movement {name!r} needs an IMU on a {mv.segment_kind}; the suit has {list(suit.segments)}")
+        for seg in targets:
+            ax, q = functional_axis(rec, suit, seg, _joint_parent(seg, suit.segments), min_range_deg)
+            by_seg.setdefault(seg, {})[mv.bcs_axis] = (ax, mv, q, rec)
+    segs = dict(static.segments)
+    sources = list(static.sources)
+    for seg, found in by_seg.items():
+        base = static.segments[seg]
+        R = as_matrix(base.q_TRF_BCS)  # columns: BCS axes in TRF
+        cols = [R[:, i].copy() for i in range(3)]
+        prim = [k for k, v in found.items() if v[1].primary] or list(found)[:1]
+        p = prim[0]
+        quality: dict = {"static": base.quality}
+        order = [p] + [k for k in found if k != p]
+        new = {}
+        for k in order:
+            ax, mv, q, rec = found[k]
+            ax = ax if np.dot(ax, cols[k]) >= 0 else -ax  # sign from the static estimate (2.3.1)
+            q = dict(q, axis_vs_static_deg=float(np.degrees(np.arccos(np.clip(np.dot(ax, cols[k]), -1, 1)))))
+            quality[mv.name] = q
+            new[k] = ax
+            sources.append({"kind": "functional", "movement": mv.name, "segment": seg, "trial": str(rec.source.get("path", ""))})
+        a_p = new[p] / np.linalg.norm(new[p])
+        s = next((k for k in order[1:]), None)
+        if s is None:
+            s = (p + 2) % 3  # no second movement: the static estimate supplies the next axis
+            sec = cols[s]
+        else:
+            sec = new[s]
+            quality["axes_angle_deg"] = float(np.degrees(np.arccos(np.clip(abs(np.dot(a_p, sec / np.linalg.norm(sec))), 0, 1))))
+        sec = sec - np.dot(sec, a_p) * a_p
+        if np.linalg.norm(sec) < 1e-3:
+            raise InputError(f"functional calibration of {seg!r}: the two movement axes are parallel")
+        sec = sec / np.linalg.norm(sec)
+        t = 3 - p - s
+        M = np.zeros((3, 3))
+        M[:, p], M[:, s] = a_p, sec
+        # Complete a right-handed frame: column t = column (t+1) × column (t+2).
+        M[:, t] = np.cross(M[:, (t + 1) % 3], M[:, (t + 2) % 3])
+        q_new = from_matrix(M)
+        quality["change_deg"] = float(np.degrees(angle(relative(base.q_TRF_BCS, q_new))))
+        segs[seg] = SegmentCalibration(q_new, base.method + "+" + "+".join(found[k][1].name for k in order), quality)
+    return BodyCalibration(static.q_ECS_VCS, segs, static.vcs, sources, static.body)
+
+
+def calibrate(
+    suit: Suit,
+    static_trials: Mapping[str, Recording],
+    functional_trials: Mapping[str, Recording] | None = None,
+    body: BodyModel | None = None,
+    use_accelerometer: bool = False,
+    min_range_deg: float = 20.0,
+) -> BodyCalibration:
+    """Full calibration: static poses (Markley mean if several), then functional axes.
+
+    Parameters
+    ----------
+    suit : Suit
+    static_trials : mapping of pose name to Recording
+        Windows of the static poses; the VCS comes from the first one.
+    functional_trials : mapping of movement name to Recording, optional
+    body : BodyModel, optional
+        Needed for the C-pose; its anthropometry is recorded in the artifact.
+    use_accelerometer : bool
+    min_range_deg : float
+
+    Returns
+    -------
+    BodyCalibration
+    """
+    if not static_trials:
+        raise InputError("a body calibration needs at least one static pose (npose, tpose or cpose)")
+    # Each pose gets the VCS of its own trial: separate recordings need not share the
+    # fusion's heading, while q_TRF_BCS (in the IMU case frame) does not depend on it.
+    cals = [static_pose(rec, suit, pose, body, None, use_accelerometer) for pose, rec in static_trials.items()]
+    cal = mean_static(cals)
+    if functional_trials:
+        cal = refine_functional(cal, functional_trials, suit, min_range_deg)
+    if body is not None:
+        cal.body = {"height_m": body.lengths.height_m, "model": body.lengths.model, "lengths_m": dict(body.overrides_m)}
+    return cal

@@ -1,0 +1,280 @@
+"""Motion algorithm (thesis 2.2.3): segment orientations, joint angles, segment positions.
+
+One kernel, :func:`solve`, works on ``(N, K, 4)`` orientation arrays; the batch path
+calls it once on a whole take, the live path (:class:`LiveKinematics`) calls it on one
+frame at a time. There is no second implementation to drift apart.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..body.model import SEGMENTS, BodyModel
+from ..calibration.artifact import BodyCalibration
+from ..io.recording import InputError, Recording
+from ..io.suit import Suit
+from ..rotations import conjugate, multiply, rotate
+from .angles import JOINTS, joint_angles, joint_for_child
+
+__all__ = ["KinematicsModel", "KinematicsResult", "build_model", "solve", "compute_kinematics", "LiveKinematics"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class KinematicsModel:
+    """Everything fixed during a take: body, calibration and the index plumbing.
+
+    Attributes
+    ----------
+    body : BodyModel
+    segments : tuple of str
+        Segment order of the ``K`` axis (the body's tree order).
+    q_TRF_BCS : numpy.ndarray, shape (K, 4)
+    q_VCS_ECS : numpy.ndarray, shape (4,)
+        Conjugate of the calibration's ``q_ECS_VCS``.
+    joints : tuple of (str, str, int, int)
+        ``(joint, side, parent index, child index)`` for every joint with both segments.
+    angle_names : tuple of str
+        ``<side>_<joint>_<dof>`` of every output angle, in output order.
+    point_names : tuple of str
+        Names of the output positions.
+    """
+
+    body: BodyModel
+    segments: tuple[str, ...]
+    q_TRF_BCS: Array
+    q_VCS_ECS: Array
+    joints: tuple[tuple[str, str, int, int], ...]
+    angle_names: tuple[str, ...]
+    point_names: tuple[str, ...]
+    _parent_idx: tuple[int, ...] = field(repr=False, default=())
+    _offsets: Array = field(repr=False, default_factory=lambda: np.zeros((0, 3)))
+    _point_seg: tuple[int, ...] = field(repr=False, default=())
+    _point_off: Array = field(repr=False, default_factory=lambda: np.zeros((0, 3)))
+
+
+def build_model(body: BodyModel, calibration: BodyCalibration) -> KinematicsModel:
+    """Bind a body model and a calibration into a :class:`KinematicsModel`.
+
+    Raises
+    ------
+    InputError
+        If the calibration lacks a segment of the body.
+    """
+    segs = body.segments
+    q_TRF_BCS = calibration.q_TRF_BCS(segs)
+    idx = {s: i for i, s in enumerate(segs)}
+    joints = []
+    names: list[str] = []
+    for s in segs:
+        d = SEGMENTS[s]
+        jd = joint_for_child(d.kind)
+        if jd is None:
+            continue
+        # The joint's parent segment: of the joint's parent kind, on the same side (or midline).
+        cands = [p for p in segs if SEGMENTS[p].kind == jd.parent_kind and SEGMENTS[p].side in (d.side, "")]
+        if not cands:
+            continue
+        joints.append((jd.name, d.side, idx[cands[0]], idx[s]))
+        prefix = f"{d.side}_" if d.side else ""
+        names += [f"{prefix}{jd.name}_{dof}" for dof, _, _ in jd.dofs]
+    parent_idx = tuple(-1 if body.parents[s] is None else idx[body.parents[s]] for s in segs)
+    offsets = np.stack([body.origin_offset_m[s] for s in segs])
+    return KinematicsModel(
+        body=body,
+        segments=segs,
+        q_TRF_BCS=q_TRF_BCS,
+        q_VCS_ECS=conjugate(calibration.q_ECS_VCS),
+        joints=tuple(joints),
+        angle_names=tuple(names),
+        point_names=tuple(p.name for p in body.points),
+        _parent_idx=parent_idx,
+        _offsets=offsets,
+        _point_seg=tuple(idx[p.segment] for p in body.points),
+        _point_off=np.stack([p.offset_m for p in body.points]) if body.points else np.zeros((0, 3)),
+    )
+
+
+def solve(model: KinematicsModel, q_ECS_TRF: Array) -> tuple[Array, Array, Array]:
+    """The motion kernel for any number of frames.
+
+    Parameters
+    ----------
+    model : KinematicsModel
+    q_ECS_TRF : numpy.ndarray, shape (N, K, 4)
+        IMU orientations in the segment order of ``model``; NaN in gaps.
+
+    Returns
+    -------
+    q_VCS_BCS : numpy.ndarray, shape (N, K, 4)
+        Segment orientations in the virtual frame (Eq. 2, 15).
+    angles_rad : numpy.ndarray, shape (N, D)
+        Joint angles in the order of ``model.angle_names`` (Eq. 14 decomposed).
+    positions_m : numpy.ndarray, shape (N, P, 3)
+        Points of ``model.point_names`` in VCS (Eq. 16).
+    """
+    q_VCS_BCS = multiply(multiply(model.q_VCS_ECS, q_ECS_TRF), model.q_TRF_BCS)
+    n = q_VCS_BCS.shape[0]
+    cols = []
+    for joint, side, p, c in model.joints:
+        q_joint = multiply(conjugate(q_VCS_BCS[:, p]), q_VCS_BCS[:, c])
+        cols.extend(joint_angles(q_joint, joint, side).values())
+    angles = np.stack(cols, axis=-1) if cols else np.zeros((n, 0))
+    # Forward kinematics: segments are in tree order, so each parent is done before its children.
+    origin = np.zeros((n, len(model.segments), 3))
+    for k, p in enumerate(model._parent_idx):
+        if p >= 0:
+            origin[:, k] = origin[:, p] + rotate(q_VCS_BCS[:, p], model._offsets[k])
+    seg = np.asarray(model._point_seg, dtype=int)
+    positions = origin[:, seg] + rotate(q_VCS_BCS[:, seg], model._point_off)
+    return q_VCS_BCS, angles, positions
+
+
+@dataclass
+class KinematicsResult:
+    """Kinematics of one take.
+
+    Attributes
+    ----------
+    time_s : numpy.ndarray, shape (N,)
+    segments : tuple of str
+    q_VCS_BCS : numpy.ndarray, shape (N, K, 4)
+    angle_names : tuple of str
+    angles_rad : numpy.ndarray, shape (N, D)
+    point_names : tuple of str
+    positions_m : numpy.ndarray, shape (N, P, 3)
+    valid : numpy.ndarray, shape (N, K)
+        False where a segment's IMU had a gap (its angles and positions are NaN).
+    source : dict
+    """
+
+    time_s: Array
+    segments: tuple[str, ...]
+    q_VCS_BCS: Array
+    angle_names: tuple[str, ...]
+    angles_rad: Array
+    point_names: tuple[str, ...]
+    positions_m: Array
+    valid: NDArray[np.bool_]
+    source: dict[str, Any] = field(default_factory=dict)
+
+    def angle(self, name: str) -> Array:
+        """One angle series (radians) by name, e.g. ``"right_elbow_flexion"``."""
+        try:
+            return self.angles_rad[:, self.angle_names.index(name)]
+        except ValueError:
+            raise KeyError(f"no angle {name!r}; available: {list(self.angle_names)}") from None
+
+    def angles_table_deg(self) -> dict[str, Array]:
+        """``{"time_s": …, "<name>_deg": …}`` ready for a CSV or Parquet writer."""
+        out = {"time_s": self.time_s}
+        out.update({f"{n}_deg": np.degrees(self.angles_rad[:, i]) for i, n in enumerate(self.angle_names)})
+        return out
+
+    def positions_table(self) -> dict[str, Array]:
+        """``{"time_s": …, "<point>_x_m": …, …}``."""
+        out = {"time_s": self.time_s}
+        for i, n in enumerate(self.point_names):
+            for j, ax in enumerate("xyz"):
+                out[f"{n}_{ax}_m"] = self.positions_m[:, i, j]
+        return out
+
+
+def _ordered_quats(recording: Recording, suit: Suit, segments: tuple[str, ...]) -> Array:
+    cols = suit.match(recording)
+    missing = [s for s in segments if s not in cols]
+    if missing:
+        raise InputError(f"trial {recording.source.get('path', '')}: no IMU for segments {missing}")
+    return recording.quat[:, [cols[s] for s in segments]]
+
+
+def compute_kinematics(
+    recording: Recording,
+    suit: Suit,
+    calibration: BodyCalibration,
+    body: BodyModel,
+    chunk_frames: int = 200_000,
+) -> KinematicsResult:
+    """Batch kinematics of a whole take.
+
+    Parameters
+    ----------
+    recording : Recording
+    suit : Suit
+    calibration : BodyCalibration
+    body : BodyModel
+        Its segments are the ones computed (all must have an IMU in the trial).
+    chunk_frames : int
+        Frames per vectorised chunk (bounds the temporary memory of long takes).
+
+    Returns
+    -------
+    KinematicsResult
+    """
+    model = build_model(body, calibration)
+    q = _ordered_quats(recording, suit, model.segments)
+    n = q.shape[0]
+    qv = np.empty_like(q)
+    ang = np.empty((n, len(model.angle_names)))
+    pos = np.empty((n, len(model.point_names), 3))
+    for a in range(0, n, chunk_frames):
+        b = min(n, a + chunk_frames)
+        qv[a:b], ang[a:b], pos[a:b] = solve(model, q[a:b])
+    return KinematicsResult(
+        time_s=recording.time_s.copy(),
+        segments=model.segments,
+        q_VCS_BCS=qv,
+        angle_names=model.angle_names,
+        angles_rad=ang,
+        point_names=model.point_names,
+        positions_m=pos,
+        valid=np.all(np.isfinite(q), axis=-1),
+        source=dict(recording.source),
+    )
+
+
+class LiveKinematics:
+    """Per-frame kinematics for streams: the batch kernel applied to one frame.
+
+    Parameters
+    ----------
+    body : BodyModel
+    calibration : BodyCalibration
+
+    Examples
+    --------
+    >>> live = LiveKinematics(body, cal)            # doctest: +SKIP
+    >>> q_vcs, angles, positions = live.step(q_ECS_TRF_frame)  # (K, 4) in live.segments order
+    """
+
+    def __init__(self, body: BodyModel, calibration: BodyCalibration) -> None:
+        self.model = build_model(body, calibration)
+        self.frames = 0
+
+    @property
+    def segments(self) -> tuple[str, ...]:
+        """Expected order of the ``K`` IMU orientations passed to :meth:`step`."""
+        return self.model.segments
+
+    def step(self, q_ECS_TRF: Array) -> tuple[Array, Array, Array]:
+        """Process one frame.
+
+        Parameters
+        ----------
+        q_ECS_TRF : numpy.ndarray, shape (K, 4)
+
+        Returns
+        -------
+        q_VCS_BCS : (K, 4); angles_rad : (D,); positions_m : (P, 3)
+        """
+        q = np.asarray(q_ECS_TRF, dtype=float)
+        if q.shape != (len(self.model.segments), 4):
+            raise InputError(f"live frame must have shape ({len(self.model.segments)}, 4), got {q.shape}")
+        qv, a, p = solve(self.model, q[None])
+        self.frames += 1
+        return qv[0], a[0], p[0]
