@@ -1,0 +1,1 @@
+"""Validation against optical motion capture: ISB segment frames, time alignment, error tables."""
