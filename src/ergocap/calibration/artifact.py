@@ -107,7 +107,8 @@ class BodyCalibration:
             a = np.asarray(v, dtype=float) if isinstance(v, list) else np.array([])
             if a.shape != (4,) or not np.all(np.isfinite(a)) or abs(np.linalg.norm(a) - 1) > 1e-3:
                 raise InputError(f"{where}: field {field_name!r}: expected a unit quaternion [w, x, y, z], got {v!r}")
-            return normalize(a)
+            # Keep the stored bits when already unit (exact round trip); else renormalise.
+            return a if abs(np.linalg.norm(a) - 1) < 1e-12 else normalize(a)
 
         segs = d.get("segments")
         if not isinstance(segs, dict) or not segs:
