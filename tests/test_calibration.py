@@ -152,3 +152,27 @@ def test_artifact_round_trip_and_validation(tmp_path, setup):
     p.write_text(json.dumps(d))
     with pytest.raises(InputError, match="version"):
         BodyCalibration.load(p)
+
+
+def test_heading_from_elbow_flexion_fixes_a_yawed_root_imu(setup):
+    """The trunk IMU sits 25° yawed on the body: vcs.heading = elbow_flexion recovers the heading."""
+    import dataclasses
+
+    rng, truth, suit, q_ECS_VCS = setup
+    wrong_fwd = rot.rotate(truth["chest"], rot.rotate(R(Z, 25), [1.0, 0, 0]))  # 25° off anterior
+    suit_bad = dataclasses.replace(suit, vcs_forward_axis=wrong_fwd)
+    suit_fix = dataclasses.replace(suit_bad, vcs_heading="elbow_flexion")
+    npose = recording_from_bcs(_hold(SEGS, posture(SEGS, {})), SEGS, q_ECS_VCS, truth)
+    n = 600
+    swing = np.radians(50) * (1 - np.cos(2 * np.pi * 0.4 * np.arange(n) / 100))
+    flex = recording_from_bcs(
+        np.stack([posture(SEGS, {"right_forearm": rot.from_axis_angle(-Y, a)}) for a in swing]), SEGS, q_ECS_VCS, truth
+    )
+    bad = calibrate(suit_bad, {"npose": npose})
+    assert err_deg(bad.segments["chest"].q_TRF_BCS, truth["chest"]) == pytest.approx(25, abs=0.01)
+    fixed = calibrate(suit_fix, {"npose": npose}, {"elbow_flexion": flex})
+    for s in SEGS:
+        assert err_deg(fixed.segments[s].q_TRF_BCS, truth[s]) < 0.05, s
+    assert fixed.vcs["quality"]["heading_correction_deg"] == pytest.approx(-25, abs=0.05)
+    with pytest.raises(InputError, match="vcs.heading"):
+        calibrate(suit_fix, {"npose": npose})

@@ -7,6 +7,7 @@ from .sensor_to_segment import (
     TABLE5_VARIANTS,
     Movement,
     calibrate,
+    correct_heading,
     cpose_angle_rad,
     estimate_vcs,
     functional_axis,
@@ -18,6 +19,6 @@ from .sensor_to_segment import (
 
 __all__ = [
     "FORMAT", "VERSION", "BodyCalibration", "SegmentCalibration", "MOVEMENTS", "POSES", "TABLE5_VARIANTS",
-    "Movement", "calibrate", "cpose_angle_rad", "estimate_vcs", "functional_axis", "mean_static",
+    "Movement", "calibrate", "correct_heading", "cpose_angle_rad", "estimate_vcs", "functional_axis", "mean_static",
     "pose_orientation", "refine_functional", "static_pose",
 ]

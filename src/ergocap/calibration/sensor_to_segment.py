@@ -57,6 +57,7 @@ __all__ = [
     "refine_functional",
     "cpose_angle_rad",
     "calibrate",
+    "correct_heading",
 ]
 
 POSES = ("npose", "tpose", "cpose")
@@ -448,6 +449,49 @@ def refine_functional(
     return BodyCalibration(static.q_ECS_VCS, segs, static.vcs, sources, static.body)
 
 
+def correct_heading(
+    cal: BodyCalibration, pose: str, ml_axes_TRF: Mapping[str, np.ndarray], body: BodyModel | None = None
+) -> BodyCalibration:
+    """Turn the VCS about the vertical so that medio-lateral functional axes point along y.
+
+    The VCS heading of Eq. 3 relies on the root IMU's yaw on the body being known. When
+    it is not, a movement about a medio-lateral axis (elbow, knee or ankle flexion)
+    measures it: the axis, seen in the static segment frame, should lie along y. The
+    heading error δ (circular mean over the sides) is removed from the VCS and from every
+    segment of this pose: ``q_TRF_BCS' = q_TRF_BCS ⊗ pose* ⊗ Rz(δ) ⊗ pose``.
+
+    Parameters
+    ----------
+    cal : BodyCalibration
+        A single-pose static calibration.
+    pose : str
+        The pose it came from.
+    ml_axes_TRF : mapping of segment to axis (3,)
+        Functional medio-lateral axes in each segment's TRF (sign arbitrary).
+    body : BodyModel, optional
+        Needed for the C-pose.
+
+    Returns
+    -------
+    BodyCalibration
+    """
+    angles = []
+    for seg, J in ml_axes_TRF.items():
+        v = rotate(multiply(pose_orientation(pose, seg, body), conjugate(cal.segments[seg].q_TRF_BCS)), J)
+        v = v if v[1] >= 0 else -v  # the axis sign is arbitrary: take the left-pointing one
+        angles.append(np.arctan2(v[1], v[0]) - np.pi / 2)
+    delta = float(np.arctan2(np.mean(np.sin(angles)), np.mean(np.cos(angles))))
+    rz = from_axis_angle([0, 0, 1.0], delta)
+    segs = {}
+    for seg, sc in cal.segments.items():
+        p = pose_orientation(pose, seg, body)
+        q = multiply(multiply(multiply(sc.q_TRF_BCS, conjugate(p)), rz), p)
+        segs[seg] = SegmentCalibration(q, sc.method, dict(sc.quality))
+    vcs = dict(cal.vcs)
+    vcs["quality"] = dict(vcs.get("quality", {}), heading_correction_deg=float(np.degrees(delta)))
+    return BodyCalibration(multiply(cal.q_ECS_VCS, rz), segs, vcs, cal.sources, cal.body)
+
+
 def calibrate(
     suit: Suit,
     static_trials: Mapping[str, Recording],
@@ -478,6 +522,15 @@ def calibrate(
     # Each pose gets the VCS of its own trial: separate recordings need not share the
     # fusion's heading, while q_TRF_BCS (in the IMU case frame) does not depend on it.
     cals = [static_pose(rec, suit, pose, body, None, use_accelerometer) for pose, rec in static_trials.items()]
+    if suit.vcs_heading is not None:
+        mv = suit.vcs_heading
+        if not functional_trials or mv not in functional_trials:
+            raise InputError(
+                f"suit {suit.path or suit.name}: vcs.heading = {mv!r} needs a functional trial of that movement"
+            )
+        segs = [s for s in suit.segments if SEGMENTS[s].kind == MOVEMENTS[mv].segment_kind]
+        axes = {s: functional_axis(functional_trials[mv], suit, s, _joint_parent(s, suit.segments), min_range_deg)[0] for s in segs}
+        cals = [correct_heading(c, pose, axes, body) for c, pose in zip(cals, static_trials)]
     cal = mean_static(cals)
     if functional_trials:
         cal = refine_functional(cal, functional_trials, suit, min_range_deg)

@@ -9,6 +9,9 @@ Example (``examples/upperlimb_imu_optical/suit.toml``)::
     [vcs]                         # the heading-free virtual frame of thesis Eq. 3
     segment = "chest"             # the IMU whose mounting is known
     forward_axis = "-z"           # axis of that IMU's case that points anteriorly when worn
+    heading = "elbow_flexion"     # optional: take the heading from this functional movement's
+                                  # medio-lateral axis instead (when the IMU's yaw on the body
+                                  # is not known well)
 
     [segments]
     chest = "1TRK_*"              # file-name glob, or a sensor id
@@ -44,6 +47,8 @@ ECS_UP: dict[str, tuple[float, float, float]] = {
 }
 
 _AXES = {"x": 0, "y": 1, "z": 2}
+#: Functional movements about a medio-lateral axis, usable to fix the VCS heading.
+_HEADING_MOVEMENTS = ("elbow_flexion", "knee_flexion", "ankle_flexion")
 
 
 def parse_axis(text: str, where: str = "axis") -> np.ndarray:
@@ -89,6 +94,8 @@ class Suit:
         Segment whose IMU defines the virtual frame VCS.
     vcs_forward_axis : numpy.ndarray, shape (3,)
         Axis of that IMU (in its TRF) that points anteriorly.
+    vcs_heading : str or None
+        Functional movement whose medio-lateral axis fixes the VCS heading.
     format : str or None
         Reader for per-sensor files.
     subject : dict
@@ -102,6 +109,7 @@ class Suit:
     ecs: str = "ENU"
     vcs_segment: str = "pelvis"
     vcs_forward_axis: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
+    vcs_heading: str | None = None
     format: str | None = None
     subject: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
@@ -183,6 +191,9 @@ def load_suit(path: str | Path) -> Suit:
     if vseg not in segs:
         raise InputError(f"suit file {path}: vcs.segment = {vseg!r} has no sensor in [segments]")
     fwd = parse_axis(vcs.get("forward_axis", "x"), where=f"suit file {path}: vcs.forward_axis")
+    heading = vcs.get("heading")
+    if heading is not None and heading not in _HEADING_MOVEMENTS:
+        raise InputError(f"suit file {path}: vcs.heading = {heading!r}: expected one of {list(_HEADING_MOVEMENTS)}")
     subject = data.get("subject", {})
     if not isinstance(subject, dict):
         raise InputError(f"suit file {path}: [subject] must be a table")
@@ -195,6 +206,7 @@ def load_suit(path: str | Path) -> Suit:
         ecs=ecs,
         vcs_segment=vseg,
         vcs_forward_axis=fwd,
+        vcs_heading=heading,
         format=data.get("format"),
         subject=subject,
         path=path,

@@ -1,0 +1,1 @@
+"""Command-line interface (typer): thin shells over the pipeline stages."""

@@ -1,0 +1,66 @@
+"""Plain column tables (joint angles, positions) as CSV: one header row, gaps as empty cells."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .recording import InputError
+
+__all__ = ["write_table_csv", "read_table_csv"]
+
+
+def write_table_csv(path: str | Path, table: Mapping[str, NDArray], precision: int = 6) -> None:
+    """Write equal-length 1-D columns to CSV; NaN (a gap) becomes an empty cell.
+
+    Parameters
+    ----------
+    path : str or Path
+    table : mapping of column name to 1-D array
+    precision : int
+        Significant digits after the decimal point.
+    """
+    names = list(table)
+    cols = [np.asarray(table[n], dtype=float) for n in names]
+    n = {len(c) for c in cols}
+    if len(n) > 1:
+        raise ValueError(f"columns differ in length: { {k: len(c) for k, c in zip(names, cols)} }")
+    M = np.stack(cols, axis=1) if cols else np.zeros((0, 0))
+    fmt = f"%.{precision}f"
+    with open(path, "w", newline="") as fh:
+        fh.write(",".join(names) + "\n")
+        text = np.char.mod(fmt, M)
+        text[~np.isfinite(M)] = ""
+        fh.write("\n".join(",".join(row) for row in text))
+        fh.write("\n")
+
+
+def read_table_csv(path: str | Path) -> dict[str, NDArray[np.float64]]:
+    """Read a table written by :func:`write_table_csv` (empty cells become NaN).
+
+    Raises
+    ------
+    InputError
+        Naming the file and line of a malformed row.
+    """
+    path = Path(path)
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    if not rows:
+        raise InputError(f"{path}: empty file, expected a header row")
+    names = rows[0]
+    data = np.full((len(rows) - 1, len(names)), np.nan)
+    for i, r in enumerate(rows[1:]):
+        if len(r) != len(names):
+            raise InputError(f"{path}: line {i + 2}: {len(r)} cells, expected {len(names)} as in the header")
+        for j, cell in enumerate(r):
+            if cell.strip():
+                try:
+                    data[i, j] = float(cell)
+                except ValueError:
+                    raise InputError(f"{path}: line {i + 2}, column {names[j]!r}: {cell!r} is not a number") from None
+    return {n: data[:, j] for j, n in enumerate(names)}
