@@ -1,0 +1,166 @@
+"""Shared helpers of the text readers: transparent gzip, numeric cells with line-numbered errors."""
+
+from __future__ import annotations
+
+import gzip
+import io
+from pathlib import Path
+from typing import IO, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .recording import UNIT_NORM_TOLERANCE, InputError, check_quaternions
+
+GZIP_MAGIC = b"\x1f\x8b"
+
+
+def is_gzip(path: str | Path) -> bool:
+    """True if the file starts with the gzip magic bytes (whatever its name)."""
+    with open(path, "rb") as f:
+        return f.read(2) == GZIP_MAGIC
+
+
+def open_text(path: str | Path) -> IO[str]:
+    """Open a text file for reading, decompressing it if it is gzip.
+
+    Raises
+    ------
+    InputError
+        If the file does not exist or is not UTF-8 / Latin-1 text.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
+    raw: IO[bytes] = gzip.open(path, "rb") if is_gzip(path) else open(path, "rb")
+    # Movella exports carry a Latin-1 "©" in their header; errors="replace" keeps a
+    # stray byte from hiding the real problem (which the numeric parser reports).
+    return io.TextIOWrapper(raw, encoding="utf-8", errors="replace", newline=None)
+
+
+def read_lines(path: str | Path) -> list[str]:
+    """All lines of a (possibly gzipped) text file, without line endings."""
+    try:
+        with open_text(path) as f:
+            return f.read().splitlines()
+    except (OSError, EOFError) as e:  # truncated gzip stream, unreadable file
+        raise InputError(f"{path}: cannot read: {e}") from None
+
+
+def head_text(path: str | Path, n_bytes: int = 4096) -> str:
+    """The first ``n_bytes`` of a file as text (gzip transparent), for format sniffing."""
+    try:
+        with open_text(path) as f:
+            return f.read(n_bytes)
+    except (OSError, EOFError):
+        return ""
+
+
+def stem(path: str | Path) -> str:
+    """File name without ``.gz`` and the format suffix: ``a/b/x.csv.gz`` -> ``x``."""
+    name = Path(path).name
+    if name.lower().endswith(".gz"):
+        name = name[:-3]
+    return Path(name).stem
+
+
+def parse_numbers(
+    cells: Sequence[Sequence[str]],
+    lines: Sequence[int],
+    names: Sequence[str],
+    where: str,
+) -> NDArray[np.float64]:
+    """Convert a block of text cells to floats.
+
+    Empty cells and ``nan`` become NaN (a gap, never a number); anything else that is not
+    a finite number raises.
+
+    Parameters
+    ----------
+    cells : sequence of rows of str, shape (n, k)
+    lines : sequence of int
+        1-based file line of each row.
+    names : sequence of str
+        Column names (k), for error messages.
+    where : str
+        File name for error messages.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n, k)
+
+    Raises
+    ------
+    InputError
+        Naming the file, line and column of the first bad cell.
+    """
+    k = len(names)
+    if len(cells) == 0:
+        return np.empty((0, k))
+    a = np.char.strip(np.asarray(cells, dtype=str))
+    a = np.where(a == "", "nan", a)
+    try:
+        out = a.astype(float)
+    except ValueError:
+        out = None
+    if out is None or not np.all(np.isfinite(out) | np.isnan(out)):
+        for i, row in enumerate(a):
+            for j, c in enumerate(row):
+                try:
+                    v = float(c)
+                except ValueError:
+                    v = None
+                if v is None or np.isinf(v):
+                    raise InputError(
+                        f"{where}: line {lines[i]}: column {names[j]!r}: expected a number, got {c!r}"
+                    ) from None
+    return out
+
+
+def checked_quaternions(q: NDArray[np.float64], lines: Sequence[int], where: str) -> NDArray[np.float64]:
+    """:func:`check_quaternions` with the file line of each row (rows need not be consecutive lines)."""
+    n = np.linalg.norm(q, axis=-1)
+    bad = np.argwhere(np.isfinite(n) & (np.abs(n - 1.0) > UNIT_NORM_TOLERANCE))
+    if bad.size:
+        i = int(bad[0][0])
+        check_quaternions(q[i : i + 1], where, first_line=int(lines[i]))  # raises with that line
+    return check_quaternions(q, where)
+
+
+def split_rows(
+    lines: list[str], start: int, sep: str, n_fields: int, where: str, allow_extra_empty: bool = False
+) -> tuple[list[list[str]], list[int]]:
+    """Split data lines ``lines[start:]`` into exactly ``n_fields`` cells each.
+
+    Blank lines are skipped. ``allow_extra_empty`` accepts trailing empty cells beyond
+    ``n_fields`` (a trailing separator).
+
+    Returns
+    -------
+    rows : list of list of str
+    line_numbers : list of int
+        1-based line of each row.
+
+    Raises
+    ------
+    InputError
+        On a line with too few or too many cells (e.g. a truncated last line).
+    """
+    rows: list[list[str]] = []
+    nums: list[int] = []
+    for i in range(start, len(lines)):
+        text = lines[i]
+        if not text.strip():
+            continue
+        parts = text.split(sep)
+        if len(parts) > n_fields and allow_extra_empty and all(not p.strip() for p in parts[n_fields:]):
+            parts = parts[:n_fields]
+        if len(parts) != n_fields:
+            hint = " (truncated line?)" if len(parts) < n_fields else ""
+            raise InputError(
+                f"{where}: line {i + 1}: expected {n_fields} {sep!r}-separated fields as in the header, "
+                f"got {len(parts)}{hint}"
+            )
+        rows.append(parts)
+        nums.append(i + 1)
+    return rows, nums
