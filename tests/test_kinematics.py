@@ -130,9 +130,12 @@ def test_gaps_stay_nan_and_live_equals_batch():
     cal = calibrate(suit, {"npose": rec.window(0, 0.99)}, body=body)
     batch = compute_kinematics(rec, suit, cal, body)
     assert not batch.valid[120:125, 5].any() and batch.valid[119, 5]
-    seg = batch.segments[5]
-    affected = [i for i, n in enumerate(batch.angle_names) if seg.split("_", 1)[-1] in n or seg in n]
+    assert batch.segments[5] == "right_forearm"
+    affected = [i for i, n in enumerate(batch.angle_names) if n.startswith(("right_elbow", "right_wrist"))]
     assert np.all(np.isnan(batch.angles_rad[120:125][:, affected]))
+    others = [i for i in range(len(batch.angle_names)) if i not in affected]
+    assert np.all(np.isfinite(batch.angles_rad[120:125][:, others]))  # the gap does not spread
+    assert np.isfinite(batch.positions_m[120:125]).all(axis=(0, 2)).sum() >= len(batch.point_names) - 8
     live = LiveKinematics(body, cal)
     cols = suit.match(rec)
     order = [cols[s] for s in live.segments]

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ..rotations import as_euler, from_matrix, as_matrix
+from ..rotations import as_euler
 
-__all__ = ["JointDef", "JOINTS", "joint_angles", "joint_for_child", "dof_names"]
+__all__ = ["JointDef", "JOINTS", "joint_angles", "joint_for_child", "dof_names", "vector_map"]
 
 
 @dataclass(frozen=True)
@@ -77,18 +77,16 @@ JOINTS: dict[str, JointDef] = {
 _MIRROR = np.diag([1.0, -1.0, 1.0])  # reflection through the sagittal plane (y -> -y)
 
 
-def joint_for_child(child_kind: str) -> JointDef | None:
-    """The joint whose distal segment is of kind ``child_kind`` (``None`` if it has none)."""
-    for j in JOINTS.values():
-        if j.child_kind == child_kind:
-            return j
-    return None
+def vector_map(joint: str, side: str) -> NDArray[np.float64]:
+    """3×3 map B with ``q_joint_axes = [w, B @ v]`` for ``q_BCSp_BCSc = [w, v]``.
 
-
-def dof_names(joint: str, side: str) -> list[str]:
-    """Column stems ``<side>_<joint>_<dof>`` of a joint (no side prefix for midline joints)."""
-    prefix = f"{side}_" if side else ""
-    return [f"{prefix}{joint}_{d}" for d, _, _ in JOINTS[joint].dofs]
+    Re-expressing a rotation in other axes, ``R' = A R Aᵀ`` with A proper, rotates the
+    quaternion's vector part by A. The sagittal mirror M (a reflection) turns
+    ``R(a, θ)`` into ``R(−M a, θ)``, i.e. the vector part becomes ``−M v``. Both are
+    linear, so a joint's whole change of axes is one 3×3 matrix on the vector part.
+    """
+    A = JOINTS[joint].axes
+    return A @ (-_MIRROR) if side == "left" else A.copy()
 
 
 def joint_angles(q_BCSp_BCSc: ArrayLike, joint: str, side: str = "right") -> dict[str, NDArray[np.float64]]:
@@ -113,10 +111,22 @@ def joint_angles(q_BCSp_BCSc: ArrayLike, joint: str, side: str = "right") -> dic
     if side not in ("right", "left", ""):
         raise ValueError(f"side must be 'right', 'left' or '', got {side!r}")
     jd = JOINTS[joint]
-    R = as_matrix(q_BCSp_BCSc)
-    if side == "left":
-        R = _MIRROR @ R @ _MIRROR
-    # Re-express in the joint's axis names: R' = A R Aᵀ with A's rows the new axes.
-    Rj = jd.axes @ R @ jd.axes.T
-    eul = as_euler(from_matrix(Rj), jd.sequence)
+    q = np.asarray(q_BCSp_BCSc, dtype=float)
+    B = vector_map(joint, side)
+    qj = np.concatenate([q[..., :1], q[..., 1:] @ B.T], axis=-1)
+    eul = as_euler(qj, jd.sequence)
     return {name: sign * eul[..., i] for name, i, sign in jd.dofs}
+
+
+def joint_for_child(child_kind: str) -> JointDef | None:
+    """The joint whose distal segment is of kind ``child_kind`` (``None`` if it has none)."""
+    for j in JOINTS.values():
+        if j.child_kind == child_kind:
+            return j
+    return None
+
+
+def dof_names(joint: str, side: str) -> list[str]:
+    """Column stems ``<side>_<joint>_<dof>`` of a joint (no side prefix for midline joints)."""
+    prefix = f"{side}_" if side else ""
+    return [f"{prefix}{joint}_{d}" for d, _, _ in JOINTS[joint].dofs]

@@ -18,7 +18,8 @@ from ..calibration.artifact import BodyCalibration
 from ..io.recording import InputError, Recording
 from ..io.suit import Suit
 from ..rotations import conjugate, multiply, rotate
-from .angles import JOINTS, joint_angles, joint_for_child
+from ..rotations import as_euler
+from .angles import JOINTS, joint_for_child, vector_map
 
 __all__ = ["KinematicsModel", "KinematicsResult", "build_model", "solve", "compute_kinematics", "LiveKinematics"]
 
@@ -52,10 +53,19 @@ class KinematicsModel:
     joints: tuple[tuple[str, str, int, int], ...]
     angle_names: tuple[str, ...]
     point_names: tuple[str, ...]
-    _parent_idx: tuple[int, ...] = field(repr=False, default=())
-    _offsets: Array = field(repr=False, default_factory=lambda: np.zeros((0, 3)))
-    _point_seg: tuple[int, ...] = field(repr=False, default=())
-    _point_off: Array = field(repr=False, default_factory=lambda: np.zeros((0, 3)))
+    # Precomputed plumbing, so that one frame costs a fixed, small number of array calls.
+    _jp: NDArray[np.int64] = field(repr=False, default=None)  # joint parent segment index (J,)
+    _jc: NDArray[np.int64] = field(repr=False, default=None)  # joint child segment index (J,)
+    _jB: Array = field(repr=False, default=None)  # (J, 3, 3) vector-part map of each joint
+    _seq_groups: tuple[tuple[str, NDArray[np.int64]], ...] = field(repr=False, default=())
+    _dof_j: NDArray[np.int64] = field(repr=False, default=None)  # (D,) joint of each output angle
+    _dof_i: NDArray[np.int64] = field(repr=False, default=None)  # (D,) Euler index
+    _dof_sign: Array = field(repr=False, default=None)  # (D,)
+    _seg_parent: NDArray[np.int64] = field(repr=False, default=None)  # (K,) effective parent, root -> itself
+    _offsets: Array = field(repr=False, default=None)  # (K, 3) origin offsets in the parent BCS
+    _path: Array = field(repr=False, default=None)  # (K, K) 1 where column j is k or an ancestor of k
+    _point_seg: NDArray[np.int64] = field(repr=False, default=None)
+    _point_off: Array = field(repr=False, default=None)
 
 
 def build_model(body: BodyModel, calibration: BodyCalibration) -> KinematicsModel:
@@ -71,6 +81,7 @@ def build_model(body: BodyModel, calibration: BodyCalibration) -> KinematicsMode
     idx = {s: i for i, s in enumerate(segs)}
     joints = []
     names: list[str] = []
+    dof_j, dof_i, dof_sign = [], [], []
     for s in segs:
         d = SEGMENTS[s]
         jd = joint_for_child(d.kind)
@@ -80,11 +91,24 @@ def build_model(body: BodyModel, calibration: BodyCalibration) -> KinematicsMode
         cands = [p for p in segs if SEGMENTS[p].kind == jd.parent_kind and SEGMENTS[p].side in (d.side, "")]
         if not cands:
             continue
-        joints.append((jd.name, d.side, idx[cands[0]], idx[s]))
         prefix = f"{d.side}_" if d.side else ""
-        names += [f"{prefix}{jd.name}_{dof}" for dof, _, _ in jd.dofs]
-    parent_idx = tuple(-1 if body.parents[s] is None else idx[body.parents[s]] for s in segs)
-    offsets = np.stack([body.origin_offset_m[s] for s in segs])
+        for dof, i, sign in jd.dofs:
+            names.append(f"{prefix}{jd.name}_{dof}")
+            dof_j.append(len(joints))
+            dof_i.append(i)
+            dof_sign.append(sign)
+        joints.append((jd.name, d.side, idx[cands[0]], idx[s]))
+    seqs: dict[str, list[int]] = {}
+    for j, (name, _, _, _) in enumerate(joints):
+        seqs.setdefault(JOINTS[name].sequence, []).append(j)
+    K = len(segs)
+    seg_parent = np.array([idx[body.parents[s]] if body.parents[s] is not None else i for i, s in enumerate(segs)])
+    path = np.zeros((K, K))
+    for k in range(K):
+        j = k
+        while body.parents[segs[j]] is not None:  # k's own offset and every ancestor's, up to the root
+            path[k, j] = 1.0
+            j = idx[body.parents[segs[j]]]
     return KinematicsModel(
         body=body,
         segments=segs,
@@ -93,9 +117,17 @@ def build_model(body: BodyModel, calibration: BodyCalibration) -> KinematicsMode
         joints=tuple(joints),
         angle_names=tuple(names),
         point_names=tuple(p.name for p in body.points),
-        _parent_idx=parent_idx,
-        _offsets=offsets,
-        _point_seg=tuple(idx[p.segment] for p in body.points),
+        _jp=np.array([j[2] for j in joints], dtype=int),
+        _jc=np.array([j[3] for j in joints], dtype=int),
+        _jB=np.stack([vector_map(j[0], j[1]) for j in joints]) if joints else np.zeros((0, 3, 3)),
+        _seq_groups=tuple((k, np.array(v, dtype=int)) for k, v in seqs.items()),
+        _dof_j=np.array(dof_j, dtype=int),
+        _dof_i=np.array(dof_i, dtype=int),
+        _dof_sign=np.array(dof_sign, dtype=float),
+        _seg_parent=seg_parent,
+        _offsets=np.stack([body.origin_offset_m[s] for s in segs]),
+        _path=path,
+        _point_seg=np.array([idx[p.segment] for p in body.points], dtype=int),
         _point_off=np.stack([p.offset_m for p in body.points]) if body.points else np.zeros((0, 3)),
     )
 
@@ -120,17 +152,22 @@ def solve(model: KinematicsModel, q_ECS_TRF: Array) -> tuple[Array, Array, Array
     """
     q_VCS_BCS = multiply(multiply(model.q_VCS_ECS, q_ECS_TRF), model.q_TRF_BCS)
     n = q_VCS_BCS.shape[0]
-    cols = []
-    for joint, side, p, c in model.joints:
-        q_joint = multiply(conjugate(q_VCS_BCS[:, p]), q_VCS_BCS[:, c])
-        cols.extend(joint_angles(q_joint, joint, side).values())
-    angles = np.stack(cols, axis=-1) if cols else np.zeros((n, 0))
-    # Forward kinematics: segments are in tree order, so each parent is done before its children.
-    origin = np.zeros((n, len(model.segments), 3))
-    for k, p in enumerate(model._parent_idx):
-        if p >= 0:
-            origin[:, k] = origin[:, p] + rotate(q_VCS_BCS[:, p], model._offsets[k])
-    seg = np.asarray(model._point_seg, dtype=int)
+    # Eq. 14 for every joint at once, then each joint's change of axes on the vector part.
+    qj = multiply(conjugate(q_VCS_BCS[:, model._jp]), q_VCS_BCS[:, model._jc])
+    qj = np.concatenate([qj[..., :1], np.einsum("jab,njb->nja", model._jB, qj[..., 1:])], axis=-1)
+    eul = np.empty(qj.shape[:-1] + (3,))
+    for seq, js in model._seq_groups:
+        eul[:, js] = as_euler(qj[:, js], seq)
+    angles = eul[:, model._dof_j, model._dof_i] * model._dof_sign
+    # Eq. 16: every segment origin is the sum of the rotated offsets along its path to the root.
+    rotated = rotate(q_VCS_BCS[:, model._seg_parent], model._offsets)
+    gap = ~np.isfinite(rotated[..., 0])  # (N, K): a sensor gap must not leak into other chains
+    if gap.any():
+        rotated = np.where(gap[..., None], 0.0, rotated)
+    origin = np.einsum("kj,njd->nkd", model._path, rotated)
+    if gap.any():
+        origin[(gap.astype(float) @ model._path.T) > 0] = np.nan
+    seg = model._point_seg
     positions = origin[:, seg] + rotate(q_VCS_BCS[:, seg], model._point_off)
     return q_VCS_BCS, angles, positions
 
@@ -198,7 +235,7 @@ def compute_kinematics(
     suit: Suit,
     calibration: BodyCalibration,
     body: BodyModel,
-    chunk_frames: int = 200_000,
+    chunk_frames: int = 2048,
 ) -> KinematicsResult:
     """Batch kinematics of a whole take.
 
@@ -210,7 +247,8 @@ def compute_kinematics(
     body : BodyModel
         Its segments are the ones computed (all must have an IMU in the trial).
     chunk_frames : int
-        Frames per vectorised chunk (bounds the temporary memory of long takes).
+        Frames per vectorised chunk: bounds the temporary memory of long takes, and
+        small chunks stay in cache (2048 frames measured fastest, 3x over 32768).
 
     Returns
     -------

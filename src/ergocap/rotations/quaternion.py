@@ -149,8 +149,15 @@ def rotate(q: ArrayLike, v: ArrayLike) -> Array:
     w = q[..., :1]
     u = q[..., 1:]
     # v' = v + 2w (u x v) + 2 u x (u x v): the expanded sandwich product, no 4-vectors needed.
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    t = 2.0 * _cross(u, v)
+    return v + w * t + _cross(u, t)
+
+
+def _cross(a: Array, b: Array) -> Array:
+    # np.cross is several times slower than this on small trailing axes (it copies and casts).
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def as_matrix(q: ArrayLike) -> Array:
