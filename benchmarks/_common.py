@@ -37,12 +37,35 @@ def machine() -> dict[str, Any]:
     except OSError:
         pass
     return {
+        "ergocap": code_state(),
         "cpu": model,
         "nproc": os.cpu_count(),
         "python": platform.python_version(),
         "numpy": np.__version__,
         "platform": platform.platform(),
     }
+
+
+def code_state() -> dict[str, Any]:
+    """Which ergocap code was measured: its path, and the git commit with any uncommitted change in it."""
+    import ergocap
+
+    src = Path(ergocap.__file__).resolve().parent
+    out: dict[str, Any] = {"version": ergocap.__version__, "path": str(src)}
+    try:
+        top = subprocess.run(["git", "-C", str(src), "rev-parse", "--show-toplevel"], capture_output=True, text=True, timeout=10)
+        if top.returncode == 0:
+            head = subprocess.run(["git", "-C", str(src), "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=10)
+            dirty = subprocess.run(["git", "-C", str(src), "status", "--porcelain", "--", "."], capture_output=True, text=True, timeout=10)
+            out["commit"] = head.stdout.strip()
+            out["uncommitted_changes"] = sorted(ln[3:] for ln in dirty.stdout.splitlines())
+        else:
+            snap = src.parents[1] / "COMMIT"  # a `git archive` snapshot made by run_all.sh
+            out["commit"] = snap.read_text().strip() if snap.exists() else None
+            out["uncommitted_changes"] = []
+    except (OSError, subprocess.SubprocessError):
+        out["commit"] = None
+    return out
 
 
 def cpu_time(fn: Callable[[], Any], repeat: int = 5) -> tuple[float, list[float], Any]:

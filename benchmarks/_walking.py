@@ -37,54 +37,16 @@ OPENSENSE_TO_OURS: dict[str, tuple[str, float]] = {
 
 
 def load_recording(data: Path = WALKING):
-    """The 8-IMU walking trial as a :class:`ergocap.io.Recording`.
+    """The 8-IMU walking trial as a :class:`ergocap.io.Recording`, read by ``ergocap.io.read_trial``.
 
-    With ergocap's Xsens MT reader (``ergocap.io.read_trial``) when it is there; until it
-    lands, with :func:`_read_xsens_fallback` (``source["reader"]`` tells which was used).
+    The 8 files start at the same packet counter (472) and differ in length; the reader
+    aligns them on the common range, 2432 samples, as OpenSense's peer script does.
     """
-    try:
-        from ergocap.io import read_trial  # the reader of src/ergocap/io
-    except ImportError:
-        rec = _read_xsens_fallback(data / "xsens_mt_export")
-        rec.source["reader"] = "benchmarks._walking._read_xsens_fallback"
-        return rec
+    from ergocap.io import read_trial
+
     rec = read_trial(data / "xsens_mt_export")
     rec.source.setdefault("reader", "ergocap.io.read_trial")
     return rec
-
-
-def _read_xsens_fallback(folder: Path):
-    """Stop-gap MT Manager text reader: ``Mat[i][j]`` columns = ``R_ECS_TRF``, common packet range.
-
-    Only for this trial, and only until ``ergocap.io.read_trial`` exists. Sensors are
-    cut to the packet counters they all have (they all start at 472; lengths differ).
-    """
-    from ergocap.io import Recording
-    from ergocap.rotations import from_matrix
-
-    per = {}
-    for f in sorted(Path(folder).glob("*.txt")):
-        lines = f.read_text().splitlines()
-        h = next(i for i, ln in enumerate(lines) if not ln.startswith("//"))
-        cols = lines[h].split("\t")
-        rows = [ln.split("\t") for ln in lines[h + 1:] if ln.strip()]
-        pick = lambda names: np.array([[float(r[cols.index(n)]) for n in names] for r in rows])  # noqa: E731
-        pc = np.array([int(r[cols.index("PacketCounter")]) for r in rows])
-        mat = pick([f"Mat[{i}][{j}]" for i in (1, 2, 3) for j in (1, 2, 3)]).reshape(-1, 3, 3)
-        acc = pick(["Acc_X", "Acc_Y", "Acc_Z"])
-        per[f.stem.split("_")[-1]] = (f, pc, from_matrix(mat), acc)
-    lo = max(v[1][0] for v in per.values())
-    hi = min(v[1][-1] for v in per.values())
-    n = hi - lo + 1
-    ids = tuple(per)
-    quat = np.full((n, len(ids), 4), np.nan)
-    acc = np.full((n, len(ids), 3), np.nan)
-    for j, (f, pc, q, a) in enumerate(per.values()):
-        m = (pc >= lo) & (pc <= hi)
-        quat[pc[m] - lo, j], acc[pc[m] - lo, j] = q[m], a[m]
-    return Recording(time_s=np.arange(n) / 100.0, sensor_ids=ids, quat=quat, rate_hz=100.0, acc=acc,
-                     packet_counter=np.arange(lo, hi + 1), source={"format": "xsens_mt", "ecs": "ENU",
-                     "files": [str(v[0]) for v in per.values()]})
 
 
 def load_suit():
