@@ -113,7 +113,9 @@ def test_functional_elbow_and_wrist_fix_a_bad_static_pose(setup):
     assert cal.segments["right_forearm"].method == "npose+elbow_flexion+elbow_pronation"
     # Provenance: every trial that went in is recorded.
     kinds = [src["kind"] for src in cal.sources]
-    assert kinds.count("functional") == 4 and kinds.count("static") == 1
+    assert kinds.count("functional") == 5 and kinds.count("static") == 1  # elbow flexion also sets the humerus y
+    assert err_deg(cal.segments["right_upper_arm"].q_TRF_BCS, truth["right_upper_arm"]) < 0.1
+    assert cal.segments["right_upper_arm"].method == "npose+elbow_flexion"
 
 
 def test_functional_without_motion_is_rejected(setup):

@@ -41,7 +41,8 @@ def test_calibrate_body_writes_a_complete_artifact(calibrated):
     assert f.quality["elbow_flexion"]["planarity"] > 0.8  # a clean hinge movement
     # The trunk IMU is yawed ~30° on the body (see suit.toml): the heading correction finds it.
     assert 15 < abs(c.vcs["quality"]["heading_correction_deg"]) < 45
-    assert [s["kind"] for s in c.sources].count("functional") == 8  # 4 movements, recorded per segment
+    # 4 movements on forearm and hand, plus the elbow flexion axis given to the upper arm.
+    assert [s["kind"] for s in c.sources].count("functional") == 5
     assert c.sources[0]["trial"].endswith("01_N_cali")
 
 

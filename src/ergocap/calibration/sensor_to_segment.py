@@ -58,6 +58,7 @@ __all__ = [
     "cpose_angle_rad",
     "calibrate",
     "correct_heading",
+    "axis_in_segment",
 ]
 
 POSES = ("npose", "tpose", "cpose")
@@ -77,12 +78,18 @@ class Movement:
     primary : bool
         Primary axes are kept exact; secondary ones are orthogonalised against the
         primary (thesis Eq. 18-21 build the frame from the primary movement first).
+    parent_axis : int or None
+        The same physical hinge axis is also an axis of the proximal segment: the elbow
+        flexion axis is the humerus's epicondylar (medio-lateral) axis, the knee flexion
+        axis the femur's. When set, the proximal segment's BCS takes it too (secondary to
+        its static long axis), so both sides of the hinge agree on it.
     """
 
     name: str
     segment_kind: str
     bcs_axis: int
     primary: bool
+    parent_axis: int | None = None
 
 
 #: Axes in the neutral-pose BCS (x anterior, y left, z up; palms face the thighs):
@@ -92,11 +99,11 @@ class Movement:
 MOVEMENTS: dict[str, Movement] = {
     m.name: m
     for m in [
-        Movement("elbow_flexion", "forearm", 1, True),
+        Movement("elbow_flexion", "forearm", 1, True, parent_axis=1),
         Movement("elbow_pronation", "forearm", 2, False),
         Movement("wrist_flexion", "hand", 0, True),
         Movement("wrist_deviation", "hand", 1, False),
-        Movement("knee_flexion", "shank", 1, True),
+        Movement("knee_flexion", "shank", 1, True, parent_axis=1),
         Movement("ankle_flexion", "foot", 1, True),
         Movement("ankle_inversion", "foot", 0, False),
     ]
@@ -367,6 +374,21 @@ def functional_axis(
     }
 
 
+def axis_in_segment(recording: Recording, suit: Suit, segment: str, axis_TRF: np.ndarray, other: str) -> np.ndarray:
+    """Express a segment-fixed axis in another IMU's TRF, averaged over a trial.
+
+    ``J_other(t) = q_TRFo_TRFs(t) ⊗ J ⊗ q_TRFo_TRFs(t)*`` at every valid sample, then
+    the axis mean (Eq. 12-13). Used to see a hinge axis from the proximal segment, or
+    from the root IMU to fix the VCS heading.
+    """
+    cols = suit.match(recording)
+    q = relative(recording.quat[:, cols[other]], recording.quat[:, cols[segment]])
+    q = q[np.all(np.isfinite(q), axis=-1)]
+    if len(q) < 3:
+        raise InputError(f"trial {recording.source.get('path', '')}: too few samples with both {segment!r} and {other!r}")
+    return axis_mean(rotate(q, np.broadcast_to(axis_TRF, q.shape[:-1] + (3,))), reference=None).axis
+
+
 def _joint_parent(segment: str, present: Iterable[str]) -> str | None:
     """The proximal segment of the joint a movement calibrates (if it has an IMU)."""
     p = SEGMENTS[segment].parent
@@ -397,7 +419,8 @@ def refine_functional(
     BodyCalibration
         A new calibration; untouched segments keep the static result.
     """
-    by_seg: dict[str, dict[int, tuple[np.ndarray, Movement, dict, Recording]]] = {}
+    # Per segment and BCS axis: (axis in TRF, movement, quality, trial, primary?).
+    by_seg: dict[str, dict[int, tuple[np.ndarray, Movement, dict, Recording, bool]]] = {}
     for name, rec in trials.items():
         if name not in MOVEMENTS:
             raise InputError(f"unknown functional movement {name!r}; expected one of {list(MOVEMENTS)}")
@@ -406,37 +429,46 @@ def refine_functional(
         if not targets:
             raise InputError(f"functional movement {name!r} needs an IMU on a {mv.segment_kind}; the suit has {list(suit.segments)}")
         for seg in targets:
-            ax, q = functional_axis(rec, suit, seg, _joint_parent(seg, suit.segments), min_range_deg)
-            by_seg.setdefault(seg, {})[mv.bcs_axis] = (ax, mv, q, rec)
+            parent = _joint_parent(seg, suit.segments)
+            ax, q = functional_axis(rec, suit, seg, parent, min_range_deg)
+            by_seg.setdefault(seg, {})[mv.bcs_axis] = (ax, mv, q, rec, mv.primary)
+            if mv.parent_axis is not None and parent is not None:
+                # Movements of the segment itself take precedence over a hinge seen from below.
+                by_seg.setdefault(parent, {}).setdefault(
+                    mv.parent_axis, (axis_in_segment(rec, suit, seg, ax, parent), mv, dict(q, seen_from=seg), rec, False)
+                )
     segs = dict(static.segments)
     sources = list(static.sources)
     for seg, found in by_seg.items():
         base = static.segments[seg]
         R = as_matrix(base.q_TRF_BCS)  # columns: BCS axes in TRF
         cols = [R[:, i].copy() for i in range(3)]
-        prim = [k for k, v in found.items() if v[1].primary] or list(found)[:1]
-        p = prim[0]
         quality: dict = {"static": base.quality}
-        order = [p] + [k for k in found if k != p]
         new = {}
-        for k in order:
-            ax, mv, q, rec = found[k]
+        for k, (ax, mv, q, rec, _) in found.items():
             ax = ax if np.dot(ax, cols[k]) >= 0 else -ax  # sign from the static estimate (2.3.1)
-            q = dict(q, axis_vs_static_deg=float(np.degrees(np.arccos(np.clip(np.dot(ax, cols[k]), -1, 1)))))
-            quality[mv.name] = q
-            new[k] = ax
+            quality[mv.name] = dict(q, axis_vs_static_deg=float(np.degrees(np.arccos(np.clip(np.dot(ax, cols[k]), -1, 1)))))
+            new[k] = ax / np.linalg.norm(ax)
             sources.append({"kind": "functional", "movement": mv.name, "segment": seg, "trial": str(rec.source.get("path", ""))})
-        a_p = new[p] / np.linalg.norm(new[p])
-        s = next((k for k in order[1:]), None)
-        if s is None:
-            s = (p + 2) % 3  # no second movement: the static estimate supplies the next axis
-            sec = cols[s]
+        prim = [k for k, v in found.items() if v[4]]
+        if prim:
+            p = prim[0]
+            a_p = new[p]
         else:
+            p = 2  # only a hinge seen from the distal segment: keep the static long axis exact
+            a_p = cols[2]
+        rest = [k for k in found if k != p]
+        if rest:
+            s = rest[0]
             sec = new[s]
-            quality["axes_angle_deg"] = float(np.degrees(np.arccos(np.clip(abs(np.dot(a_p, sec / np.linalg.norm(sec))), 0, 1))))
+            quality["axes_angle_deg"] = float(np.degrees(np.arccos(np.clip(abs(np.dot(a_p, sec)), 0, 1))))
+        else:
+            # One movement: the static estimate supplies the long axis (z), or x if z is the movement's.
+            s = 2 if p != 2 else 0
+            sec = cols[s]
         sec = sec - np.dot(sec, a_p) * a_p
         if np.linalg.norm(sec) < 1e-3:
-            raise InputError(f"functional calibration of {seg!r}: the two movement axes are parallel")
+            raise InputError(f"functional calibration of {seg!r}: the two axes are parallel")
         sec = sec / np.linalg.norm(sec)
         t = 3 - p - s
         M = np.zeros((3, 3))
@@ -445,12 +477,13 @@ def refine_functional(
         M[:, t] = np.cross(M[:, (t + 1) % 3], M[:, (t + 2) % 3])
         q_new = from_matrix(M)
         quality["change_deg"] = float(np.degrees(angle(relative(base.q_TRF_BCS, q_new))))
+        order = sorted(found, key=lambda k: (k != p, k))
         segs[seg] = SegmentCalibration(q_new, base.method + "+" + "+".join(found[k][1].name for k in order), quality)
     return BodyCalibration(static.q_ECS_VCS, segs, static.vcs, sources, static.body)
 
 
 def correct_heading(
-    cal: BodyCalibration, pose: str, ml_axes_TRF: Mapping[str, np.ndarray], body: BodyModel | None = None
+    cal: BodyCalibration, pose: str, ml_axes_TRF: Iterable[tuple[str, np.ndarray]], body: BodyModel | None = None
 ) -> BodyCalibration:
     """Turn the VCS about the vertical so that medio-lateral functional axes point along y.
 
@@ -466,8 +499,8 @@ def correct_heading(
         A single-pose static calibration.
     pose : str
         The pose it came from.
-    ml_axes_TRF : mapping of segment to axis (3,)
-        Functional medio-lateral axes in each segment's TRF (sign arbitrary).
+    ml_axes_TRF : iterable of (segment, axis (3,))
+        Functional medio-lateral axes, each in the TRF of the named segment (sign arbitrary).
     body : BodyModel, optional
         Needed for the C-pose.
 
@@ -476,7 +509,7 @@ def correct_heading(
     BodyCalibration
     """
     angles = []
-    for seg, J in ml_axes_TRF.items():
+    for seg, J in ml_axes_TRF:
         v = rotate(multiply(pose_orientation(pose, seg, body), conjugate(cal.segments[seg].q_TRF_BCS)), J)
         v = v if v[1] >= 0 else -v  # the axis sign is arbitrary: take the left-pointing one
         angles.append(np.arctan2(v[1], v[0]) - np.pi / 2)
@@ -528,8 +561,14 @@ def calibrate(
             raise InputError(
                 f"suit {suit.path or suit.name}: vcs.heading = {mv!r} needs a functional trial of that movement"
             )
-        segs = [s for s in suit.segments if SEGMENTS[s].kind == MOVEMENTS[mv].segment_kind]
-        axes = {s: functional_axis(functional_trials[mv], suit, s, _joint_parent(s, suit.segments), min_range_deg)[0] for s in segs}
+        # The hinge axis is seen from the root IMU *during the movement*, so the heading
+        # comes from how the subject moved relative to the trunk (or pelvis), not from the
+        # limb's rotation while it hung in the static pose.
+        rec, root = functional_trials[mv], suit.vcs_segment
+        axes = []
+        for seg in (s for s in suit.segments if SEGMENTS[s].kind == MOVEMENTS[mv].segment_kind):
+            J = functional_axis(rec, suit, seg, _joint_parent(seg, suit.segments), min_range_deg)[0]
+            axes.append((root, axis_in_segment(rec, suit, seg, J, root)))
         cals = [correct_heading(c, pose, axes, body) for c, pose in zip(cals, static_trials)]
     cal = mean_static(cals)
     if functional_trials:

@@ -184,7 +184,7 @@ def write_bvh(
             emit(c, depth + 1)
         if not children[j]:
             e = np.asarray(ends.get(segments[j], np.zeros(3)), dtype=float) * scale
-            out += [f"{pad}\tEnd Site", f"{pad}\t{{", f"{pad}\t\tOFFSET " + " ".join(_num(v) for v in e), f"{pad}\t}}"]
+            out.extend([f"{pad}\tEnd Site", f"{pad}\t{{", f"{pad}\t\tOFFSET " + " ".join(_num(v) for v in e), f"{pad}\t}}"])
         out.append(f"{pad}}}")
 
     emit(par.index(-1), 0)
