@@ -49,6 +49,7 @@ class Stream:
     counter: NDArray[np.int64] | None = None
     counter_shared: bool = False
     stamp_s: Array | None = None
+    stamp_wrap_s: float | None = None
     rate_hz: float | None = None
     extra: dict[str, np.ndarray] = field(default_factory=dict)
     meta: dict[str, Any] = field(default_factory=dict)
@@ -118,11 +119,15 @@ def _ticks(streams: list[Stream], rate_hz: float) -> tuple[list[NDArray[np.int64
         return [s.counter], "packet_counter"
     if all(s.stamp_s is not None for s in streams):
         period = 1.0 / rate_hz
-        t_ref = min(float(s.stamp_s[0]) for s in streams)
+        starts = [float(s.stamp_s[0]) for s in streams]
+        lo = min(starts)
+        # Files of one take that straddle a clock wrap were unwrapped from different bases.
+        starts = [t - s.stamp_wrap_s if s.stamp_wrap_s and t - lo > s.stamp_wrap_s / 2 else t for s, t in zip(streams, starts)]
+        t_ref = min(starts)
         out = []
-        for s in streams:
+        for s, t0 in zip(streams, starts):
             _check_increasing(s.stamp_s, s, "time stamp")
-            offset = int(round((float(s.stamp_s[0]) - t_ref) / period))
+            offset = int(round((t0 - t_ref) / period))
             if s.counter is not None:
                 _check_increasing(s.counter, s, "packet counter")
                 within = s.counter - s.counter[0]

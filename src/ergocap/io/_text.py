@@ -112,7 +112,7 @@ def parse_numbers(
                     v = None
                 if v is None or np.isinf(v):
                     raise InputError(
-                        f"{where}: line {lines[i]}: column {names[j]!r}: expected a number, got {c!r}"
+                        f"{where}: line {lines[i]}: column {names[j]!r}: expected a number, got {str(c)!r}"
                     ) from None
     return out
 

@@ -160,7 +160,7 @@ def write_bvh(
         dt = np.diff(t)
         if np.any(dt <= 0) or np.ptp(dt) > 1e-6 * np.mean(dt):
             raise InputError("time_s: BVH needs uniformly spaced, increasing frame times")
-        frame_time = (t[-1] - t[0]) / (t.shape[0] - 1)
+        frame_time = float(t[-1] - t[0]) / (t.shape[0] - 1)
     elif t.shape[0] == 1:
         frame_time = 1.0
     else:

@@ -178,6 +178,7 @@ def read_stream(path: str | Path) -> Stream:
         counter=counter,
         counter_shared=False,  # each DOT file's counter restarts; SampleTimeFine is the shared clock
         stamp_s=stamp,
+        stamp_wrap_s=(1 << 32) * 1e-6,
         rate_hz=rate,
         extra=extra,
         meta=meta,

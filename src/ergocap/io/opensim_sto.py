@@ -6,7 +6,8 @@ row per time. A quaternion table (``DataType=Quaternion``) has one column per IM
 cells are ``w,x,y,z`` joined by commas. ``.mot`` is the same layout with
 ``inDegrees=yes|no`` saying whether rotational columns are in degrees.
 
-Numbers are written with 17 significant digits, so write -> read is exact; gaps are
+Numbers are written with 17 significant digits, so write -> read is exact (quaternions up
+to the 1-ulp renormalisation of :func:`check_quaternions`); gaps are
 written as ``nan`` (OpenSim reads them as NaN).
 """
 

@@ -170,6 +170,7 @@ def read_stream(path: str | Path) -> Stream:
         counter=counter,
         counter_shared=True,  # the Awinda station stamps one counter for the whole take
         stamp_s=stamp,
+        stamp_wrap_s=(1 << 32) * 1e-4,
         rate_hz=rate,
         extra=extra,
         meta=meta,
