@@ -174,7 +174,18 @@ about 5 s standing, then walking back and forth with turns). Reproduce with
 
 Floors (RMS difference over the whole trial, each side): knee flexion ≤ 5°, hip
 flexion ≤ 8° — **{'all met' if out['all_floors_met'] else 'NOT all met'}**.
-Machine: {m['cpu']}, {m['nproc']} logical CPUs, Python {m['python']}, numpy {m['numpy']}.
+
+What this does and does not show: both sides start from the same fused orientations of
+the same IMUs and both assume the model's neutral pose during the standing start, so
+this is agreement between two IMU pipelines, not accuracy against an optical ground
+truth (none exists for this trial). The differences that remain are mostly model
+constraints: OpenSense fits a 1-DOF knee and ankle and spreads the residual over the
+chain (its own orientation tracking error is ~5-8° RMS for femurs, tibias and calcanei),
+while ours decomposes each free relative rotation; the left ankle's -2° mean offset is
+the largest systematic part.
+
+Measured at commit `{m['ergocap'].get('commit')}` on {m['cpu']}, {m['nproc']} logical CPUs, Python {m['python']},
+numpy {m['numpy']}.
 """
 
 
