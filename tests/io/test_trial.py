@@ -101,6 +101,14 @@ def test_errors(tmp_path):
         read_trial(tmp_path)
     with pytest.raises(InputError, match="format = 'csv'"):
         read_trial(tmp_path, format="csv")
+    assert read_trial(tmp_path, format="xsens_mt").source["format"] == "xsens_mt"  # the other file is left alone
+
+
+def test_truncated_gzip(tmp_path):
+    f = gzip_copy(next(DOT60.glob("*.csv")), tmp_path / "a.csv.gz")
+    f.write_bytes(f.read_bytes()[:-200])
+    with pytest.raises(InputError, match=r"a.csv.gz: cannot read"):
+        read_trial(f)
 
 
 def test_files_that_do_not_overlap(tmp_path):

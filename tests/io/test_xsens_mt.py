@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from ergocap.io import InputError, read_quaternion_sto, read_trial, read_xsens_mt
-from ergocap.rotations import as_euler, as_matrix, conjugate, from_matrix, multiply, rotate
+from ergocap.rotations import as_euler, as_matrix, from_matrix, rotate
 
 from .helpers import MT, STO, edit_lines, gzip_copy
 

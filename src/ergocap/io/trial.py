@@ -20,7 +20,7 @@ from typing import Callable
 
 from . import movella_dot, mvnx, opensim_sto, parquet, xsens_mt
 from ._streams import align
-from ._text import head_text, is_gzip
+from ._text import head_text
 from .recording import InputError, Recording
 
 __all__ = ["read_trial", "detect_format", "FORMATS"]
@@ -111,8 +111,10 @@ def read_trial(path: str | Path, format: str | None = None) -> Recording:
         raise InputError(f"format = {format!r}: expected one of {list(FORMATS)}")
     if p.is_dir():
         files = sorted(f for f in p.iterdir() if f.is_file() and _suffix(f) in _CANDIDATES)
-        found = {f: (format or detect_format(f)) for f in files}
-        found = {f: k for f, k in found.items() if k in FORMATS}
+        detected = {f: detect_format(f) for f in files}
+        found = {f: k for f, k in detected.items() if k in FORMATS and (format is None or k == format)}
+        if format is not None and not found:
+            found = {f: format for f in files}  # taken at the caller's word: the reader says what is wrong
         if not found:
             raise InputError(
                 f"{p}: no recording files found; expected per-sensor Movella DOT .csv or Xsens MT .txt files "

@@ -58,11 +58,9 @@ ORTHONORMAL_TOLERANCE = 1e-2
 
 def looks_like_xsens_mt(head: str) -> bool:
     """True if the start of a text file looks like an MT Manager text export."""
-    lines = head.lstrip("\ufeff").splitlines()
-    body = [ln for ln in lines if not ln.startswith("//")]
-    return bool(body) and "\t" in body[0] and any(
-        k in body[0] for k in ("PacketCounter", "Quat_q0", "Mat[1][1]", "Roll", "Acc_X")
-    ) and (not lines[0].lower().startswith("sep="))
+    body = [ln for ln in head.lstrip("\ufeff").splitlines() if ln.strip() and not ln.startswith("//")]
+    keys = ("PacketCounter", "Quat_q0", "Mat[1][1]", "Roll", "Acc_X")
+    return bool(body) and "\t" in body[0] and any(k in body[0] for k in keys)
 
 
 def _header(lines: list[str]) -> tuple[int, dict[str, str]]:
