@@ -167,5 +167,24 @@ def kinematics(
     )
 
 
+def _register_stage_commands() -> None:
+    """Import every ``ergocap/cli/cmd_*.py``: each registers its commands on :data:`app`.
+
+    Stages add commands in a module of their own (``from .main import app`` then
+    ``@app.command(...)`` or ``app.add_typer(...)``) without editing this file.
+    """
+    import importlib
+    import pkgutil
+
+    from .. import cli
+
+    for m in sorted(pkgutil.iter_modules(cli.__path__), key=lambda m: m.name):
+        if m.name.startswith("cmd_"):
+            importlib.import_module(f"ergocap.cli.{m.name}")
+
+
+_register_stage_commands()
+
+
 def main() -> None:  # pragma: no cover - entry point
     app()
