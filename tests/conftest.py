@@ -19,3 +19,10 @@ def shared_data_dir() -> Path:
 def shared_data() -> Path:
     """``../shared/data`` as a fixture; skips the test when it is absent."""
     return shared_data_dir()
+
+
+def pytest_collection_modifyitems(items):
+    """Mark tests that use ``shared_data`` so ``-m "not shared_data"`` deselects them."""
+    for item in items:
+        if "shared_data" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.shared_data)

@@ -61,13 +61,16 @@ def test_mot_round_trip(tmp_path):
         np.testing.assert_array_equal(back.columns[k], cols[k])
 
 
-def test_sto_round_trip_and_opensim_output(tmp_path, shared_data):
+def test_sto_round_trip(tmp_path):
     t = np.linspace(0, 1, 11)
     f = tmp_path / "x.sto"
     write_sto(f, t, {"a": t**2}, header={"inDegrees": "no"})
     back = read_sto(f)
     assert back.in_degrees is False and back.header["DataType"] == "double"
     np.testing.assert_array_equal(back.columns["a"], t**2)
+
+
+def test_read_opensense_mot(shared_data):
     ik = read_mot(shared_data / "opensense_walking/opensense_reference/ik_full.mot")
     assert ik.in_degrees and "hip_flexion_r" in ik.columns and ik.time_s.size == 2432
 
