@@ -156,3 +156,22 @@ def test_missing_marker_gives_nan_only_where_needed():
     assert np.all(np.isfinite(seg.q_GCS_BCS["right_forearm"][[0, 1, 3, 4]]))
     ang = optical_joint_angles(seg)
     assert np.isnan(ang["right_elbow_flexion"][2]) and np.isfinite(ang["right_shoulder_flexion"][2])
+
+
+@pytest.mark.parametrize("joint", ["shoulder", "elbow", "wrist"])
+@pytest.mark.parametrize("side", ["right", "left"])
+def test_kinematics_joint_angles_match_an_independent_reading_of_the_table(joint, side):
+    """ergocap.kinematics.angles.joint_angles against conventions.md written out separately here."""
+    from ergocap.kinematics.angles import joint_angles
+    from ergocap.validation.optical import _joint_angles_table
+
+    rng = np.random.default_rng(11)
+    q = random_quats(rng, 200, max_deg=80.0)
+    a, b = joint_angles(q, joint, side), _joint_angles_table(q, joint, side)
+    assert set(b) <= set(a)
+    for dof in b:
+        np.testing.assert_allclose(wrap_pi(a[dof] - b[dof]), 0.0, atol=1e-9, err_msg=dof)
+
+
+def wrap_pi(x):
+    return np.pi - np.mod(np.pi - x, 2 * np.pi)
