@@ -1,0 +1,213 @@
+"""IMU calibration and fusion commands (thesis ch. 1).
+
+* ``ergocap calibrate-imu static|magnetometer ...`` — the sub-app :data:`imu_app`.
+  Other stages add their own calibrations to it from their own module, e.g. the
+  pendulum calibration in ``cmd_pendulum.py``::
+
+      from .cmd_imu import imu_app
+
+      @imu_app.command("pendulum")
+      def pendulum(...): ...
+
+* ``ergocap apply-imu-calibration INPUT --imu-calibration CAL.json -o OUT``
+* ``ergocap fuse INPUT -o OUT.csv [--imu-calibration CAL.json] [--mode 6d|9d] [--offline]``
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import typer
+from rich.table import Table
+
+from ..io.recording import InputError, Recording
+from .main import app, console
+
+__all__ = ["imu_app"]
+
+#: ``ergocap calibrate-imu``: add subcommands with ``@imu_app.command("name")``.
+imu_app = typer.Typer(no_args_is_help=True, add_completion=False,
+                      help="Calibrate IMU instruments: static (6 positions + 3 rotations), magnetometer, pendulum.")
+app.add_typer(imu_app, name="calibrate-imu")
+
+
+def _fail(msg: str) -> None:
+    console.print(f"[bold red]error:[/] {msg}")
+    raise typer.Exit(2)
+
+
+def read_imu_input(path: Path, rate_hz: Optional[float] = None, acc_unit: str = "m/s^2", gyr_unit: str = "deg/s",
+                   mag_unit: Optional[str] = None) -> Recording:
+    """Raw IMU data from a BROAD ``.hdf5`` trial, a session CSV or any format :func:`ergocap.io.read_trial` reads."""
+    suffix = path.suffix.lower()
+    if suffix in (".hdf5", ".h5"):
+        from ..fusion.broad import read_broad
+
+        return read_broad(path)
+    if suffix == ".csv":
+        from ..imu_calibration.session import read_session_csv
+
+        with path.open() as f:
+            header = f.readline()
+        if "acc_x" in header and "gyr_x" in header:
+            return read_session_csv(path, rate_hz=rate_hz, acc_unit=acc_unit, gyr_unit=gyr_unit, mag_unit=mag_unit)
+    from ..io import read_trial
+
+    rec = read_trial(path)
+    rec.source.setdefault("path", str(path))
+    return rec
+
+
+@imu_app.command("static")
+def calibrate_static_cmd(
+    session: Path = typer.Argument(..., metavar="SESSION.csv", help="Raw session: acc_x..z, gyr_x..z columns (time_s optional)."),
+    sections: Optional[Path] = typer.Option(None, "--sections", metavar="SECTIONS.json",
+                                            help="Section list (x_p, x_a, ..., x_rot, ...: start/end samples); detected when absent."),
+    output: Path = typer.Option(..., "-o", "--output", help="IMU calibration JSON to write."),
+    rate_hz: Optional[float] = typer.Option(None, "--rate-hz", help="Sample rate when the CSV has no time_s column."),
+    acc_unit: str = typer.Option("m/s^2", "--acc-unit", help="Unit of the raw accelerometer columns (m/s^2, LSB, g ...)."),
+    gyr_unit: str = typer.Option("deg/s", "--gyr-unit", help="Unit of the raw gyroscope columns (deg/s, rad/s, LSB ...)."),
+    g: float = typer.Option(9.81, "--g", help="Local gravity, m/s^2."),
+    sensor_id: Optional[str] = typer.Option(None, "--sensor-id", help="Sensor id in the artifact (default: file stem)."),
+) -> None:
+    """6-position accelerometer + gyroscope bias and 3-rotation calibration (thesis Eq. 12-13, Ferraris)."""
+    from ..imu_calibration.session import read_sections, read_session_csv
+    from ..imu_calibration.static import calibrate_static
+
+    try:
+        rec = read_session_csv(session, rate_hz=rate_hz, acc_unit=acc_unit, gyr_unit=gyr_unit, sensor_id=sensor_id)
+        sec = read_sections(sections, rec.n_samples) if sections is not None else None
+        res = calibrate_static(rec, sec, g=g)
+    except InputError as e:
+        _fail(str(e))
+    output.parent.mkdir(parents=True, exist_ok=True)
+    res.calibration.sources[0]["command"] = "ergocap calibrate-imu static"
+    res.calibration.save(output)
+    t = Table(title=f"static IMU calibration → {output}")
+    for c in ("section", "samples", f"|a| raw ({acc_unit})", "|a| after (m/s²)", "rotation raw °", "rotation after °"):
+        t.add_column(c)
+    for k, (a, b) in res.sections.items():
+        t.add_row(k, f"{a}-{b}", f"{res.g_norm_raw[k]:.4f}" if k in res.g_norm_raw else "",
+                  f"{res.g_norm_after[k]:.4f}" if k in res.g_norm_after else "",
+                  f"{res.rotation_deg_raw[k]:.1f}" if k in res.rotation_deg_raw else "",
+                  f"{res.rotation_deg_after[k]:.2f}" if k in res.rotation_deg_after else "")
+    console.print(t)
+
+
+@imu_app.command("magnetometer")
+def calibrate_magnetometer_cmd(
+    input: Path = typer.Argument(..., metavar="INPUT", help="Recording with magnetometer data (BROAD .hdf5, session CSV with mag_x..z, trial)."),
+    output: Path = typer.Option(..., "-o", "--output", help="IMU calibration JSON to write."),
+    merge: Optional[Path] = typer.Option(None, "--merge", help="Add the magnetometer to this existing IMU calibration."),
+    mag_unit: Optional[str] = typer.Option(None, "--mag-unit", help="Unit of the raw magnetometer when the input does not say."),
+    rate_hz: Optional[float] = typer.Option(None, "--rate-hz", help="Sample rate when a CSV has no time_s column."),
+) -> None:
+    """Hard- and soft-iron ellipsoid fit of the magnetometer (thesis 1.1.3)."""
+    from ..imu_calibration.artifact import ImuCalibration
+    from ..imu_calibration.magnetometer import calibrate_magnetometer
+
+    try:
+        rec = read_imu_input(input, rate_hz=rate_hz, mag_unit=mag_unit)
+        if mag_unit is not None:
+            rec.source["mag_unit"] = mag_unit
+        res = calibrate_magnetometer(rec)
+        cal = res.calibration
+        if merge is not None:
+            cal = ImuCalibration.load(merge).merged(cal)
+    except InputError as e:
+        _fail(str(e))
+    output.parent.mkdir(parents=True, exist_ok=True)
+    cal.save(output)
+    t = Table(title=f"magnetometer calibration → {output}")
+    for c in ("sensor", "samples", "|m| mean", "|m| SD before", "|m| SD after", "field strength", "coverage"):
+        t.add_column(c)
+    for r in res.per_sensor:
+        t.add_row(r["sensor"], str(r["n_samples"]), f"{r['norm_mean_before']:.2f}", f"{r['norm_sd_before']:.3f}",
+                  f"{r['norm_sd_after']:.3f}", f"{r['field_strength']:.2f} {r['unit']}", f"{r['coverage']:.2f}")
+    console.print(t)
+
+
+@app.command("apply-imu-calibration")
+def apply_imu_calibration_cmd(
+    input: Path = typer.Argument(..., metavar="INPUT", help="Raw recording (session CSV, BROAD .hdf5, trial)."),
+    imu_calibration: Path = typer.Option(..., "--imu-calibration", metavar="CAL.json", help="IMU calibration artifact."),
+    output: Path = typer.Option(..., "-o", "--output", help="Calibrated recording: .csv (one sensor) or .parquet."),
+    rate_hz: Optional[float] = typer.Option(None, "--rate-hz", help="Sample rate when a CSV has no time_s column."),
+    acc_unit: str = typer.Option("m/s^2", "--acc-unit", help="Unit of raw CSV accelerometer columns."),
+    gyr_unit: str = typer.Option("deg/s", "--gyr-unit", help="Unit of raw CSV gyroscope columns."),
+) -> None:
+    """Apply an IMU calibration to raw accelerometer / gyroscope / magnetometer data."""
+    from ..imu_calibration.artifact import ImuCalibration
+
+    try:
+        cal = ImuCalibration.load(imu_calibration)
+        rec = read_imu_input(input, rate_hz=rate_hz, acc_unit=acc_unit, gyr_unit=gyr_unit)
+        out = cal.apply(rec)
+    except InputError as e:
+        _fail(str(e))
+    output.parent.mkdir(parents=True, exist_ok=True)
+    if output.suffix == ".parquet":
+        from ..io import write_recording_parquet
+
+        write_recording_parquet(output, out)
+    else:
+        if len(out.sensor_ids) != 1:
+            _fail(f"CSV output holds one sensor; the recording has {len(out.sensor_ids)}: write .parquet")
+        _write_imu_csv(output, out)
+    console.print(f"{out.n_samples} samples calibrated ({', '.join(out.source['imu_calibration'][out.sensor_ids[0]])}) → {output}")
+
+
+def _write_imu_csv(path: Path, rec: Recording) -> None:
+    cols: dict[str, np.ndarray] = {"time_s": rec.time_s}
+    for f in ("acc", "gyr", "mag"):
+        a = getattr(rec, f)
+        if a is not None:
+            for k, c in enumerate("xyz"):
+                cols[f"{f}_{c}"] = a[:, 0, k]
+    header = ",".join(cols)
+    data = np.column_stack(list(cols.values()))
+    # Units are not in the CSV (the session reader wants a plain header on line 1):
+    # acc m/s^2, gyr rad/s after calibration; the command prints them.
+    with path.open("w") as fh:
+        np.savetxt(fh, data, delimiter=",", header=header, comments="", fmt="%.9g")
+
+
+@app.command("fuse")
+def fuse_cmd(
+    input: Path = typer.Argument(..., metavar="INPUT", help="Raw recording: BROAD .hdf5 trial, IMU CSV, or a trial format."),
+    output: Path = typer.Option(..., "-o", "--output", help="Orientation CSV time_s,qw,qx,qy,qz (q_ECS_TRF, ECS East-North-Up)."),
+    imu_calibration: Optional[Path] = typer.Option(None, "--imu-calibration", metavar="CAL.json", help="Apply this IMU calibration first."),
+    mode: str = typer.Option("9d", "--mode", help="6d (gyr+acc, heading drifts) or 9d (with magnetometer)."),
+    offline: bool = typer.Option(False, "--offline", help="Use offlineVQF (forward-backward, better; needs the whole take)."),
+    rate_hz: Optional[float] = typer.Option(None, "--rate-hz", help="Sample rate when a CSV has no time_s column."),
+    acc_unit: str = typer.Option("m/s^2", "--acc-unit", help="Unit of raw CSV accelerometer columns."),
+    gyr_unit: str = typer.Option("rad/s", "--gyr-unit", help="Unit of raw CSV gyroscope columns."),
+    flags: Optional[Path] = typer.Option(None, "--flags", help="Also write per-sample flags (magnetic disturbance, rest) CSV."),
+) -> None:
+    """Orientation from raw IMU data with VQF (6D/9D, online/offline), with a magnetic-disturbance flag."""
+    from ..fusion import fuse
+    from ..imu_calibration.artifact import ImuCalibration
+
+    if mode not in ("6d", "9d"):
+        _fail(f"--mode {mode!r}: expected 6d or 9d")
+    try:
+        rec = read_imu_input(input, rate_hz=rate_hz, acc_unit=acc_unit, gyr_unit=gyr_unit)
+        if imu_calibration is not None:
+            rec = ImuCalibration.load(imu_calibration).apply(rec)
+        res = fuse(rec, mode=mode, offline=offline)
+    except InputError as e:
+        _fail(str(e))
+    if len(res.recording.sensor_ids) != 1:
+        _fail(f"the CSV output holds one sensor; the input has {len(res.recording.sensor_ids)}")
+    output.parent.mkdir(parents=True, exist_ok=True)
+    q = res.recording.quat[:, 0]
+    np.savetxt(output, np.column_stack([res.recording.time_s, q]), delimiter=",", header="time_s,qw,qx,qy,qz",
+               comments="", fmt="%.9g")
+    if flags is not None:
+        np.savetxt(flags, np.column_stack([res.recording.time_s, res.mag_disturbed[:, 0], res.rest[:, 0]]).astype(float),
+                   delimiter=",", header="time_s,mag_disturbed,rest", comments="", fmt="%.9g")
+    dist = float(res.mag_disturbed.mean()) if mode == "9d" else 0.0
+    console.print(f"{rec.n_samples} samples fused ({mode}, {'offline' if offline else 'online'} VQF) → {output}"
+                  + (f"; magnetic disturbance flagged on {100 * dist:.1f} % of samples" if mode == "9d" else ""))
