@@ -49,6 +49,7 @@ MIN_SWING_RAD = 0.1
 # finite-difference steps.
 _SCALE = np.array([1.0, 1e-5, 0.1])  # rho, eta (N m s), zg (m)
 _FD_STEP = 1e-6
+_STATS: dict[str, int] = {}
 
 
 @dataclass
@@ -284,14 +285,16 @@ class _Model:
         return self._J
 
 
-def _fit(t: Array, th: Array, cfg: PendulumConfig, x0: Array, free: Sequence[int], t_r: float) -> tuple[Array, Array, Array]:
+def _fit(t: Array, th: Array, cfg: PendulumConfig, x0: Array, free: Sequence[int], t_r: float,
+         tol: float = 1e-9) -> tuple[Array, Array, Array]:
     lo = np.array([0.0, 0.0, 0.2 * x0[2]])
     hi = np.array([5.0, 1e4, 5.0 * x0[2]])
     free = list(free)
     m = _Model(t, th, cfg, free, x0.copy(), t_r)
     start = np.clip(x0[free], lo[free] + 1e-12, hi[free] - 1e-12)
     res = least_squares(m.fun, start, jac=m.jac, bounds=(lo[free], hi[free]), method="trf",
-                        x_scale=1.0, xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=100)
+                        x_scale=1.0, xtol=tol, ftol=tol, gtol=tol, max_nfev=60)
+    _STATS["nfev"] = _STATS.get("nfev", 0) + res.nfev
     out = x0.copy()
     out[free] = res.x
     return out, res.fun, res.jac
@@ -354,16 +357,19 @@ def identify_pendulum(
     # Coarse fit on the first periods (no phase wrapping there), then on everything.
     T = 2 * math.pi * math.sqrt(cfg.inertia_kgm2 / (cfg.mass_kg * cfg.g_m_s2 * zg0))
     head = t <= t[0] + 4 * T
-    results = {}
-    for name, free, start in (("full", [0, 1, 2], x0), ("viscous", [1, 2], np.array([0.0, x0[1], x0[2]]))):
-        x = start
-        if head.sum() < t.size:
-            x, _, _ = _fit(t[head], th[head], cfg, x, free, t_r)
-        x, r, J = _fit(t, th, cfg, x, free, t_r)
-        results[name] = (x, r, J)
-    x, r, J = results["full"]
+    x = x0
+    if head.sum() < t.size:
+        x, _, _ = _fit(t[head], th[head], cfg, x, [0, 1, 2], t_r, tol=1e-6)
+    x, r, J = _fit(t, th, cfg, x, [0, 1, 2], t_r)
     u = _uncertainty(r, J) * _SCALE
-    xv, rv, _ = results["viscous"]
+    # Viscous-only (Eq. 9): start from the η that dissipates as much as the fitted
+    # Coulomb moment at the trace's mean speed, and the fitted z_g (same period).
+    w_mean = max(float(np.mean(np.abs(np.gradient(th, t)))), 1e-3)
+    eta_eq = x[1] + x[0] * cfg.pivot_radius_m * cfg.mass_kg * cfg.g_m_s2 / w_mean / _SCALE[1]
+    xv = np.array([0.0, eta_eq, x[2]])
+    if head.sum() < t.size:
+        xv, _, _ = _fit(t[head], th[head], cfg, xv, [1, 2], t_r, tol=1e-6)
+    xv, rv, _ = _fit(t, th, cfg, xv, [1, 2], t_r)
     phys = x * _SCALE
     params = cfg.params(rho=float(phys[0]), eta_Nms=float(phys[1]), zg_m=float(phys[2]))
     return PendulumIdentification(
