@@ -106,7 +106,7 @@ def test_functional_elbow_and_wrist_fix_a_bad_static_pose(setup):
         "wrist_flexion": trial("right_hand", X),
         "wrist_deviation": trial("right_hand", Y),
     }
-    cal = refine_functional(static, trials, suit)
+    cal = refine_functional(static, trials, suit, hinge_to_parent=True)
     for s in ("right_forearm", "right_hand"):
         assert err_deg(cal.segments[s].q_TRF_BCS, truth[s]) < 0.1, s
         assert cal.segments[s].quality["elbow_flexion" if "forearm" in s else "wrist_flexion"]["planarity"] > 0.99

@@ -39,10 +39,9 @@ def test_calibrate_body_writes_a_complete_artifact(calibrated):
     f = c.segments["right_forearm"]
     assert f.method == "npose+elbow_flexion+elbow_pronation"
     assert f.quality["elbow_flexion"]["planarity"] > 0.8  # a clean hinge movement
-    # The trunk IMU is yawed ~30° on the body (see suit.toml): the heading correction finds it.
-    assert 15 < abs(c.vcs["quality"]["heading_correction_deg"]) < 45
-    # 4 movements on forearm and hand, plus the elbow flexion axis given to the upper arm.
-    assert [s["kind"] for s in c.sources].count("functional") == 5
+    assert "heading_correction_deg" not in c.vcs["quality"]  # the suit anchors the heading on the trunk IMU
+    assert c.vcs["quality"]["forward_tilt_deg"] == pytest.approx(34.6, abs=1.0)  # the IMU leans on the sternum
+    assert [s["kind"] for s in c.sources].count("functional") == 4
     assert c.sources[0]["trial"].endswith("01_N_cali")
 
 

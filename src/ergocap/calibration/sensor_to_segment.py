@@ -400,6 +400,7 @@ def refine_functional(
     trials: Mapping[str, Recording],
     suit: Suit,
     min_range_deg: float = 20.0,
+    hinge_to_parent: bool = False,
 ) -> BodyCalibration:
     """Replace axes of a static calibration with functional axes (thesis Eq. 17-21).
 
@@ -413,6 +414,12 @@ def refine_functional(
     suit : Suit
     min_range_deg : float
         Passed to :func:`functional_axis`.
+    hinge_to_parent : bool
+        Also give the hinge axis of ``Movement.parent_axis`` movements (elbow, knee
+        flexion) to the proximal segment. Right when all IMUs share one fusion heading;
+        off by default because sensors whose earth frames are yawed against each other
+        (common with magnetometer-free or disturbed fusion) carry that yaw into the
+        proximal frame (on the bundled data it costs 16° of pronation during flexion).
 
     Returns
     -------
@@ -432,7 +439,7 @@ def refine_functional(
             parent = _joint_parent(seg, suit.segments)
             ax, q = functional_axis(rec, suit, seg, parent, min_range_deg)
             by_seg.setdefault(seg, {})[mv.bcs_axis] = (ax, mv, q, rec, mv.primary)
-            if mv.parent_axis is not None and parent is not None:
+            if hinge_to_parent and mv.parent_axis is not None and parent is not None:
                 # Movements of the segment itself take precedence over a hinge seen from below.
                 by_seg.setdefault(parent, {}).setdefault(
                     mv.parent_axis, (axis_in_segment(rec, suit, seg, ax, parent), mv, dict(q, seen_from=seg), rec, False)
@@ -532,6 +539,7 @@ def calibrate(
     body: BodyModel | None = None,
     use_accelerometer: bool = False,
     min_range_deg: float = 20.0,
+    hinge_to_parent: bool = False,
 ) -> BodyCalibration:
     """Full calibration: static poses (Markley mean if several), then functional axes.
 
@@ -545,6 +553,8 @@ def calibrate(
         Needed for the C-pose; its anthropometry is recorded in the artifact.
     use_accelerometer : bool
     min_range_deg : float
+    hinge_to_parent : bool
+        See :func:`refine_functional`.
 
     Returns
     -------
@@ -572,7 +582,7 @@ def calibrate(
         cals = [correct_heading(c, pose, axes, body) for c, pose in zip(cals, static_trials)]
     cal = mean_static(cals)
     if functional_trials:
-        cal = refine_functional(cal, functional_trials, suit, min_range_deg)
+        cal = refine_functional(cal, functional_trials, suit, min_range_deg, hinge_to_parent)
     if body is not None:
         cal.body = {"height_m": body.lengths.height_m, "model": body.lengths.model, "lengths_m": dict(body.overrides_m)}
     return cal
