@@ -137,8 +137,7 @@ def test_gaps_stay_nan_and_live_equals_batch():
     assert np.all(np.isfinite(batch.angles_rad[120:125][:, others]))  # the gap does not spread
     assert np.isfinite(batch.positions_m[120:125]).all(axis=(0, 2)).sum() >= len(batch.point_names) - 8
     live = LiveKinematics(body, cal)
-    cols = suit.match(rec)
-    order = [cols[s] for s in live.segments]
+    order = live.columns(suit, rec)
     for t in range(rec.n_samples):
         qv, a, p = live.step(rec.quat[t, order])
         np.testing.assert_array_equal(a, batch.angles_rad[t])

@@ -236,6 +236,7 @@ def compute_kinematics(
     calibration: BodyCalibration,
     body: BodyModel,
     chunk_frames: int = 2048,
+    model: KinematicsModel | None = None,
 ) -> KinematicsResult:
     """Batch kinematics of a whole take.
 
@@ -249,12 +250,15 @@ def compute_kinematics(
     chunk_frames : int
         Frames per vectorised chunk: bounds the temporary memory of long takes, and
         small chunks stay in cache (2048 frames measured fastest, 3x over 32768).
+    model : KinematicsModel, optional
+        A model already built from ``body`` and ``calibration`` (saves rebuilding it for
+        every chunk of a long stream).
 
     Returns
     -------
     KinematicsResult
     """
-    model = build_model(body, calibration)
+    model = model if model is not None else build_model(body, calibration)
     q = _ordered_quats(recording, suit, model.segments)
     n = q.shape[0]
     qv = np.empty_like(q)
@@ -298,6 +302,17 @@ class LiveKinematics:
     def segments(self) -> tuple[str, ...]:
         """Expected order of the ``K`` IMU orientations passed to :meth:`step`."""
         return self.model.segments
+
+    def columns(self, suit: Suit, recording: Recording) -> list[int]:
+        """Columns of ``recording`` (its sensor order) that feed :meth:`step`, in :attr:`segments` order.
+
+        ``live.step(recording.quat[t, live.columns(suit, recording)])`` processes frame ``t``.
+        """
+        cols = suit.match(recording)
+        missing = [s for s in self.model.segments if s not in cols]
+        if missing:
+            raise InputError(f"no IMU for segments {missing} in {recording.source.get('path', 'the recording')}")
+        return [cols[s] for s in self.model.segments]
 
     def step(self, q_ECS_TRF: Array) -> tuple[Array, Array, Array]:
         """Process one frame.
