@@ -34,7 +34,7 @@ from ..io._text import parse_numbers, read_lines, split_rows
 from .pendulum import ATOL, RTOL, PendulumConfig, PendulumParams, _accel
 
 __all__ = ["PendulumIdentification", "identify_pendulum", "read_angles_csv", "check_swing",
-           "MIN_SAMPLES", "MIN_PERIODS", "MIN_SWING_RAD"]
+           "MIN_SAMPLES", "MIN_PERIODS", "MIN_SWING_RAD", "release_time"]
 
 Array = NDArray[np.float64]
 
@@ -188,7 +188,7 @@ def check_swing(time_s: Array, angle_rad: Array, config: PendulumConfig, where: 
                          f"(~{MIN_PERIODS * T:.2f} s for this pendulum)")
 
 
-def _release_time(t: Array, th: Array, cfg: PendulumConfig, zg: float, where: str) -> float:
+def release_time(t: Array, th: Array, cfg: PendulumConfig, zg: float, where: str) -> float:
     """Release instant from the first, parabolic part of the fall: ``θ0 - θ = ½ α0 (t - t_r)²``.
 
     A trace may hold the pendulum still for a while before the release, and the release
@@ -349,7 +349,7 @@ def identify_pendulum(
     _check_finite_increasing(t, th, where, lines)
     check_swing(t, th, cfg, where)
     zg0 = _zg_from_period(t, th, cfg)
-    t_r = _release_time(t, th, cfg, zg0, where)
+    t_r = release_time(t, th, cfg, zg0, where)
     # Samples before the release are the still lead-in: the model holds them at rest.
     keep = t > t_r
     t, th = t[keep], th[keep]
