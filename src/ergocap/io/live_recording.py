@@ -1,0 +1,447 @@
+"""Live recordings: the append-only files written by :class:`ergocap.live.recorder.Recorder`.
+
+A recording is a folder::
+
+    manifest.json            format name, version, start times (written once, atomically)
+    part-000000.ecr          records, append-only; a new part every N minutes
+    part-000001.ecr
+    ...
+
+Each part starts with the 8-byte magic ``ECREC001`` followed by records::
+
+    b"\\xe7\\xc4"  u32 length  u32 crc32(payload)  payload            (little-endian)
+
+The two sync bytes and the CRC let a reader skip a torn or corrupt record (the tail a
+SIGKILL leaves, a disk error) and resynchronise on the next one, so a damaged file
+loses only the damaged records. Payload kinds (first byte):
+
+``S`` stream schema (JSON): ``{"id", "worker", "sensors", "segment_level"}``; written in
+    every part before its first packet, so each part is readable alone.
+``P`` packet: ``<B I d d q H B`` = kind, stream id, arrival time (s, monotonic), sample
+    time (s), counter (``INT64_MIN`` for none), number of rows S, flags (1 acc, 2 gyr,
+    4 raw bytes, 8 float64 — else float32, used when the values are exactly float32 as
+    on every wire format); then quat S×4, acc S×3, gyr S×3, ``u32 n`` + raw bytes.
+``W`` warning, ``C`` calibration event, ``E`` other event: JSON objects with ``t``
+    (monotonic seconds) and ``wall`` (Unix time) added by the recorder.
+
+:func:`read_live_recording` returns every packet and event; :func:`read_live_recording_trial`
+turns one worker's packets into a :class:`Recording` so the batch CLI opens recordings
+(``read_trial`` recognises the folder by its manifest).
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator
+
+import numpy as np
+
+from .recording import UNIT_NORM_TOLERANCE, InputError, Recording
+
+__all__ = [
+    "FORMAT_NAME", "MAGIC", "SYNC", "MANIFEST", "LiveRecordingData", "RecordedEvent",
+    "encode_packet", "encode_json", "frame_record", "iter_part", "read_live_recording",
+    "read_live_recording_trial", "is_live_recording", "part_name",
+]
+
+FORMAT_NAME = "ergocap-live-recording"
+VERSION = 1
+MAGIC = b"ECREC001"
+SYNC = b"\xe7\xc4"
+MANIFEST = "manifest.json"
+_FRAME = struct.Struct("<2sII")
+_PKT = struct.Struct("<BIddqHB")
+_NO_COUNTER = -(2**63)
+#: A record longer than this is taken as corruption of the length field, not data.
+MAX_RECORD_BYTES = 16 * 1024 * 1024
+F_ACC, F_GYR, F_RAW, F_F64 = 1, 2, 4, 8
+
+
+def part_name(index: int) -> str:
+    """File name of part ``index``."""
+    return f"part-{index:06d}.ecr"
+
+
+def frame_record(payload: bytes) -> bytes:
+    """Sync bytes, length and CRC in front of a payload."""
+    return _FRAME.pack(SYNC, len(payload), zlib.crc32(payload)) + payload
+
+
+def _exact_f32(*arrays: np.ndarray | None) -> bool:
+    for a in arrays:
+        if a is not None and not np.array_equal(a.astype(np.float32).astype(np.float64), a, equal_nan=True):
+            return False
+    return True
+
+
+def encode_packet(stream_id: int, arrival_s: float, sample_time_s: float, counter: int | None,
+                  quat: np.ndarray, acc: np.ndarray | None, gyr: np.ndarray | None, raw: bytes | None) -> bytes:
+    """Payload of a ``P`` record (see the module docstring).
+
+    Parameters
+    ----------
+    stream_id : int
+        Id of a schema record written before.
+    arrival_s, sample_time_s : float
+    counter : int or None
+    quat : numpy.ndarray, shape (S, 4)
+    acc, gyr : numpy.ndarray, shape (S, 3), optional
+        Written only when their row count is S (anything else is not a sample).
+    raw : bytes, optional
+
+    Returns
+    -------
+    bytes
+    """
+    q = np.asarray(quat, dtype=np.float64).reshape(-1, 4)
+    s = q.shape[0]
+    a = None if acc is None else np.asarray(acc, dtype=np.float64)
+    g = None if gyr is None else np.asarray(gyr, dtype=np.float64)
+    a = a if a is not None and a.shape == (s, 3) else None
+    g = g if g is not None and g.shape == (s, 3) else None
+    flags = (F_ACC if a is not None else 0) | (F_GYR if g is not None else 0) | (F_RAW if raw is not None else 0)
+    dt = np.float32 if _exact_f32(q, a, g) else np.float64
+    if dt is np.float64:
+        flags |= F_F64
+    c = _NO_COUNTER if counter is None else int(counter)
+    if not (-(2**63) < c < 2**63):
+        c = _NO_COUNTER
+    parts = [_PKT.pack(ord("P"), stream_id, float(arrival_s), float(sample_time_s), c, s, flags), q.astype("<" + np.dtype(dt).str[1:]).tobytes()]
+    for x in (a, g):
+        if x is not None:
+            parts.append(x.astype("<" + np.dtype(dt).str[1:]).tobytes())
+    if raw is not None:
+        parts.append(struct.pack("<I", len(raw)))
+        parts.append(bytes(raw))
+    return b"".join(parts)
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, (bytes, bytearray)):
+        return o.hex()
+    if isinstance(o, (set, frozenset, tuple)):
+        return list(o)
+    if isinstance(o, Path):
+        return str(o)
+    if hasattr(o, "__dict__"):
+        return {k: v for k, v in vars(o).items() if not k.startswith("_")}
+    return repr(o)
+
+
+def encode_json(kind: str, obj: dict[str, Any]) -> bytes:
+    """Payload of a JSON record of kind ``S``, ``W``, ``C`` or ``E``; never fails on odd values."""
+    return kind.encode()[:1] + json.dumps(obj, default=_json_default, allow_nan=True).encode()
+
+
+@dataclass
+class RecordedEvent:
+    """A warning (``W``), calibration event (``C``) or other event (``E``) of a recording."""
+
+    kind: str
+    data: dict[str, Any]
+    part: str
+
+
+@dataclass
+class LiveRecordingData:
+    """Everything read back from a live recording folder.
+
+    Attributes
+    ----------
+    path : Path
+    manifest : dict
+    packets : list of SensorPacket
+        In recorded (arrival) order.
+    events : list of RecordedEvent
+    parts : list of str
+    skipped_bytes : dict of str to int
+        Per part, bytes that were not a valid record (a torn tail after a crash).
+    """
+
+    path: Path
+    manifest: dict[str, Any]
+    packets: list = field(default_factory=list)
+    events: list[RecordedEvent] = field(default_factory=list)
+    parts: list[str] = field(default_factory=list)
+    skipped_bytes: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def workers(self) -> list[str]:
+        """Worker ids in order of first appearance."""
+        return list(dict.fromkeys(p.worker for p in self.packets))
+
+    @property
+    def warnings(self) -> list[dict[str, Any]]:
+        return [e.data for e in self.events if e.kind == "W"]
+
+    @property
+    def calibrations(self) -> list[dict[str, Any]]:
+        return [e.data for e in self.events if e.kind == "C"]
+
+
+def is_live_recording(path: str | Path) -> bool:
+    """True if ``path`` is a folder with a live-recording manifest (or, after a crash, parts)."""
+    p = Path(path)
+    if not p.is_dir():
+        return False
+    m = p / MANIFEST
+    if m.is_file():
+        try:
+            return json.loads(m.read_text()).get("format") == FORMAT_NAME
+        except (OSError, ValueError, AttributeError):
+            return False
+    return any(p.glob("part-*.ecr"))
+
+
+def iter_part(path: Path, skipped: dict[str, int] | None = None) -> Iterator[bytes]:
+    """Payloads of the valid records of one part, skipping damaged bytes.
+
+    Parameters
+    ----------
+    path : Path
+    skipped : dict, optional
+        Receives ``{part name: bytes skipped}``.
+    """
+    data = path.read_bytes()
+    bad = 0
+    if not data.startswith(MAGIC):
+        # A part created but killed before its magic reached the disk, or not ours at all:
+        # look for records anyway rather than discard what may be there.
+        pos = 0
+    else:
+        pos = len(MAGIC)
+    n = len(data)
+    while pos < n:
+        if data[pos:pos + 2] == SYNC and pos + _FRAME.size <= n:
+            _, length, crc = _FRAME.unpack_from(data, pos)
+            end = pos + _FRAME.size + length
+            if length <= MAX_RECORD_BYTES and end <= n:
+                payload = data[pos + _FRAME.size:end]
+                if zlib.crc32(payload) == crc:
+                    yield payload
+                    pos = end
+                    continue
+        nxt = data.find(SYNC, pos + 1)
+        nxt = n if nxt < 0 else nxt
+        bad += nxt - pos
+        pos = nxt
+    if skipped is not None and bad:
+        skipped[path.name] = skipped.get(path.name, 0) + bad
+
+
+def _decode_packet(payload: bytes, schemas: dict[int, dict[str, Any]], where: str):
+    from ..live.types import SensorPacket  # local: io does not need live unless a recording is read
+
+    _, sid, arr, st, c, s, flags = _PKT.unpack_from(payload, 0)
+    sch = schemas.get(sid)
+    if sch is None:
+        raise InputError(f"{where}: packet of stream {sid} before its schema record")
+    dt = np.dtype("<f8") if flags & F_F64 else np.dtype("<f4")
+    pos = _PKT.size
+
+    def take(rows: int, cols: int) -> np.ndarray:
+        nonlocal pos
+        nb = rows * cols * dt.itemsize
+        if pos + nb > len(payload):
+            raise InputError(f"{where}: packet record shorter than its {rows}x{cols} array")
+        a = np.frombuffer(payload, dtype=dt, count=rows * cols, offset=pos).astype(np.float64).reshape(rows, cols)
+        pos += nb
+        return a
+
+    q = take(s, 4)
+    a = take(s, 3) if flags & F_ACC else None
+    g = take(s, 3) if flags & F_GYR else None
+    raw = None
+    if flags & F_RAW:
+        (nr,) = struct.unpack_from("<I", payload, pos)
+        raw = payload[pos + 4:pos + 4 + nr]
+    sensors = tuple(sch["sensors"])
+    if len(sensors) != s:  # the packet had more or fewer rows than names: keep every row
+        sensors = tuple(sensors[:s]) + tuple(f"row{i}" for i in range(len(sensors), s))
+    return SensorPacket(
+        worker=sch["worker"], sample_time_s=st, arrival_time_s=arr, sensors=sensors, quat=q,
+        counter=None if c == _NO_COUNTER else c, acc=a, gyr=g,
+        segment_level=bool(sch.get("segment_level", False)), raw=raw,
+    )
+
+
+def read_live_recording(path: str | Path) -> LiveRecordingData:
+    """Read every record of a live recording folder.
+
+    Parameters
+    ----------
+    path : str or Path
+        The folder given to the recorder.
+
+    Returns
+    -------
+    LiveRecordingData
+
+    Raises
+    ------
+    InputError
+        If the folder is not a live recording.
+    """
+    p = Path(path)
+    if not p.is_dir():
+        raise InputError(f"{p}: not a folder; expected a live recording folder (manifest.json, part-*.ecr)")
+    manifest: dict[str, Any] = {}
+    if (p / MANIFEST).is_file():
+        try:
+            manifest = json.loads((p / MANIFEST).read_text())
+        except ValueError as e:
+            raise InputError(f"{p / MANIFEST}: not valid JSON ({e})") from None
+        if manifest.get("format") != FORMAT_NAME:
+            raise InputError(f"{p / MANIFEST}: format {manifest.get('format')!r}, expected {FORMAT_NAME!r}")
+    parts = sorted(p.glob("part-*.ecr"))
+    if not manifest and not parts:
+        raise InputError(f"{p}: no manifest.json and no part-*.ecr files; not a live recording")
+    out = LiveRecordingData(path=p, manifest=manifest, parts=[f.name for f in parts])
+    for f in parts:
+        schemas: dict[int, dict[str, Any]] = {}  # per part: every part declares its streams
+        for payload in iter_part(f, out.skipped_bytes):
+            kind = chr(payload[0])
+            where = f"{f}"
+            try:
+                if kind == "P":
+                    out.packets.append(_decode_packet(payload, schemas, where))
+                elif kind == "S":
+                    sch = json.loads(payload[1:])
+                    schemas[int(sch["id"])] = sch
+                elif kind in "WCE":
+                    out.events.append(RecordedEvent(kind, json.loads(payload[1:]), f.name))
+                else:
+                    out.skipped_bytes[f.name] = out.skipped_bytes.get(f.name, 0) + len(payload)
+            except (InputError, ValueError, KeyError, struct.error):
+                # A record with a valid CRC but unusable content (a writer bug, a newer version): skip it.
+                out.skipped_bytes[f.name] = out.skipped_bytes.get(f.name, 0) + len(payload)
+    return out
+
+
+def read_live_recording_trial(path: str | Path, worker: str | None = None, rate_hz: float | None = None) -> Recording:
+    """One worker's samples of a live recording as a :class:`Recording` (for the batch path).
+
+    Samples are placed by the sender's counter when every packet has one (else by the
+    sample time on the nominal rate); a counter that was never received is a NaN gap
+    row, a duplicate is dropped (the first arrival wins), and a quaternion that is NaN or
+    not of unit norm (± :data:`~ergocap.io.recording.UNIT_NORM_TOLERANCE`) is a gap —
+    recorded as received, but never a number in the batch results.
+
+    Parameters
+    ----------
+    path : str or Path
+    worker : str, optional
+        Needed when the recording holds several workers.
+    rate_hz : float, optional
+        Nominal rate; estimated from the sample times when omitted.
+
+    Returns
+    -------
+    Recording
+        ``source`` holds ``format="live_recording"``, ``worker``, ``segment_level``,
+        per-sample ``arrival_time_s`` and ``sample_time_s`` (NaN in gaps),
+        ``duplicates``, ``rejected_quaternions`` and the recorded ``events``.
+
+    Raises
+    ------
+    InputError
+        No packets, unknown worker, several workers and none chosen.
+    """
+    data = read_live_recording(path)
+    workers = data.workers
+    if not workers:
+        raise InputError(f"{path}: the live recording holds no samples")
+    if worker is None:
+        if len(workers) > 1:
+            raise InputError(
+                f"{path}: the live recording holds workers {workers}; choose one "
+                f"(ergocap export-recording {path} --worker {workers[0]} -o trial.parquet)"
+            )
+        worker = workers[0]
+    if worker not in workers:
+        raise InputError(f"{path}: no worker {worker!r}; the recording holds {workers}")
+    pk = [x for x in data.packets if x.worker == worker]
+    sensors = list(dict.fromkeys(s for x in pk for s in x.sensors))
+    col = {s: j for j, s in enumerate(sensors)}
+    st = np.array([x.sample_time_s for x in pk])
+    use_counter = all(x.counter is not None for x in pk)
+    if use_counter:
+        # Counters restart when a sender restarts: continue after the previous epoch.
+        keys = np.empty(len(pk), dtype=np.int64)
+        offset, last = 0, None
+        for i, x in enumerate(pk):
+            c = int(x.counter)  # type: ignore[arg-type]
+            if last is not None and c + offset < last - 10_000:
+                offset = last + 1 - c
+            keys[i] = c + offset
+            last = max(last, keys[i]) if last is not None else keys[i]
+    if rate_hz is None:
+        if use_counter:
+            order = np.argsort(keys, kind="stable")
+            dk, dt = np.diff(keys[order]), np.diff(st[order])
+            ok = (dk > 0) & np.isfinite(dt) & (dt > 0)
+            rate_hz = float(np.median(dk[ok] / dt[ok])) if ok.any() else float(data.manifest.get("rate_hz", 100.0))
+        else:
+            dt = np.diff(np.unique(st[np.isfinite(st)]))
+            rate_hz = float(1.0 / np.median(dt)) if dt.size else float(data.manifest.get("rate_hz", 100.0))
+    if not use_counter:
+        keys = np.round(st * rate_hz).astype(np.int64)
+    uniq = np.unique(keys)
+    k0 = int(uniq[0])
+    span = int(uniq[-1]) - k0 + 1
+    # Fill missing counters with gap rows unless the keys are so sparse that it is not a stream.
+    fill = span <= 4 * uniq.size + 1000
+    rows = np.arange(k0, k0 + span) if fill else uniq
+    index = {int(k): i for i, k in enumerate(rows)}
+    n, s = rows.size, len(sensors)
+    quat = np.full((n, s, 4), np.nan)
+    has_acc = any(x.acc is not None for x in pk)
+    has_gyr = any(x.gyr is not None for x in pk)
+    acc = np.full((n, s, 3), np.nan) if has_acc else None
+    gyr = np.full((n, s, 3), np.nan) if has_gyr else None
+    arrival = np.full(n, np.nan)
+    sample_t = np.full(n, np.nan)
+    seen = np.zeros((n, s), dtype=bool)
+    dup = 0
+    for x, k in zip(pk, keys):
+        i = index[int(k)]
+        cols = [col[c] for c in x.sensors]
+        if seen[i, cols].all():
+            dup += 1
+            continue
+        fresh = [j for j, c in enumerate(cols) if not seen[i, c]]
+        cj = [cols[j] for j in fresh]
+        quat[i, cj] = x.quat[fresh]
+        if x.acc is not None and acc is not None:
+            acc[i, cj] = x.acc[fresh]
+        if x.gyr is not None and gyr is not None:
+            gyr[i, cj] = x.gyr[fresh]
+        seen[i, cj] = True
+        if np.isnan(arrival[i]):
+            arrival[i], sample_t[i] = x.arrival_time_s, x.sample_time_s
+    norm = np.linalg.norm(quat, axis=-1)
+    bad = np.isfinite(norm) & (np.abs(norm - 1.0) > UNIT_NORM_TOLERANCE)
+    rejected = int(bad.sum()) + int((seen & ~np.isfinite(norm)).sum())
+    quat[bad] = np.nan
+    with np.errstate(invalid="ignore", divide="ignore"):
+        quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+    time_s = (rows - k0) / rate_hz
+    return Recording(
+        time_s=time_s, sensor_ids=tuple(sensors), quat=quat, rate_hz=rate_hz, acc=acc, gyr=gyr,
+        packet_counter=rows.astype(np.int64) if use_counter else None,
+        source={
+            "format": "live_recording", "path": str(path), "worker": worker, "workers": workers,
+            "segment_level": any(x.segment_level for x in pk), "ecs": data.manifest.get("ecs"),
+            "arrival_time_s": arrival, "sample_time_s": sample_t, "duplicates": dup,
+            "rejected_quaternions": rejected, "skipped_bytes": dict(data.skipped_bytes),
+            "events": [{"kind": e.kind, **e.data} for e in data.events],
+        },
+    )

@@ -1,0 +1,357 @@
+"""Xsens MVN real-time network stream (UDP, MXTP02 pose datagrams): parser, sender, source.
+
+Layout (big-endian; public SDK ``xsens_mvn_ros2 … datagram.cpp``, vendor doc MV0305P):
+
+* header, 24 bytes, ``>6sIBBIBBBB2sH``: ``b"MXTP02"``, sample counter (u32), datagram
+  counter (u8; bit 0x80 marks the last datagram of a sample), number of items (u8),
+  time code (u32, ms), avatar id (u8), body segments, props, finger segments (u8 each),
+  2 reserved bytes, payload size (u16);
+* MXTP02 items, 32 bytes each: segment id (i32), position x, y, z (f32, m, Z up),
+  orientation ``re, i, j, k`` (f32) — scalar first, as in ergocap, and *not* in degrees
+  (some public forks apply rad2deg to them; we do not).
+
+MVN sends *segment* orientations, already calibrated by MVN: packets are
+``segment_level`` so the pipeline skips sensor-to-segment calibration. Several avatars
+on one port are several workers (``mvn<avatar id>``). A sample larger than one datagram
+is split over several (datagram counter 0, 1, … with 0x80 on the last) and reassembled.
+"""
+
+from __future__ import annotations
+
+import socket
+import struct
+import time
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..types import SensorPacket
+from ._base import MAX_MESSAGE_BYTES, QueueSource
+
+__all__ = [
+    "HEADER", "ITEM", "MVN_SEGMENTS", "MVN_TO_ERGOCAP", "DEFAULT_PORT", "MvnPose", "encode_pose", "decode_datagram",
+    "MvnAssembler", "MvnUdpSource", "MvnSender",
+]
+
+HEADER = struct.Struct(">6sIBBIBBBB2sH")
+ITEM = struct.Struct(">i3f4f")
+DEFAULT_PORT = 9763
+#: Datagrams are kept below a typical Ethernet-safe UDP payload; more items are split.
+MAX_ITEMS_PER_DATAGRAM = 44
+LAST_DATAGRAM = 0x80
+
+#: MVN body segment ids (1-based) in MVN order.
+MVN_SEGMENTS: tuple[str, ...] = (
+    "Pelvis", "L5", "L3", "T12", "T8", "Neck", "Head",
+    "RightShoulder", "RightUpperArm", "RightForeArm", "RightHand",
+    "LeftShoulder", "LeftUpperArm", "LeftForeArm", "LeftHand",
+    "RightUpperLeg", "RightLowerLeg", "RightFoot", "RightToe",
+    "LeftUpperLeg", "LeftLowerLeg", "LeftFoot", "LeftToe",
+)
+#: MVN segments that are ergocap segments (the rest keep their MVN names).
+MVN_TO_ERGOCAP: dict[str, str] = {
+    "Pelvis": "pelvis", "T8": "chest", "Head": "head",
+    **{f"{S}{m}": f"{s}_{e}" for S, s in (("Right", "right"), ("Left", "left")) for m, e in (
+        ("Shoulder", "shoulder"), ("UpperArm", "upper_arm"), ("ForeArm", "forearm"), ("Hand", "hand"),
+        ("UpperLeg", "thigh"), ("LowerLeg", "shank"), ("Foot", "foot"))},
+}
+_ERGOCAP_TO_ID = {MVN_TO_ERGOCAP.get(n, n): i + 1 for i, n in enumerate(MVN_SEGMENTS)}
+
+
+def segment_name(seg_id: int) -> str:
+    """ergocap name of an MVN segment id (MVN name when ergocap has no such segment; ``mvn<id>`` for props/fingers)."""
+    if 1 <= seg_id <= len(MVN_SEGMENTS):
+        n = MVN_SEGMENTS[seg_id - 1]
+        return MVN_TO_ERGOCAP.get(n, n)
+    return f"mvn{seg_id}"
+
+
+def segment_id(name: str) -> int:
+    """MVN segment id of an ergocap or MVN segment name (inverse of :func:`segment_name`)."""
+    if name in _ERGOCAP_TO_ID:
+        return _ERGOCAP_TO_ID[name]
+    if name.startswith("mvn") and name[3:].isdigit():
+        return int(name[3:])
+    raise ValueError(f"no MVN segment id for {name!r}; expected one of {list(_ERGOCAP_TO_ID)}")
+
+
+@dataclass
+class MvnPose:
+    """One decoded MXTP02 datagram (or a reassembled sample)."""
+
+    sample_counter: int
+    datagram_counter: int
+    time_code_ms: int
+    avatar: int
+    n_body: int
+    n_props: int
+    n_fingers: int
+    segment_ids: NDArray[np.int32]
+    position_m: NDArray[np.float64]
+    quat: NDArray[np.float64]
+
+    @property
+    def last(self) -> bool:
+        return bool(self.datagram_counter & LAST_DATAGRAM)
+
+
+def encode_pose(sample_counter: int, time_code_ms: int, avatar: int, segment_ids: Sequence[int],
+                quat: NDArray[np.float64], position_m: NDArray[np.float64] | None = None,
+                n_props: int = 0, n_fingers: int = 0, max_items: int = MAX_ITEMS_PER_DATAGRAM) -> list[bytes]:
+    """MXTP02 datagrams of one sample (several if it has more than ``max_items`` segments).
+
+    Parameters
+    ----------
+    sample_counter : int
+    time_code_ms : int
+    avatar : int
+    segment_ids : sequence of int
+    quat : numpy.ndarray, shape (S, 4)
+        ``[re, i, j, k]`` per segment.
+    position_m : numpy.ndarray, shape (S, 3), optional
+    n_props, n_fingers : int
+    max_items : int
+
+    Returns
+    -------
+    list of bytes
+    """
+    ids = np.asarray(segment_ids, dtype=np.int32)
+    q = np.asarray(quat, dtype=np.float64).reshape(-1, 4)
+    pos = np.zeros((q.shape[0], 3)) if position_m is None else np.asarray(position_m, dtype=float)
+    if not (ids.shape[0] == q.shape[0] == pos.shape[0]):
+        raise ValueError("segment_ids, quat and position_m must have one row per segment")
+    body = ids.shape[0] - n_props - n_fingers
+    items = np.zeros(ids.shape[0], dtype=[("id", ">i4"), ("p", ">f4", 3), ("q", ">f4", 4)])
+    items["id"], items["p"], items["q"] = ids, pos, q
+    chunks = [items[i:i + max_items] for i in range(0, max(len(items), 1), max_items)]
+    out = []
+    for k, ch in enumerate(chunks):
+        dc = k | (LAST_DATAGRAM if k == len(chunks) - 1 else 0)
+        payload = ch.tobytes()
+        hdr = HEADER.pack(b"MXTP02", sample_counter & 0xFFFFFFFF, dc, len(ch), time_code_ms & 0xFFFFFFFF,
+                          avatar & 0xFF, max(body, 0) & 0xFF, n_props & 0xFF, n_fingers & 0xFF, b"\0\0", len(payload))
+        out.append(hdr + payload)
+    return out
+
+
+_ITEM_DT = np.dtype([("id", ">i4"), ("p", ">f4", 3), ("q", ">f4", 4)])
+
+
+def decode_datagram(data: bytes) -> MvnPose:
+    """Decode one MXTP02 datagram.
+
+    Raises
+    ------
+    ValueError
+        Wrong id string, a message type other than 02, or sizes that do not add up.
+    """
+    if len(data) < HEADER.size:
+        raise ValueError(f"datagram of {len(data)} bytes is shorter than the {HEADER.size}-byte header")
+    ident, sc, dc, n, tc, av, nb, npr, nf, _, size = HEADER.unpack_from(data)
+    if ident[:4] != b"MXTP":
+        raise ValueError(f"id string {ident!r}, expected b'MXTPnn'")
+    if ident != b"MXTP02":
+        raise ValueError(f"message type {ident[4:]!r}; only 02 (pose, quaternion) is read")
+    if len(data) - HEADER.size < n * ITEM.size:
+        raise ValueError(f"{n} items need {n * ITEM.size} bytes, the datagram has {len(data) - HEADER.size}")
+    # Payload size is not always filled by every MVN version: trust the item count, but
+    # reject a payload size that contradicts it.
+    if size not in (0, n * ITEM.size):
+        raise ValueError(f"payload size {size} does not match {n} items of {ITEM.size} bytes")
+    it = np.frombuffer(data, dtype=_ITEM_DT, count=n, offset=HEADER.size)
+    return MvnPose(sc, dc, tc, av, nb, npr, nf, it["id"].astype(np.int32), it["p"].astype(np.float64),
+                   it["q"].astype(np.float64))
+
+
+class MvnAssembler:
+    """Turns MXTP02 datagrams into :class:`SensorPacket`\\ s, counting what it drops.
+
+    Parameters
+    ----------
+    stats : SourceStats
+    max_pending : int
+        Incomplete samples kept waiting for their other datagrams.
+    """
+
+    def __init__(self, stats, max_pending: int = 64) -> None:
+        self.stats = stats
+        self.max_pending = max_pending
+        self._pending: dict[tuple[int, int], list[tuple[MvnPose, bytes]]] = {}
+        self._names: dict[int, str] = {}
+
+    def _name(self, i: int) -> str:
+        n = self._names.get(i)
+        if n is None:
+            n = self._names[i] = segment_name(i)
+        return n
+
+    def feed(self, data: bytes, arrival_s: float) -> SensorPacket | None:
+        """Decode one datagram; a packet when a sample is complete, else None."""
+        if len(data) > MAX_MESSAGE_BYTES:
+            self.stats.dropped_oversize += 1
+            return None
+        try:
+            pose = decode_datagram(data)
+        except ValueError:
+            self.stats.dropped_malformed += 1
+            return None
+        key = (pose.avatar, pose.sample_counter)
+        if not pose.last or (pose.datagram_counter & 0x7F):
+            parts = self._pending.setdefault(key, [])
+            parts.append((pose, data))
+            if not pose.last:
+                if len(self._pending) > self.max_pending:  # forget the oldest incomplete sample
+                    old = next(iter(self._pending))
+                    self._pending.pop(old)
+                    self.stats.extra["incomplete_samples"] = self.stats.extra.get("incomplete_samples", 0) + 1
+                return None
+            parts = self._pending.pop(key)
+            idx = sorted(p.datagram_counter & 0x7F for p, _ in parts)
+            if idx != list(range(len(parts))):
+                self.stats.extra["incomplete_samples"] = self.stats.extra.get("incomplete_samples", 0) + 1
+                return None
+            parts.sort(key=lambda x: x[0].datagram_counter & 0x7F)
+            ids = np.concatenate([p.segment_ids for p, _ in parts])
+            quat = np.concatenate([p.quat for p, _ in parts])
+            raw = b"".join(r for _, r in parts)
+        else:
+            ids, quat, raw = pose.segment_ids, pose.quat, data
+        n_decl = pose.n_body + pose.n_props + pose.n_fingers
+        limit = max(n_decl, len(MVN_SEGMENTS)) if n_decl else len(MVN_SEGMENTS)
+        known = (ids >= 1) & (ids <= limit)
+        if not known.all():
+            self.stats.dropped_unknown_sensor += 1
+            ids, quat = ids[known], quat[known]
+            if ids.size == 0:
+                return None
+        if np.unique(ids).size != ids.size:
+            self.stats.dropped_malformed += 1
+            return None
+        self.stats.received += 1
+        return SensorPacket(
+            worker=f"mvn{pose.avatar}", sample_time_s=pose.time_code_ms / 1000.0, arrival_time_s=arrival_s,
+            sensors=tuple(self._name(int(i)) for i in ids), quat=quat, counter=pose.sample_counter,
+            segment_level=True, raw=raw,
+        )
+
+
+class MvnUdpSource(QueueSource):
+    """Xsens MVN network stream as a Source.
+
+    The socket is bound on construction (so ``port=0`` picks a free port, then read
+    :attr:`port`), and read on a dedicated thread with a raised ``SO_RCVBUF``: a burst
+    of datagrams must not overflow the kernel buffer while the event loop is busy.
+
+    Parameters
+    ----------
+    port : int
+        UDP port (MVN's default is 9763); 0 for any free port.
+    host : str
+        Address to bind; loopback unless told otherwise.
+    rcvbuf_bytes : int
+        Requested receive buffer (the kernel may cap it at ``net.core.rmem_max``).
+    """
+
+    name = "mvn-udp"
+
+    def __init__(self, port: int = DEFAULT_PORT, host: str = "127.0.0.1", rcvbuf_bytes: int = 8 * 1024 * 1024) -> None:
+        super().__init__()
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf_bytes)
+        except OSError:
+            pass
+        self.rcvbuf_bytes = self._sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+        self._sock.bind((host, port))
+        self._sock.settimeout(0.1)  # lets the thread notice close() promptly
+        self.host, self.port = self._sock.getsockname()[:2]
+        self.assembler = MvnAssembler(self.stats)
+
+    def _run(self) -> None:
+        sock, asm = self._sock, self.assembler
+        bufsize = MAX_MESSAGE_BYTES + 1  # one byte more than the cap: a full read means oversize
+        while not self._stop.is_set():
+            try:
+                data = sock.recv(bufsize)
+            except socket.timeout:
+                continue
+            except OSError:
+                if self._stop.is_set():
+                    return
+                self.stats.extra["socket_errors"] = self.stats.extra.get("socket_errors", 0) + 1
+                time.sleep(0.01)
+                continue
+            batch = []
+            now = time.monotonic()
+            pkt = asm.feed(data, now)
+            if pkt is not None:
+                batch.append(pkt)
+            # Drain what else is already queued without blocking: one hand-over per burst.
+            sock.setblocking(False)
+            try:
+                for _ in range(256):
+                    try:
+                        data = sock.recv(bufsize)
+                    except (BlockingIOError, InterruptedError):
+                        break
+                    pkt = asm.feed(data, time.monotonic())
+                    if pkt is not None:
+                        batch.append(pkt)
+            except OSError:
+                pass
+            finally:
+                try:
+                    sock.settimeout(0.1)
+                except OSError:
+                    pass
+            self._push(batch)
+
+    def _release(self) -> None:
+        try:
+            self._sock.close()
+        except OSError:
+            pass
+
+
+class MvnSender:
+    """Sends samples as MXTP02 datagrams (for ``ergocap simulate-suit`` and tests).
+
+    Parameters
+    ----------
+    port : int
+    host : str
+    """
+
+    def __init__(self, port: int, host: str = "127.0.0.1") -> None:
+        self.addr = (host, port)
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.datagrams = 0
+
+    def send_raw(self, data: bytes) -> None:
+        """Send arbitrary bytes as one datagram (fault injection)."""
+        try:
+            self._sock.sendto(data, self.addr)
+            self.datagrams += 1
+        except OSError:  # e.g. EMSGSIZE for a deliberately oversized message
+            pass
+
+    def send(self, packet: SensorPacket, avatar: int = 0) -> list[bytes]:
+        """Encode and send one packet's sample; returns the datagrams sent."""
+        ids = [segment_id(s) for s in packet.sensors]
+        dgs = encode_pose(int(packet.counter or 0), int(round(packet.sample_time_s * 1000)), avatar, ids, packet.quat)
+        for d in dgs:
+            self.send_raw(d)
+        return dgs
+
+    def close(self) -> None:
+        self._sock.close()
+
+
+def iter_sample_datagrams(packets: Iterable[SensorPacket], avatar: int = 0) -> Iterable[bytes]:
+    """Datagrams of a sequence of packets (for tests that drive the parser without a socket)."""
+    for p in packets:
+        yield from encode_pose(int(p.counter or 0), int(round(p.sample_time_s * 1000)), avatar,
+                               [segment_id(s) for s in p.sensors], p.quat)
