@@ -1,0 +1,196 @@
+"""Orientation from calibrated raw IMU data with VQF (Laidig & Seel 2023).
+
+Frame convention, checked on BROAD (``tests/imu_calibration/test_fusion.py``): VQF's
+quaternion ``^S_E q`` is the orientation of the sensor S in its earth frame E and maps
+sensor vectors to E, i.e. ergocap's ``q_ECS_TRF``. With a magnetometer (9D) E is
+East-North-Up: rotated into it, BROAD's magnetometer points north (+y) and down, and
+the online 9D error against BROAD's ENU ground truth equals the published figures with
+no alignment. Without one (6D), E is z-up with the heading of the first samples —
+arbitrary, so 6D results need a heading alignment before comparison with a reference.
+
+Bad samples never go into the filter unnoticed: a sample with a non-finite gyroscope
+reading is a gap (NaN orientation, the filter holds its state); non-finite
+accelerometer or magnetometer readings skip that correction only (VQF skips all-zero
+vectors by design); samples at a saturation limit are flagged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..imu_calibration.artifact import normalize_unit, recording_unit
+from ..io.recording import InputError, Recording
+
+__all__ = ["FusionResult", "fuse", "MODES"]
+
+MODES = ("6d", "9d")
+
+
+@dataclass
+class FusionResult:
+    """Output of :func:`fuse`.
+
+    Attributes
+    ----------
+    recording : Recording
+        The input with ``quat`` = ``q_ECS_TRF`` (ECS ENU for 9D), NaN in gaps;
+        ``source["ecs"]``, ``source["fusion"]`` describe it. The kinematics stage takes
+        it as it is.
+    mag_disturbed : numpy.ndarray of bool, shape (N, S)
+        VQF's magnetic disturbance detection per sample (all False in 6D).
+    rest : numpy.ndarray of bool, shape (N, S)
+        Rest detected (gyroscope bias is being estimated).
+    bias_rad_s : numpy.ndarray, shape (N, S, 3)
+        Gyroscope bias estimate.
+    invalid : numpy.ndarray of bool, shape (N, S)
+        Samples with a non-finite reading of any used instrument.
+    saturated : numpy.ndarray of bool, shape (N, S)
+        Samples at a saturation limit of any used instrument.
+    """
+
+    recording: Recording
+    mag_disturbed: NDArray[np.bool_]
+    rest: NDArray[np.bool_]
+    bias_rad_s: NDArray[np.float64]
+    invalid: NDArray[np.bool_]
+    saturated: NDArray[np.bool_]
+
+
+def _saturated(a: np.ndarray, full_scale: float | None, run: int = 3) -> np.ndarray:
+    """Per-sample flag: at ``|a| >= full_scale``, or held at the extreme value ``run`` times in a row.
+
+    Without a known full scale, a saturated axis shows as a flat top at the limit, and
+    the limit (the same for the three axes of an instrument) is then the largest (or
+    smallest) value of the whole array; so only the global extremes are checked, on
+    the flat, contiguous array: the check must cost next to nothing beside the filter.
+    ``a`` must be finite.
+    """
+    flat = a.reshape(-1)
+    if full_scale is not None:
+        return np.any(np.abs(a) >= full_scale, axis=1)
+    out = np.zeros(len(a), bool)
+    for lim in (flat.max(), flat.min()):
+        at = flat == lim
+        if lim == 0 or np.count_nonzero(at) < run:  # clean data hits its extreme once
+            continue
+        at = at.reshape(a.shape)
+        for k in range(a.shape[1]):
+            d = np.diff(np.concatenate([[0], at[:, k].astype(np.int8), [0]]))
+            for s, e in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
+                if e - s >= run:
+                    out[s:e] = True
+    return out
+
+
+def _bad_rows(a: np.ndarray) -> np.ndarray:
+    """Rows with a non-finite value; the sum is a fast exit for the usual all-finite case."""
+    if np.isfinite(np.sum(a)):
+        return np.zeros(len(a), bool)
+    return ~np.isfinite(a).all(axis=1)
+
+
+def _check_units(rec: Recording, mode: str, where: str) -> None:
+    acc_u, gyr_u = recording_unit(rec, "acc"), recording_unit(rec, "gyr")
+    if acc_u != "m/s^2":
+        raise InputError(f"{where}: field 'acc' is in {acc_u!r}; fusion needs m/s^2 (apply an IMU calibration first)")
+    if gyr_u != "rad/s":
+        raise InputError(f"{where}: field 'gyr' is in {gyr_u!r}; fusion needs rad/s (apply an IMU calibration first)")
+    if mode == "9d" and rec.mag is None:
+        raise InputError(f"{where}: 9D fusion needs magnetometer data ('mag'); use --mode 6d")
+
+
+def fuse(rec: Recording, mode: str = "9d", offline: bool = False, params: dict[str, Any] | None = None,
+         full_scale: dict[str, float] | None = None) -> FusionResult:
+    """Fuse gyroscope, accelerometer (and magnetometer) into ``q_ECS_TRF`` with VQF.
+
+    Parameters
+    ----------
+    rec : Recording
+        Calibrated data: ``acc`` in m/s², ``gyr`` in rad/s (``source`` units), ``mag``
+        in any unit (VQF uses directions and relative norms only).
+    mode : {"6d", "9d"}
+    offline : bool
+        ``vqf.offlineVQF`` (acausal, forward-backward) instead of the online filter.
+    params : dict, optional
+        VQF parameters (``tauAcc``, ``tauMag``, ``magDistRejectionEnabled`` …).
+    full_scale : dict, optional
+        ``{"acc": m/s², "gyr": rad/s}`` saturation limits for the ``saturated`` flag.
+
+    Returns
+    -------
+    FusionResult
+
+    Raises
+    ------
+    InputError
+        Wrong units, missing instruments, an accelerometer that does not read gravity
+        (a unit slip such as g for m/s²), no valid sample.
+    """
+    from vqf import VQF, offlineVQF
+
+    if mode not in MODES:
+        raise InputError(f"fusion mode {mode!r}: expected one of {MODES}")
+    where = str(rec.source.get("path", "recording"))
+    if rec.acc is None or rec.gyr is None:
+        raise InputError(f"{where}: fusion needs accelerometer and gyroscope data")
+    _check_units(rec, mode, where)
+    n, s = rec.n_samples, len(rec.sensor_ids)
+    use_mag = mode == "9d"
+    fs = full_scale or {}
+    params = dict(params or {})
+    Ts = 1.0 / rec.rate_hz
+    # Per-sensor outputs are stacked at the end (a view for one sensor): copying
+    # VQF's arrays into preallocated (N, S, ...) buffers costs more than the checks.
+    cols: dict[str, list[np.ndarray]] = {k: [] for k in ("quat", "mag_dist", "rest", "bias", "invalid", "saturated")}
+    for j in range(s):
+        gyr = np.ascontiguousarray(rec.gyr[:, j], dtype=float)
+        acc = np.ascontiguousarray(rec.acc[:, j], dtype=float)
+        mag = np.ascontiguousarray(rec.mag[:, j], dtype=float) if use_mag else None
+        gbad = _bad_rows(gyr)
+        abad = _bad_rows(acc)
+        mbad = _bad_rows(mag) if use_mag else np.zeros(n, bool)
+        if gbad.all():
+            raise InputError(f"{where}: sensor {rec.sensor_ids[j]!r}: no finite gyroscope sample")
+        # A unit slip (g or LSB for m/s²) would give a confident wrong inclination.
+        # (Subsample before selecting: a boolean index copies the whole array.)
+        sub = acc[:: max(1, n // 2000)]
+        sub = sub[np.isfinite(sub).all(axis=1)]
+        g_med = float(np.median(np.linalg.norm(sub, axis=1))) if len(sub) else np.nan
+        if not 7.0 < g_med < 12.5:
+            raise InputError(
+                f"{where}: sensor {rec.sensor_ids[j]!r}: median |acc| is {g_med:.3g}, not gravity (9.81 m/s^2): wrong unit "
+                "or uncalibrated data"
+            )
+        if gbad.any() or abad.any() or mbad.any():
+            gyr = gyr.copy()
+            acc = acc.copy()
+            gyr[gbad] = 0.0  # hold the orientation through the gap
+            acc[abad] = 0.0  # VQF skips all-zero accelerometer / magnetometer samples
+            if use_mag:
+                mag = mag.copy()
+                mag[mbad] = 0.0
+        if offline:
+            out = offlineVQF(gyr, acc, mag, Ts, params)
+        else:
+            out = VQF(Ts, **params).updateBatch(gyr, acc, mag)
+        q = out["quat9D"] if use_mag else out["quat6D"]
+        if gbad.any():
+            q[gbad] = np.nan
+        cols["quat"].append(q)
+        cols["mag_dist"].append(out["magDistDetected"] if use_mag else np.zeros(n, bool))
+        cols["rest"].append(out["restDetected"])
+        cols["bias"].append(out["bias"])
+        cols["invalid"].append(gbad | abad | mbad)
+        cols["saturated"].append(_saturated(gyr, fs.get("gyr")) | _saturated(acc, fs.get("acc")))
+    st = {k: (v[0][:, None] if s == 1 else np.stack(v, axis=1)) for k, v in cols.items()}
+    quat, mag_dist, rest, bias, invalid, saturated = (st[k] for k in cols)
+    source = dict(rec.source)
+    source["ecs"] = "ENU" if use_mag else "VQF6D"  # 6D: z up, heading of the first samples
+    source["fusion"] = {"filter": "vqf", "mode": mode, "offline": offline, "params": params,
+                        "n_invalid": int(invalid.sum()), "n_saturated": int(saturated.sum()),
+                        "mag_disturbed_fraction": float(mag_dist.mean()) if use_mag else None}
+    return FusionResult(replace(rec, quat=quat, source=source), mag_dist, rest, bias, invalid, saturated)
