@@ -1,0 +1,271 @@
+"""Versioned OCRA tables (ISO 11228-3:2007 Annex C / EN 1005-5 and the updated OCRA method).
+
+Every table carries its source and a confidence tag, as in
+``shared/reference/ergonomics_tables.md`` §1:
+
+- ``A``  seen verbatim in a public source and consistent with the thesis or a second source;
+- ``A-`` numbers agree with the thesis, the rule text is public, the numbers were not seen;
+- ``B``  structure public, numbers from the method literature (verify against the standard);
+- ``C``  recalled, low certainty.
+
+The numbers are method facts; no standard prose is copied. Two versions are shipped:
+
+``iso11228-3:2007``
+    The standard's tables: the posture multiplier of thesis Table 8 (two schedules, the
+    second one a column later), ReM 0.7/1, the coarse duration table.
+``ocra-updated:2008``
+    Occhipinti & Colombini's update: one posture schedule for every joint, a three-level
+    ReM, the one-step-per-hour duration table (it disagrees with ISO above 480 min).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ["Tagged", "PostureMovement", "OcraTables", "TABLES", "DEFAULT_VERSION", "get_tables"]
+
+
+@dataclass(frozen=True)
+class Tagged:
+    """A table (any Python value) with where it comes from.
+
+    Attributes
+    ----------
+    value : Any
+    source : str
+    confidence : str
+        ``"A"``, ``"A-"``, ``"B"`` or ``"C"`` (see the module docstring).
+    """
+
+    value: Any
+    source: str
+    confidence: str
+
+    def cite(self) -> str:
+        """``"<source> [<confidence>]"`` for reports."""
+        return f"{self.source} [{self.confidence}]"
+
+
+@dataclass(frozen=True)
+class PostureMovement:
+    """One awkward posture or movement of the OCRA posture multiplier.
+
+    Attributes
+    ----------
+    joint : str
+        ``"shoulder"``, ``"elbow"``, ``"wrist"`` or ``"hand"``.
+    name : str
+        Label, e.g. ``"flexion >= 80°"``.
+    dof : str or None
+        Joint-angle DOF (``"flexion"``, ``"abduction"``, ``"pronation"``, ``"deviation"``);
+        None for the hand grips, which come from the task description.
+    sign : float
+        +1 when the posture is the positive direction of the DOF, -1 for the negative one
+        (extension, supination, radial deviation are negative in ``docs/conventions.md``).
+    threshold_deg : float
+        Awkward when ``sign * angle >= threshold_deg`` (or, for an excursion, when the
+        movement's amplitude is at least this).
+    kind : str
+        ``"static"`` (the angle) or ``"excursion"`` (the amplitude of a movement, the
+        elbow's flexion-extension), or ``"grip"``.
+    schedule : str
+        Which share→multiplier schedule applies (a key of ``OcraTables.posture_schedules``).
+    """
+
+    joint: str
+    name: str
+    dof: str | None
+    sign: float
+    threshold_deg: float
+    kind: str
+    schedule: str
+
+
+@dataclass(frozen=True)
+class OcraTables:
+    """All tables of one OCRA version; see :data:`TABLES`."""
+
+    version: str
+    title: str
+    kf: Tagged
+    force: Tagged              # {"mvc_pct": [...], "borg": [...], "multiplier": [...], "peak": {...}}
+    posture_movements: Tagged  # tuple[PostureMovement, ...]
+    posture_schedules: Tagged  # {name: ((lower share bound, ">=" or ">", multiplier), ...)} share in [0, 1]
+    repetitiveness: Tagged     # {"rules": ((same_share_min, ct_max_s, multiplier), ...), "default": 1.0}
+    additional: Tagged         # ((lower share bound, ">=" or ">", multiplier), ...)
+    recovery: Tagged           # multipliers for 0..8 h without adequate recovery
+    duration: Tagged           # ((upper minutes bound, multiplier), ...) upper bound exclusive
+    risk_bands_3: Tagged       # ((upper index bound inclusive, band), ...)
+    risk_bands_5: Tagged
+    checklist: Tagged = field(default=None)  # type: ignore[assignment]
+
+
+_EPM = ("epmresearch.org, The OCRA index method "
+        "(http://www.epmresearch.org/html/ocra-en/C-how_to_apply_the_OCRA_index-criteria_and_methods/the_OCRA_index_method.htm)")
+_THESIS_T12 = "thesis Table 12 (ISO 11228-3 [29]); " + _EPM
+_TABLES_MD = "shared/reference/ergonomics_tables.md"
+
+_FORCE = Tagged(
+    {
+        "mvc_pct": (5.0, 10.0, 20.0, 30.0, 40.0, 50.0),
+        "borg": (0.5, 1.0, 2.0, 3.0, 4.0, 5.0),
+        "multiplier": (1.0, 0.85, 0.65, 0.35, 0.20, 0.01),
+        # Peak rule: peaks above 50 %MVC (Borg >= 5) for about 10 % of the cycle -> 0.01.
+        "peak": {"mvc_pct": 50.0, "share": 0.10, "multiplier": 0.01},
+    },
+    _THESIS_T12 + f"; {_TABLES_MD} §1.2",
+    "A-",
+)
+
+# Thesis Table 8: the first group (supination, wrist flexion/extension, hook/palmar grip)
+# drops at 25 % of the cycle; the second (pronation, elbow flexion-extension, wrist
+# deviation, pinch) one column later, at 51 %. The shoulder follows the first schedule.
+_ISO_SCHEDULES = Tagged(
+    {
+        "early": ((0.0, ">=", 1.0), (0.25, ">=", 0.70), (0.50, ">", 0.60), (0.80, ">", 0.50)),
+        "late": ((0.0, ">=", 1.0), (0.50, ">", 0.70), (0.80, ">", 0.60)),
+    },
+    "thesis Table 8 (ISO 11228-3:2007 [29]); shoulder on the first schedule: " + f"{_TABLES_MD} §1.3",
+    "B",
+)
+_UPDATED_SCHEDULES = Tagged(
+    {
+        "early": ((0.0, ">=", 1.0), (0.25, ">=", 0.70), (0.50, ">", 0.60), (0.80, ">", 0.50)),
+        "late": ((0.0, ">=", 1.0), (0.25, ">=", 0.70), (0.50, ">", 0.60), (0.80, ">", 0.50)),
+    },
+    f"{_TABLES_MD} §1.3 (2007 update: one schedule for every joint); " + _EPM,
+    "B",
+)
+
+
+def _movements(late: str) -> tuple[PostureMovement, ...]:
+    M = PostureMovement
+    return (
+        M("shoulder", "flexion >= 80°", "flexion", +1, 80.0, "static", "early"),
+        M("shoulder", "abduction >= 45°", "abduction", +1, 45.0, "static", "early"),
+        M("shoulder", "extension >= 20°", "flexion", -1, 20.0, "static", "early"),
+        M("elbow", "supination >= 60°", "pronation", -1, 60.0, "static", "early"),
+        M("elbow", "pronation >= 60°", "pronation", +1, 60.0, "static", late),
+        M("elbow", "flexion-extension movement >= 60°", "flexion", +1, 60.0, "excursion", late),
+        M("wrist", "flexion >= 45°", "flexion", +1, 45.0, "static", "early"),
+        M("wrist", "extension >= 45°", "flexion", -1, 45.0, "static", "early"),
+        M("wrist", "ulnar deviation >= 20°", "deviation", +1, 20.0, "static", late),
+        M("wrist", "radial deviation >= 20°", "deviation", -1, 20.0, "static", late),
+        M("hand", "hook grip", None, +1, 0.0, "grip", "early"),
+        M("hand", "palmar grip (wide span)", None, +1, 0.0, "grip", "early"),
+        M("hand", "pinch", None, +1, 0.0, "grip", late),
+    )
+
+
+_THRESH_SRC = "thesis Table 8 and 3.1.1; shoulder thresholds " + f"{_TABLES_MD} §1.3"
+
+_RISK3 = Tagged(
+    ((2.2, "green"), (3.5, "yellow"), (float("inf"), "red")),
+    "ISO 11228-3:2007 / EN 1005-5 bands; thesis 3.1.1 (<= 2.2 no risk, 2.3-3.5 low, > 3.5 high); "
+    f"{_TABLES_MD} §1.8",
+    "A",
+)
+_RISK5 = Tagged(
+    ((2.2, "green"), (3.5, "yellow"), (4.5, "light_red"), (9.0, "red"), (float("inf"), "purple")),
+    f"ISO/TR 12295:2014; Colombini & Occhipinti 2017; {_TABLES_MD} §1.8",
+    "B",
+)
+_RECOVERY = Tagged(
+    (1.00, 0.90, 0.80, 0.70, 0.60, 0.45, 0.25, 0.10, 0.00),
+    f"OCRA index recovery multiplier, {_TABLES_MD} §1.6 (values match the thesis); IBV FAQ id=12",
+    "A-",
+)
+_ADDITIONAL = Tagged(
+    ((0.0, ">=", 1.00), (0.25, ">=", 0.95), (0.50, ">", 0.90), (0.80, ">", 0.80)),
+    f"{_TABLES_MD} §1.5",
+    "B",
+)
+_KF = Tagged(30.0, f"{_EPM}; msdprevention.com ('base frequency of 30 actions per minute'); thesis Eq. 3", "A")
+
+# Revised OCRA checklist item scores (§1.9); only what the index inputs can feed.
+_CHECKLIST = Tagged(
+    {
+        "frequency": ((20.0, 0.0), (30.0, 1.0), (40.0, 3.0), (50.0, 4.0), (60.0, 6.0), (70.0, 8.0), (70.0001, 10.0)),
+        "force_moderate": ((1 / 3, 2.0), (0.5, 4.0), (0.8, 6.0), (1.0, 8.0)),
+        "shoulder": ((1 / 3, 6.0), (2 / 3, 12.0), (1.0, 24.0)),
+        "joint": ((1 / 3, 2.0), (2 / 3, 4.0), (1.0, 8.0)),
+        "stereotypy": {"high": 3.0, "moderate": 1.5},
+        "additional": ((1 / 3, 2.0), (2 / 3, 3.0)),
+        "recovery": (1.00, 1.05, 1.12, 1.20, 1.33, 1.48, 1.70, 2.00, 2.50),
+        "duration": ((120.0, 0.5), (240.0, 0.75), (481.0, 1.0), (float("inf"), 1.5)),
+        "bands": ((7.5, "green"), (11.0, "yellow"), (14.0, "light_red"), (22.5, "red"), (float("inf"), "purple")),
+    },
+    "revised OCRA checklist: Colombini et al., Med Lav 2011;102; Regione Lombardia Tabella B.8 "
+    f"(recovery row [A]); {_TABLES_MD} §1.9 (item scores [B/C], duration [C])",
+    "B",
+)
+
+TABLES: dict[str, OcraTables] = {
+    "iso11228-3:2007": OcraTables(
+        version="iso11228-3:2007",
+        title="ISO 11228-3:2007 Annex C / EN 1005-5:2007",
+        kf=_KF,
+        force=_FORCE,
+        posture_movements=Tagged(_movements("late"), _THRESH_SRC, "B"),
+        posture_schedules=_ISO_SCHEDULES,
+        repetitiveness=Tagged(
+            # same actions for >= 50 % of the cycle, or a cycle of 15 s or less -> 0.7
+            {"rules": ((0.50, 15.0, 0.70),), "default": 1.0},
+            f"thesis 3.1.1 (ReM); {_TABLES_MD} §1.4",
+            "A-",
+        ),
+        additional=_ADDITIONAL,
+        recovery=_RECOVERY,
+        duration=Tagged(
+            ((120.0, 2.0), (240.0, 1.5), (481.0, 1.0), (float("inf"), 0.5)),
+            f"ISO 11228-3:2007 / EN 1005-5 coarse duration table, {_TABLES_MD} §1.7",
+            "B",
+        ),
+        risk_bands_3=_RISK3,
+        risk_bands_5=_RISK5,
+        checklist=_CHECKLIST,
+    ),
+    "ocra-updated:2008": OcraTables(
+        version="ocra-updated:2008",
+        title="Updated OCRA (Occhipinti & Colombini 2007, Ergonomics 50:1727; Med Lav 2008)",
+        kf=_KF,
+        force=_FORCE,
+        posture_movements=Tagged(_movements("late"), _THRESH_SRC, "B"),
+        posture_schedules=_UPDATED_SCHEDULES,
+        repetitiveness=Tagged(
+            # > 80 % same actions or CT < 8 s -> 0.70; 51-80 % or CT 8-15 s -> 0.85
+            {"rules": ((0.80, 8.0 - 1e-9, 0.70), (0.51, 15.0, 0.85)), "default": 1.0},
+            f"Occhipinti & Colombini 2007 (Ergonomics 50:1727); {_TABLES_MD} §1.4",
+            "B",
+        ),
+        additional=_ADDITIONAL,
+        recovery=_RECOVERY,
+        duration=Tagged(
+            ((60.0, 2.0), (120.0, 1.7), (180.0, 1.5), (240.0, 1.3), (300.0, 1.2), (360.0, 1.1),
+             (420.0, 1.0), (480.0, 1.0), (540.0, 0.95), (600.0, 0.90), (660.0, 0.85), (720.0, 0.80),
+             (float("inf"), 0.75)),
+            f"updated one-step-per-hour duration table (Occhipinti & Colombini 2007/2008), {_TABLES_MD} §1.7",
+            "C",
+        ),
+        risk_bands_3=_RISK3,
+        risk_bands_5=_RISK5,
+        checklist=_CHECKLIST,
+    ),
+}
+
+DEFAULT_VERSION = "iso11228-3:2007"
+
+
+def get_tables(version: str = DEFAULT_VERSION) -> OcraTables:
+    """The tables of one version.
+
+    Raises
+    ------
+    KeyError
+        Naming the known versions.
+    """
+    try:
+        return TABLES[version]
+    except KeyError:
+        raise KeyError(f"unknown OCRA table_version {version!r}; known: {', '.join(TABLES)}") from None
