@@ -23,7 +23,7 @@ import numpy as np
 
 __all__ = [
     "Activity", "ACTIVITIES", "Z_FB", "fb_n", "m_v", "m_f", "m_d", "ForceAssessment", "assess_force", "risk_zone",
-    "ARM_WORK_POSTURE", "THESIS_TABLE14", "THESIS_AXES", "table14", "joint_torque_limits", "TABLE14_STATURE_M",
+    "ARM_WORK_POSTURE", "THESIS_TABLE14", "THESIS_AXES", "THESIS_SIGN", "table14", "joint_torque_limits", "TABLE14_STATURE_M",
 ]
 
 #: -z of the 30th percentile of the standard normal (see the module docstring).
@@ -195,8 +195,13 @@ THESIS_TABLE14: dict[str, dict[str, float]] = {
 THESIS_AXES = {"Sx": "shoulder_abduction", "Sy": "shoulder_rotation", "Sz": "shoulder_flexion",
                "Ey": "elbow_pronation", "Ez": "elbow_flexion", "Wx": "wrist_flexion", "Wz": "wrist_deviation"}
 
+#: Sign relating each thesis column to the ergocap axis: ``thesis = sign × ergocap``.
+#: One sign per axis reproduces every printed sign of Table 14: the thesis's axes point
+#: the other way for flexion and wrist flexion (docs/validation.md).
+THESIS_SIGN = {"Sx": 1.0, "Sy": 1.0, "Sz": -1.0, "Ey": 1.0, "Ez": -1.0, "Wx": -1.0, "Wz": 1.0}
+
 #: Stature (m) used to reproduce Table 14: the thesis's AMS subject of 3.3.2 (1.72 m);
-#: every cell but one rounds to the printed value for 1.715-1.73 m (docs/validation.md).
+#: every cell but one rounds to the printed value for 1.7125-1.755 m (docs/validation.md).
 TABLE14_STATURE_M = 1.72
 
 
