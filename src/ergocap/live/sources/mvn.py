@@ -28,10 +28,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..types import SensorPacket
-from ._base import MAX_MESSAGE_BYTES, QueueSource
+from ._base import QueueSource
 
 __all__ = [
-    "HEADER", "ITEM", "MVN_SEGMENTS", "MVN_TO_ERGOCAP", "DEFAULT_PORT", "MvnPose", "encode_pose", "decode_datagram",
+    "HEADER", "ITEM", "MVN_MAX_BYTES", "MVN_SEGMENTS", "MVN_TO_ERGOCAP", "DEFAULT_PORT", "MvnPose", "encode_pose", "decode_datagram",
     "MvnAssembler", "MvnUdpSource", "MvnSender",
 ]
 
@@ -41,6 +41,9 @@ DEFAULT_PORT = 9763
 #: Datagrams are kept below a typical Ethernet-safe UDP payload; more items are split.
 MAX_ITEMS_PER_DATAGRAM = 44
 LAST_DATAGRAM = 0x80
+#: Size cap of an MVN datagram: the largest legal one is 24 + 255·32 = 8184 bytes (and a
+#: UDP datagram cannot exceed 65507 bytes, so the generic cap would never trigger).
+MVN_MAX_BYTES = 16 * 1024
 
 #: MVN body segment ids (1-based) in MVN order.
 MVN_SEGMENTS: tuple[str, ...] = (
@@ -176,8 +179,9 @@ class MvnAssembler:
         Incomplete samples kept waiting for their other datagrams.
     """
 
-    def __init__(self, stats, max_pending: int = 64) -> None:
+    def __init__(self, stats, max_pending: int = 64, max_bytes: int = MVN_MAX_BYTES) -> None:
         self.stats = stats
+        self.max_bytes = max_bytes
         self.max_pending = max_pending
         self._pending: dict[tuple[int, int], list[tuple[MvnPose, bytes]]] = {}
         self._names: dict[int, str] = {}
@@ -190,7 +194,7 @@ class MvnAssembler:
 
     def feed(self, data: bytes, arrival_s: float) -> SensorPacket | None:
         """Decode one datagram; a packet when a sample is complete, else None."""
-        if len(data) > MAX_MESSAGE_BYTES:
+        if len(data) > self.max_bytes:
             self.stats.dropped_oversize += 1
             return None
         try:
@@ -272,7 +276,7 @@ class MvnUdpSource(QueueSource):
 
     def _run(self) -> None:
         sock, asm = self._sock, self.assembler
-        bufsize = MAX_MESSAGE_BYTES + 1  # one byte more than the cap: a full read means oversize
+        bufsize = asm.max_bytes + 1  # one byte more than the cap: a full read means oversize
         while not self._stop.is_set():
             try:
                 data = sock.recv(bufsize)
