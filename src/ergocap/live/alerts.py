@@ -1,0 +1,465 @@
+"""Warnings: configurable rules over the live figures, and where warnings go.
+
+A rule watches one figure of one worker frame by frame and raises a warning when the
+figure stays beyond its threshold for longer than ``for_s`` (posture, torque share,
+score), or when a running exposure passes its limit; it clears when the figure comes
+back (with optional hysteresis). Rules come from TOML or JSON::
+
+    [[rule]]
+    id = "right_shoulder_flexion_high"
+    kind = "posture"                 # posture | torque | exposure | score
+    angle = "right_shoulder_flexion"
+    above_deg = 60
+    for_s = 2.0
+
+    [[rule]]
+    id = "elbow_torque"
+    kind = "torque"
+    joint = "right_elbow"
+    share = 0.8                      # of the joint's EN 1005-3 limit
+    for_s = 1.0
+
+    [[rule]]
+    id = "shoulder_exposure"
+    kind = "exposure"                # share of the covered time beyond a posture threshold
+    angle = "right_shoulder_flexion"
+    beyond_deg = 60
+    max_share = 0.1
+    min_time_s = 60
+
+    [[rule]]
+    id = "rula"
+    kind = "score"
+    score = "rula"
+    above = 5
+    for_s = 5
+
+Sinks deliver every raise and clear: the dashboard (the service's WebSocket hub),
+MQTT (:class:`MqttSink`, paho-mqtt), an LSL marker stream (:class:`LslMarkerSink`,
+pylsl) and the recorder.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Protocol, Sequence
+
+import numpy as np
+
+from ..io.recording import InputError
+from .pipeline import FrameResult, WorkerState, _load_mapping
+
+__all__ = ["Rule", "Alert", "AlertEngine", "AlertSink", "MqttSink", "LslMarkerSink", "load_rules", "rules_from_dicts",
+           "DEFAULT_RULES"]
+
+log = logging.getLogger(__name__)
+
+KINDS = ("posture", "torque", "exposure", "score")
+
+
+@dataclass(frozen=True)
+class Rule:
+    """One warning rule.
+
+    Attributes
+    ----------
+    id : str
+    kind : {"posture", "torque", "exposure", "score"}
+    target : str
+        Angle (posture, exposure), joint (torque) or score name.
+    threshold : float
+        Degrees above which a posture counts (posture, exposure), share of the limit
+        (torque), score value (score), or largest share of time (exposure).
+    for_s : float
+        How long the figure must stay beyond the threshold before the warning.
+    clear : float or None
+        Value under which an active warning clears (hysteresis); default the threshold.
+    absolute : bool
+        Compare ``|angle|`` (posture, exposure).
+    beyond_deg : float
+        Exposure rules: the posture threshold whose time share is watched.
+    min_time_s : float
+        Exposure rules: covered time needed before the share is judged.
+    severity : str
+        ``"warning"`` or ``"danger"`` (the dashboard's colour and sound).
+    message : str
+    """
+
+    id: str
+    kind: str
+    target: str
+    threshold: float
+    for_s: float = 0.0
+    clear: float | None = None
+    absolute: bool = False
+    beyond_deg: float = 0.0
+    min_time_s: float = 0.0
+    severity: str = "warning"
+    message: str = ""
+
+    def describe(self) -> str:
+        """A one-line human description used when the rule gives no message."""
+        if self.message:
+            return self.message
+        if self.kind == "posture":
+            a = "|" + self.target + "|" if self.absolute else self.target
+            return f"{a} above {self.threshold:g}° for more than {self.for_s:g} s"
+        if self.kind == "torque":
+            return f"{self.target} torque above {100 * self.threshold:g}% of its limit for more than {self.for_s:g} s"
+        if self.kind == "exposure":
+            return f"{self.target} beyond {self.beyond_deg:g}° for more than {100 * self.threshold:g}% of the time"
+        return f"{self.target} score above {self.threshold:g} for more than {self.for_s:g} s"
+
+
+def rules_from_dicts(items: Iterable[Mapping[str, Any]], where: str = "rules") -> list[Rule]:
+    """Parse rule tables (see the module docstring); errors name the rule and the field."""
+    out: list[Rule] = []
+    seen: set[str] = set()
+    for i, r in enumerate(items):
+        w = f"{where}: rule[{i}]" + (f" ({r.get('id')})" if isinstance(r, Mapping) and r.get("id") else "")
+        if not isinstance(r, Mapping):
+            raise InputError(f"{w}: expected a table")
+        kind = r.get("kind")
+        if kind not in KINDS:
+            raise InputError(f"{w}: kind = {kind!r}: expected one of {KINDS}")
+        try:
+            if kind == "posture":
+                target, thr = str(r["angle"]), float(r["above_deg"])
+            elif kind == "torque":
+                target, thr = str(r["joint"]), float(r["share"])
+            elif kind == "exposure":
+                target, thr = str(r["angle"]), float(r["max_share"])
+            else:
+                target, thr = str(r["score"]), float(r["above"])
+            rule = Rule(
+                id=str(r.get("id", f"{kind}_{target}_{i}")),
+                kind=kind,
+                target=target,
+                threshold=thr,
+                for_s=float(r.get("for_s", 0.0)),
+                clear=float(r["clear"]) if "clear" in r else None,
+                absolute=bool(r.get("absolute", False)),
+                beyond_deg=float(r.get("beyond_deg", 0.0)),
+                min_time_s=float(r.get("min_time_s", 0.0)),
+                severity=str(r.get("severity", "warning")),
+                message=str(r.get("message", "")),
+            )
+        except KeyError as e:
+            need = {"posture": "angle, above_deg", "torque": "joint, share", "exposure": "angle, beyond_deg, max_share",
+                    "score": "score, above"}[kind]
+            raise InputError(f"{w}: missing {e.args[0]!r}; a {kind} rule needs {need}") from None
+        except (TypeError, ValueError) as e:
+            raise InputError(f"{w}: {e}") from None
+        if kind == "exposure" and "beyond_deg" not in r:
+            raise InputError(f"{w}: an exposure rule needs beyond_deg (the posture threshold in degrees)")
+        if rule.id in seen:
+            raise InputError(f"{w}: duplicate rule id {rule.id!r}")
+        if rule.severity not in ("info", "warning", "danger"):
+            raise InputError(f"{w}: severity = {rule.severity!r}: expected info, warning or danger")
+        seen.add(rule.id)
+        out.append(rule)
+    return out
+
+
+def load_rules(path: str | Path) -> list[Rule]:
+    """Rules from a TOML (``[[rule]]`` tables) or JSON (``{"rules": [...]}`` or a list) file."""
+    p = Path(path)
+    if p.suffix.lower() == ".json":
+        try:
+            data = json.loads(p.read_text())
+        except FileNotFoundError:
+            raise InputError(f"rules file {p} does not exist") from None
+        except json.JSONDecodeError as e:
+            raise InputError(f"rules file {p}: not valid JSON: {e}") from None
+    else:
+        data = _load_mapping(p)
+    items = data if isinstance(data, list) else (data.get("rule") or data.get("rules") or [])
+    return rules_from_dicts(items, where=str(p))
+
+
+#: Rules used when none are configured: sustained arm elevation and trunk flexion.
+DEFAULT_RULES: tuple[Rule, ...] = tuple(
+    rules_from_dicts(
+        [
+            {"id": "right_shoulder_flexion_sustained", "kind": "posture", "angle": "right_shoulder_flexion",
+             "above_deg": 60, "for_s": 3},
+            {"id": "left_shoulder_flexion_sustained", "kind": "posture", "angle": "left_shoulder_flexion",
+             "above_deg": 60, "for_s": 3},
+            {"id": "trunk_flexion_sustained", "kind": "posture", "angle": "trunk_flexion", "above_deg": 45, "for_s": 3},
+            {"id": "right_shoulder_exposure", "kind": "exposure", "angle": "right_shoulder_flexion", "beyond_deg": 60,
+             "max_share": 0.3, "min_time_s": 30},
+        ],
+        where="default rules",
+    )
+)
+
+
+@dataclass
+class Alert:
+    """A warning raised or cleared.
+
+    Attributes
+    ----------
+    rule : str
+    worker : str
+    state : {"raised", "cleared"}
+    kind, severity, message : str
+    value, threshold : float
+        The figure when the state changed, and the rule's threshold.
+    sample_time_s : float
+        Sender time of the frame that changed the state.
+    since_s : float
+        Sender time since which the figure has been beyond the threshold.
+    wall_time : float
+        ``time.time()`` at the change (for MQTT/LSL consumers).
+    """
+
+    rule: str
+    worker: str
+    state: str
+    kind: str
+    severity: str
+    message: str
+    value: float
+    threshold: float
+    sample_time_s: float
+    since_s: float
+    wall_time: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready (NaN → None)."""
+        d = asdict(self)
+        for k, v in d.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                d[k] = None
+        return d
+
+
+class AlertSink(Protocol):
+    """Where warnings go."""
+
+    def send(self, alert: Alert) -> None:
+        """Deliver one raise or clear (must not block the pipeline for long)."""
+        ...
+
+
+class _RuleState:
+    __slots__ = ("since", "active", "beyond", "covered")
+
+    def __init__(self) -> None:
+        self.since: float | None = None
+        self.active = False
+        self.beyond = 0
+        self.covered = 0
+
+
+class AlertEngine:
+    """Evaluates the rules on every frame of every worker.
+
+    Parameters
+    ----------
+    rules : sequence of Rule
+    sinks : sequence of AlertSink
+    clock : callable
+        ``time.time`` for :attr:`Alert.wall_time`.
+    history : int
+        Alerts kept in :attr:`recent` for the dashboard and ``/api/alerts``.
+    """
+
+    def __init__(self, rules: Sequence[Rule], sinks: Sequence[AlertSink] = (), clock: Callable[[], float] | None = None,
+                 history: int = 500) -> None:
+        import time
+
+        self.rules = list(rules)
+        self.sinks = list(sinks)
+        self.clock = clock or time.time
+        self.history = history
+        self.recent: list[Alert] = []
+        self.counts: dict[str, int] = {}
+        self._state: dict[tuple[str, str], _RuleState] = {}
+        self._compiled: dict[int, tuple[tuple[str, ...], list[tuple[Rule, int]]]] = {}
+        self.sink_errors = 0
+
+    def _compile(self, angle_names: tuple[str, ...]) -> list[tuple[Rule, int]]:
+        # Keyed by identity (one tuple per kinematics model), the tuple kept with the result.
+        hit = self._compiled.get(id(angle_names))
+        if hit is not None:
+            return hit[1]
+        c = []
+        for r in self.rules:
+            if r.kind in ("posture", "exposure"):
+                if r.target in angle_names:  # a rule on an angle this suit cannot compute is idle
+                    c.append((r, angle_names.index(r.target)))
+            else:
+                c.append((r, -1))
+        self._compiled[id(angle_names)] = (angle_names, c)
+        return c
+
+    def active(self, worker: str | None = None) -> list[dict[str, Any]]:
+        """Currently raised warnings."""
+        out = []
+        for (w, rid), s in self._state.items():
+            if s.active and (worker is None or w == worker):
+                out.append({"worker": w, "rule": rid, "since_s": s.since})
+        return out
+
+    def evaluate(self, worker: WorkerState, frames: Sequence[FrameResult]) -> list[Alert]:
+        """Advance every rule over a worker's new frames (arrival order; late frames skipped).
+
+        Returns
+        -------
+        list of Alert
+            The raises and clears, already delivered to the sinks.
+        """
+        if worker.model is None or not self.rules:
+            return []
+        rules = self._compile(worker.model.angle_names)
+        rate = worker.rate_hz or float("nan")
+        out: list[Alert] = []
+        for f in frames:
+            if f.late or f.angles_rad is None:
+                continue
+            t = f.sample_time_s
+            for r, col in rules:
+                st = self._state.get((worker.name, r.id))
+                if st is None:
+                    st = self._state[(worker.name, r.id)] = _RuleState()
+                if r.kind == "exposure":
+                    v = f.angles_rad[col]
+                    if v == v:  # not NaN: a covered frame
+                        st.covered += 1
+                        if math.degrees(abs(v) if r.absolute else v) >= r.beyond_deg:
+                            st.beyond += 1
+                    if not (rate == rate) or st.covered / rate < r.min_time_s:
+                        continue  # too little covered time yet to judge a share
+                    value = st.beyond / st.covered
+                    beyond = value > r.threshold
+                    clear = value <= (r.clear if r.clear is not None else r.threshold)
+                    dur_ok = True
+                else:
+                    value = self._value(r, col, f, worker)
+                    if value is None or value != value:
+                        # A gap: the rule cannot see the figure; the timer stops, state is kept.
+                        st.since = None if not st.active else st.since
+                        continue
+                    beyond = value > r.threshold
+                    clear = value <= (r.clear if r.clear is not None else r.threshold)
+                    if beyond and st.since is None:
+                        st.since = t
+                    dur_ok = st.since is not None and t - st.since >= r.for_s - 1e-9
+                if not st.active and beyond and dur_ok:
+                    st.active = True
+                    out.append(self._alert(r, worker.name, "raised", value, t, st.since if st.since is not None else t))
+                elif st.active and clear:
+                    st.active = False
+                    out.append(self._alert(r, worker.name, "cleared", value, t, st.since if st.since is not None else t))
+                    st.since = None
+                elif not beyond and not st.active:
+                    st.since = None
+        for a in out:
+            self._deliver(a)
+        return out
+
+    @staticmethod
+    def _value(r: Rule, col: int, f: FrameResult, w: WorkerState) -> float | None:
+        if r.kind == "posture":
+            v = f.angles_rad[col]
+            return math.degrees(abs(v) if r.absolute else v)
+        if r.kind == "torque":
+            return f.scores.get(f"torque_share:{r.target}")
+        return f.scores.get(r.target, w.scores_running.get(r.target))
+
+    def _alert(self, r: Rule, worker: str, state: str, value: float, t: float, since: float) -> Alert:
+        return Alert(r.id, worker, state, r.kind, r.severity, r.describe(), float(value), r.threshold, float(t),
+                     float(since), self.clock())
+
+    def _deliver(self, a: Alert) -> None:
+        self.recent.append(a)
+        if len(self.recent) > self.history:
+            del self.recent[: len(self.recent) - self.history]
+        self.counts[a.state] = self.counts.get(a.state, 0) + 1
+        for s in self.sinks:
+            try:
+                s.send(a)
+            except Exception:  # a broken sink (broker down) must never stop the pipeline
+                self.sink_errors += 1
+                log.exception("alert sink %r failed", s)
+
+
+class MqttSink:
+    """Publish warnings to an MQTT broker (paho-mqtt), JSON on ``<prefix>/<worker>/alerts``.
+
+    Parameters
+    ----------
+    host, port : str, int
+    prefix : str
+    qos : int
+    client_id : str
+    connect_timeout_s : float
+        The connection is made in the background; warnings raised before it is up are
+        queued by paho and sent on connect.
+    """
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 1883, prefix: str = "ergocap", qos: int = 1,
+                 client_id: str = "ergocap-service") -> None:
+        import paho.mqtt.client as mqtt
+
+        self.prefix = prefix.rstrip("/")
+        self.qos = qos
+        self.client = mqtt.Client(mqtt.CallbackAPIVersion.VERSION2, client_id=client_id)
+        self.client.reconnect_delay_set(min_delay=1, max_delay=10)
+        self.client.connect_async(host, port, keepalive=30)
+        self.client.loop_start()
+
+    def topic(self, worker: str) -> str:
+        """Topic of a worker's warnings."""
+        return f"{self.prefix}/{worker}/alerts"
+
+    def send(self, alert: Alert) -> None:
+        """Publish (non-blocking: paho's network thread sends it)."""
+        self.client.publish(self.topic(alert.worker), json.dumps(alert.to_dict()), qos=self.qos)
+
+    def close(self) -> None:
+        """Flush and disconnect."""
+        self.client.loop_stop()
+        self.client.disconnect()
+
+
+class LslMarkerSink:
+    """Warnings as an LSL marker stream (one string channel, JSON per marker).
+
+    Parameters
+    ----------
+    name : str
+        Stream name (type ``"Markers"``).
+    source_id : str
+    """
+
+    def __init__(self, name: str = "ergocap_alerts", source_id: str = "ergocap-alerts") -> None:
+        import pylsl
+
+        info = pylsl.StreamInfo(name, "Markers", 1, pylsl.IRREGULAR_RATE, pylsl.cf_string, source_id)
+        self.outlet = pylsl.StreamOutlet(info)
+
+    def send(self, alert: Alert) -> None:
+        """Push one marker."""
+        self.outlet.push_sample([json.dumps(alert.to_dict())])
+
+    def close(self) -> None:
+        """Drop the outlet."""
+        del self.outlet
+
+
+class CallbackSink:
+    """Call a function with every alert (the service's WebSocket hub, tests)."""
+
+    def __init__(self, fn: Callable[[Alert], None]) -> None:
+        self.fn = fn
+
+    def send(self, alert: Alert) -> None:
+        """Forward."""
+        self.fn(alert)
