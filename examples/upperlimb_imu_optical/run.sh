@@ -18,3 +18,8 @@ ergocap kinematics "$t/18_drinking" --suit "$here/suit.toml" --calibration "$out
   -o "$out/drinking_angles.csv" --positions "$out/drinking_positions.csv" \
   --mot "$out/drinking.mot" --bvh "$out/drinking.bvh" --plot "$out/drinking_angles.png"
 echo "wrote $out/calibration.json, $out/drinking_angles.csv and $out/drinking_angles.png"
+# Ergonomic assessment of the drinking trial against an illustrative task description:
+# OCRA index (posture measured from the angles), checklist, RULA and REBA, as one HTML page.
+ergocap assess "$t/18_drinking" --suit "$here/suit.toml" --calibration "$out/calibration.json" \
+  --task "$here/drinking_task.toml" -o "$out/drinking_report.html" --json "$out/drinking_summary.json"
+echo "wrote $out/drinking_report.html and $out/drinking_summary.json"

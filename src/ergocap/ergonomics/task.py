@@ -214,11 +214,13 @@ def task_from_dict(d: Mapping[str, Any], source: str = "<task>") -> TaskFile:
     tasks: list[OcraTask] = []
     for i, t in enumerate(tl):
         where = f"[[tasks]] #{i + 1}"
+        if isinstance(t, Mapping) and isinstance(t.get("name"), str) and t["name"]:
+            where += f" ({t['name']})"
         t = c.keys(t, _TASK, where)
         name = t.get("name", f"task{i + 1}")
         if not isinstance(name, str) or not name:
             raise c.err(f"{where}.name", f"expected a non-empty string, got {name!r}")
-        where = f"[[tasks]] #{i + 1} ({name})"
+        where = f"[[tasks]] #{i + 1} ({name})"  # noqa: F841 - same label as above once validated
         dur = c.num(t, "net_duration_min", where, 0.0, 24 * 60.0, lo_open=True, required=True)
         ct = c.num(t, "cycle_time_s", where, 0.0, None, lo_open=True, required=True)
         assert dur is not None and ct is not None
