@@ -10,6 +10,7 @@ xsens_mt      ``//`` header lines and a tab-separated header (PacketCounter, Mat
 opensim_sto   an ``endheader`` line (``DataType=Quaternion`` for a Recording)
 mvnx          an ``<mvnx`` root element
 parquet       the ``PAR1`` magic bytes (a file written by ``write_recording_parquet``)
+live          a folder with an ergocap live-recording ``manifest.json`` (``ergocap.io.live_recording``)
 ============  =====================================================================
 """
 
@@ -18,7 +19,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Callable
 
-from . import movella_dot, mvnx, opensim_sto, parquet, xsens_mt
+from . import live_recording, movella_dot, mvnx, opensim_sto, parquet, xsens_mt
 from ._streams import align
 from ._text import head_text
 from .recording import InputError, Recording
@@ -109,6 +110,8 @@ def read_trial(path: str | Path, format: str | None = None) -> Recording:
     p = Path(path)
     if format is not None and format not in FORMATS:
         raise InputError(f"format = {format!r}: expected one of {list(FORMATS)}")
+    if p.is_dir() and live_recording.is_live_recording(p):
+        return live_recording.read_live_recording_trial(p)  # a folder written by ergocap.live.recorder (any suit format)
     if p.is_dir():
         files = sorted(f for f in p.iterdir() if f.is_file() and _suffix(f) in _CANDIDATES)
         detected = {f: detect_format(f) for f in files}
