@@ -176,16 +176,16 @@ def check_swing(time_s: Array, angle_rad: Array, config: PendulumConfig, where: 
     if ptp < MIN_SWING_RAD:
         raise InputError(f"{where}: the pendulum never swings: the angle spans {ptp:.4f} rad "
                          f"(< {MIN_SWING_RAD} rad); was it released?")
-    crossings = np.flatnonzero(np.signbit(angle_rad[1:]) != np.signbit(angle_rad[:-1]))
-    if crossings.size < 2:
-        raise InputError(f"{where}: the pendulum never swings through the rest position "
-                         f"({crossings.size} zero crossing(s) of angle_rad); angles must be measured "
-                         f"from the hanging rest")
     T = 2 * math.pi * math.sqrt(config.inertia_kgm2 / (config.mass_kg * config.g_m_s2 * config.zg_m))
     dur = float(time_s[-1] - time_s[0])
     if dur < MIN_PERIODS * T:
         raise InputError(f"{where}: trace too short: {dur:.2f} s, need at least {MIN_PERIODS:g} periods "
                          f"(~{MIN_PERIODS * T:.2f} s for this pendulum)")
+    crossings = np.flatnonzero(np.signbit(angle_rad[1:]) != np.signbit(angle_rad[:-1]))
+    if crossings.size < 2:
+        raise InputError(f"{where}: the pendulum never swings through the rest position "
+                         f"({crossings.size} zero crossing(s) of angle_rad); angles must be measured "
+                         f"from the hanging rest")
 
 
 def release_time(t: Array, th: Array, cfg: PendulumConfig, zg: float, where: str) -> float:
