@@ -67,6 +67,10 @@ JOINT_AXES: dict[str, tuple[tuple[str, tuple[float, float, float]], ...]] = {
 _JOINT_OF_KIND = {"hand": "wrist", "forearm": "elbow", "upper_arm": "shoulder", "shoulder": "sternoclavicular"}
 _CHAIN = ("hand", "forearm", "upper_arm", "shoulder")  # distal → proximal
 _MIRROR_AXIAL = np.array([-1.0, 1.0, -1.0])  # an axial vector reflected through the sagittal plane
+# Quintic, not cubic: a cubic fit's second derivative is only second-order accurate (a
+# 0.5 Hz swing at 120 Hz lost 1.2 % of its angular acceleration); a quintic keeps it to
+# < 0.1 % with the window still set by the -3 dB frequency.
+_POLY = 5
 
 
 @dataclass(frozen=True)
@@ -80,7 +84,7 @@ class LoadsConfig:
     inertia_model : str
         ``"winter"`` (thesis), ``"deleva_male"`` or ``"deleva_female"``.
     cutoff_hz : float
-        Smoothing of the differentiated signals: a cubic Savitzky-Golay filter whose
+        Smoothing of the differentiated signals: a quintic Savitzky-Golay filter whose
         window is chosen for this -3 dB frequency (:func:`savgol_window`). 6 Hz is the
         usual choice for upper-limb kinematics.
     angular_velocity : {"auto", "gyroscope", "orientation"}
@@ -262,12 +266,12 @@ def solve(model: LoadsModel, q_VCS_BCS: Array, omega_BCS: Array, alpha_BCS: Arra
     return np.concatenate(tq, axis=1), np.concatenate(fq, axis=1)
 
 
-def savgol_window(rate_hz: float, cutoff_hz: float, polyorder: int = 3) -> int:
+def savgol_window(rate_hz: float, cutoff_hz: float, polyorder: int = _POLY) -> int:
     """Odd window length of a Savitzky-Golay filter with a given -3 dB frequency.
 
     Uses Schafer's (2011, IEEE Signal Proc. Mag. 28:111) approximation
     ``f_c / f_nyquist ≈ (p + 1) / (3.2 M - 4.6)`` for window ``2M + 1``: 6 Hz at 120 Hz
-    gives 29 samples (0.24 s).
+    gives 41 samples (0.34 s) for the quintic used here.
     """
     m = ((polyorder + 1) * (0.5 * rate_hz) / cutoff_hz + 4.6) / 3.2
     return int(2 * max(int(round(m)), (polyorder + 2) // 2) + 1)
@@ -333,15 +337,15 @@ def derivatives(time_s: Array, q_VCS_BCS: Array, com_VCS: Array, cutoff_hz: floa
     win = savgol_window(1.0 / dt, cutoff_hz)
     if omega_BCS is None:
         qc = _continuous(q_VCS_BCS)
-        qd = _savgol(qc, win, 3, 1, dt)
-        qdd = _savgol(qc, win, 3, 2, dt)
+        qd = _savgol(qc, win, _POLY, 1, dt)
+        qdd = _savgol(qc, win, _POLY, 2, dt)
         qs = conjugate(qc)
         omega = 2.0 * multiply(qs, qd)[..., 1:]
         alpha = 2.0 * multiply(qs, qdd)[..., 1:]
     else:
-        omega = _savgol(omega_BCS, win, 3, 0, dt)
-        alpha = _savgol(omega_BCS, win, 3, 1, dt)
-    acc = _savgol(com_VCS, win, 3, 2, dt)
+        omega = _savgol(omega_BCS, win, _POLY, 0, dt)
+        alpha = _savgol(omega_BCS, win, _POLY, 1, dt)
+    acc = _savgol(com_VCS, win, _POLY, 2, dt)
     return omega, alpha, acc
 
 
@@ -462,7 +466,7 @@ def compute_loads(kinematics, body: BodyModel, config: LoadsConfig, wrench: Wren
     win = savgol_window(1.0 / float(np.median(np.diff(t))), config.cutoff_hz)
     notes.append(("angular velocity from the gyroscopes (rotated into each BCS), angular acceleration their derivative"
                   if gyr is not None else "angular velocity and acceleration from the differentiated orientations")
-                 + f"; CoM accelerations from the kinematics positions; cubic Savitzky-Golay, {win} frames "
+                 + f"; CoM accelerations from the kinematics positions; quintic Savitzky-Golay, {win} frames "
                  f"(≈{config.cutoff_hz:g} Hz)")
     w, al, acc = derivatives(t, qv, com, config.cutoff_hz, gyr)
     ws = None
@@ -503,9 +507,9 @@ class LiveLoads:
         self.dt = 1.0 / rate_hz
         self.window = savgol_window(rate_hz, config.cutoff_hz)
         w = self.window
-        self._c1 = savgol_coeffs(w, 3, deriv=1, delta=self.dt, pos=w - 1, use="dot")
-        self._c2 = savgol_coeffs(w, 3, deriv=2, delta=self.dt, pos=w - 1, use="dot")
-        self._c0 = savgol_coeffs(w, 3, deriv=0, pos=w - 1, use="dot")
+        self._c1 = savgol_coeffs(w, _POLY, deriv=1, delta=self.dt, pos=w - 1, use="dot")
+        self._c2 = savgol_coeffs(w, _POLY, deriv=2, delta=self.dt, pos=w - 1, use="dot")
+        self._c0 = savgol_coeffs(w, _POLY, deriv=0, pos=w - 1, use="dot")
         k = len(self.model.segments)
         self._q = np.full((w, k, 4), np.nan)
         self._c = np.full((w, k, 3), np.nan)
