@@ -84,3 +84,26 @@ def test_assess_gaps_and_torques(tmp_path):
     assert "Joint torques against their limits" in (tmp_path / "r.html").read_text()
     with pytest.raises(ValueError, match="clock"):
         assess(t, names, a, task, torques=dict(tq, time_s=t[::2], torques_Nm=tq["torques_Nm"][::2]))
+
+
+def test_assess_with_wrench(calibration, tmp_path):
+    """--wrench: Newton-Euler torques (ergocap.loads) over the EN 1005-3 limits give the force multiplier."""
+    loads = pytest.importorskip("ergocap.loads")
+    from ergocap.io import read_trial
+
+    rec = read_trial(EX / "trials" / "18_drinking", format="movella_dot")
+    ft = tmp_path / "ft.csv"
+    w = np.zeros((rec.time_s.size, 6))
+    w[:, 2] = -5.0  # a 5 N load at the hand
+    loads.write_wrench_csv(ft, rec.time_s, w)
+    task = tmp_path / "task.toml"
+    task.write_text((EX / "drinking_task.toml").read_text().replace("borg = 1.0", ""))
+    js = tmp_path / "s.json"
+    r = CliRunner().invoke(app, ["assess", str(EX / "trials" / "18_drinking"), "--suit", str(EX / "suit.toml"),
+                                 "--calibration", str(calibration), "--task", str(task), "--wrench", str(ft),
+                                 "-o", str(tmp_path / "r.html"), "--json", str(js)])
+    assert r.exit_code == 0, r.output
+    s = json.loads(js.read_text())
+    assert s["ocra"]["right"]["sources"]["force_multiplier"].startswith("recording")
+    assert 0 < s["torques"]["mean_mvc_pct"]["right"] < 100
+    assert "Joint torques against their limits" in (tmp_path / "r.html").read_text()

@@ -87,7 +87,7 @@ def niosh_cmd(
     console.print(t)
 
 
-def _torques_from_csv(path: Path, limits_path: Optional[Path]) -> dict[str, Any]:
+def _torques_from_csv(path: Path, limits_path: Optional[Path], height_m: Optional[float] = None) -> dict[str, Any]:
     from ..io.table import read_table_csv
 
     tab = read_table_csv(path)
@@ -97,10 +97,10 @@ def _torques_from_csv(path: Path, limits_path: Optional[Path]) -> dict[str, Any]
     if not names:
         raise InputError(f"{path}: no <side>_<joint>_<axis>_Nm column")
     return {"time_s": tab["time_s"], "names": names, "torques_Nm": np.stack([tab[k] for k in names], axis=1),
-            "limits_Nm": _limits(limits_path, names)}
+            "limits_Nm": _limits(limits_path, names, height_m)}
 
 
-def _limits(limits_path: Optional[Path], names: list[str]) -> dict[str, float]:
+def _limits(limits_path: Optional[Path], names: list[str], height_m: Optional[float] = None) -> dict[str, float]:
     if limits_path is not None:
         try:
             d = tomllib.loads(limits_path.read_text())
@@ -116,7 +116,8 @@ def _limits(limits_path: Optional[Path], names: list[str]) -> dict[str, float]:
     except ImportError:
         raise InputError("no joint-torque limits: give --torque-limits LIMITS.toml (name = N·m), "
                          "the EN 1005-3 limits module is not available in this build") from None
-    lim = joint_torque_limits()
+    # Limits scale with stature (lever arms of Table 14); without one, the thesis's 1.72 m subject.
+    lim = joint_torque_limits(height_m) if height_m else joint_torque_limits()
     return {(k[:-3] if k.endswith("_Nm") else k): abs(float(v)) for k, v in dict(lim).items()}
 
 
@@ -128,6 +129,7 @@ def assess_cmd(
     task_path: Path = typer.Option(..., "--task", help="OCRA task file (TOML)."),
     output: Path = typer.Option(..., "-o", "--output", help="HTML report to write."),
     wrench: Optional[Path] = typer.Option(None, "--wrench", help="Hand F/T sensor CSV: joint torques by Newton-Euler."),
+    ft_pose: Optional[Path] = typer.Option(None, "--ft-pose", help="F/T sensor pose relative to the hand (TOML), with --wrench."),
     torques: Optional[Path] = typer.Option(None, "--torques", help="Joint torques CSV (ergocap loads output) instead of --wrench."),
     torque_limits: Optional[Path] = typer.Option(None, "--torque-limits", help="TOML of joint-torque limits (N·m) by torque name."),
     summary: Optional[Path] = typer.Option(None, "--json", help="Also write the summary as JSON."),
@@ -150,9 +152,9 @@ def assess_cmd(
         if wrench is not None and torques is not None:
             _fail("give --wrench or --torques, not both")
         if wrench is not None:
-            tq = _torques_from_wrench(rec, suit, cal, body, kin, wrench, torque_limits)
+            tq = _torques_from_wrench(rec, suit, cal, body, kin, wrench, ft_pose, torque_limits)
         elif torques is not None:
-            tq = _torques_from_csv(torques, torque_limits)
+            tq = _torques_from_csv(torques, torque_limits, _stature(suit, cal))
         ass = assess(kin.time_s, kin.angle_names, kin.angles_rad, task, trial=trial.name, torques=tq)
     except (InputError, ValueError) as e:
         _fail(str(e))
@@ -167,13 +169,21 @@ def assess_cmd(
         console.print(f"  {d}")
 
 
-def _torques_from_wrench(rec, suit, cal, body, kin, wrench: Path, limits_path: Optional[Path]) -> dict[str, Any]:
+def _stature(suit, cal) -> Optional[float]:
+    h = (getattr(cal, "body", {}) or {}).get("height_m") or (suit.subject or {}).get("height_m")
+    return float(h) if h else None
+
+
+def _torques_from_wrench(rec, suit, cal, body, kin, wrench: Path, ft_pose: Optional[Path],
+                         limits_path: Optional[Path]) -> dict[str, Any]:
     try:
-        from .. import loads  # type: ignore[attr-defined]
+        from ..loads import loads_for_trial
     except ImportError:
         raise InputError("--wrench needs the joint-loads stage (ergocap.loads), not available in this build; "
                          "compute torques elsewhere and pass --torques TORQUES.csv") from None
-    res = loads.compute_loads(rec, suit, cal, body, kin, wrench)  # type: ignore[attr-defined]
+    res = loads_for_trial(rec, suit, cal, body, kin, wrench, ft_pose)
+    for n in getattr(res, "notes", []) or []:
+        console.print(f"[yellow]note:[/] {n}")
     names = list(res.names)
     return {"time_s": np.asarray(res.time_s), "names": names, "torques_Nm": np.asarray(res.torques_Nm),
-            "limits_Nm": _limits(limits_path, names)}
+            "limits_Nm": _limits(limits_path, names, _stature(suit, cal))}
