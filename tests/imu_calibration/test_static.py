@@ -137,11 +137,11 @@ def test_bad_input_is_refused(tmp_path, ferraris):
     with pytest.raises(InputError, match="y_rot.*full turn"):
         calibrate_static(rec, dict(sec, y_rot=(a, (a + b) // 2)), n_monte_carlo=0)
     # Clipped samples inside a window.
-    acc = rec.acc.copy()
+    gyr = rec.gyr.copy()
     a, b = sec["z_rot"]
-    acc[a + 50:a + 60, 0, 0] = acc[:, 0, 0].max() + 1.0
-    clipped = Recording(rec.time_s, rec.sensor_ids, rec.quat, rec.rate_hz, acc=acc, gyr=rec.gyr, source=dict(rec.source))
-    with pytest.raises(InputError, match="clipped"):
+    gyr[a + 50:a + 60, 0, 2] = gyr[:, 0, 2].min() - 1.0
+    clipped = Recording(rec.time_s, rec.sensor_ids, rec.quat, rec.rate_hz, acc=rec.acc, gyr=gyr, source=dict(rec.source))
+    with pytest.raises(InputError, match="'gyr' component z is clipped"):
         calibrate_static(clipped, sec, n_monte_carlo=0)
     # NaN in the file: the line and field are named.
     lines = (d / "example_ferraris_session.csv").read_text().splitlines()

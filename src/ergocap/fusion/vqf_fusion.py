@@ -60,7 +60,7 @@ class FusionResult:
     saturated: NDArray[np.bool_]
 
 
-def _saturated(a: np.ndarray, full_scale: float | None, run: int = 3) -> np.ndarray:
+def _saturated(a: np.ndarray, full_scale: float | None, run: int = 3, min_ratio: float = 4.0) -> np.ndarray:
     """Per-sample flag: at ``|a| >= full_scale``, or held at the extreme value ``run`` times in a row.
 
     Without a known full scale, a saturated axis shows as a flat top at the limit, and
@@ -73,9 +73,17 @@ def _saturated(a: np.ndarray, full_scale: float | None, run: int = 3) -> np.ndar
     if full_scale is not None:
         return np.any(np.abs(a) >= full_scale, axis=1)
     out = np.zeros(len(a), bool)
+    # A still sensor holds its values too (gravity on one axis, quantised): a limit is
+    # only a saturation when it is well above the typical |a| (x1.5 for an
+    # accelerometer, which reads 1 g at rest; x4 for a gyroscope, which reads noise).
+    typical = None
     for lim in (flat.max(), flat.min()):
         at = flat == lim
         if lim == 0 or np.count_nonzero(at) < run:  # clean data hits its extreme once
+            continue
+        if typical is None:
+            typical = float(np.median(np.linalg.norm(a[:: max(1, len(a) // 1000)], axis=1)))
+        if abs(lim) < min_ratio * typical:
             continue
         at = at.reshape(a.shape)
         for k in range(a.shape[1]):
@@ -185,7 +193,7 @@ def fuse(rec: Recording, mode: str = "9d", offline: bool = False, params: dict[s
         cols["rest"].append(out["restDetected"])
         cols["bias"].append(out["bias"])
         cols["invalid"].append(gbad | abad | mbad)
-        cols["saturated"].append(_saturated(gyr, fs.get("gyr")) | _saturated(acc, fs.get("acc")))
+        cols["saturated"].append(_saturated(gyr, fs.get("gyr"), min_ratio=4.0) | _saturated(acc, fs.get("acc"), min_ratio=1.5))
     st = {k: (v[0][:, None] if s == 1 else np.stack(v, axis=1)) for k, v in cols.items()}
     quat, mag_dist, rest, bias, invalid, saturated = (st[k] for k in cols)
     source = dict(rec.source)

@@ -39,12 +39,14 @@ def check_finite(a: np.ndarray, where: str, field: str, first_line: int | None =
 
 
 def check_clipping(a: np.ndarray, where: str, field: str, run: int = 3, first_line: int | None = None,
-                   full_scale: float | None = None) -> None:
+                   full_scale: float | None = None, typical: float | None = None, min_ratio: float = 4.0) -> None:
     """Raise when a component sits at its extreme value for ``run`` samples or more in a row.
 
     A saturated ADC holds its limit: a flat top at the series' maximum (or minimum) is
     clipping, and any mean or integral over it is wrong. With ``full_scale`` given,
-    any sample with ``|value| >= full_scale`` counts.
+    any sample with ``|value| >= full_scale`` counts. Without it, a still sensor holds
+    values too, so only limits above ``min_ratio`` times the ``typical`` norm (by
+    default the median |a| of ``a``) count.
 
     Parameters
     ----------
@@ -61,7 +63,10 @@ def check_clipping(a: np.ndarray, where: str, field: str, run: int = 3, first_li
             if full_scale is not None:
                 at = np.abs(col) >= full_scale
             else:
-                if lim == 0:
+                # A still window holds values too; only a limit far above the
+                # typical level of the series is a saturation.
+                ref = typical if typical is not None else float(np.median(np.linalg.norm(a, axis=1)))
+                if lim == 0 or abs(lim) < min_ratio * ref:
                     continue
                 at = col == lim
             if at.sum() < run:

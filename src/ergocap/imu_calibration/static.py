@@ -243,11 +243,16 @@ def calibrate_static(
         if b - a < 10:
             raise InputError(f"{where}: section {k!r} has only {b - a} samples")
     # Saturation anywhere in a used window spoils its mean or its integral.
+    # The typical level is the session's (mostly still) median |a|, not the window's:
+    # inside a fast rotation every sample is large.
+    typ_a = float(np.median(np.linalg.norm(acc, axis=1)))
+    typ_g = float(np.median(np.linalg.norm(gyr, axis=1)))
     for k, (a, b) in sections.items():
-        check_clipping(acc[a:b], f"{where} section {k!r}", "acc", first_line=None if first_line is None else first_line + a,
-                       full_scale=fs.get("acc"), run=5)
-        check_clipping(gyr[a:b], f"{where} section {k!r}", "gyr", first_line=None if first_line is None else first_line + a,
-                       full_scale=fs.get("gyr"), run=5)
+        fl = None if first_line is None else first_line + a
+        check_clipping(acc[a:b], f"{where} section {k!r}", "acc", first_line=fl, full_scale=fs.get("acc"), run=5,
+                       typical=typ_a, min_ratio=1.5)
+        check_clipping(gyr[a:b], f"{where} section {k!r}", "gyr", first_line=fl, full_scale=fs.get("gyr"), run=5,
+                       typical=typ_g, min_ratio=4.0)
     for k in STATIC_POSES:
         a, b = sections[k]
         _check_static_window(k, acc[a:b], where, a, b, first_line)
