@@ -9,8 +9,14 @@
 
 from .artifact import FORMAT, INSTRUMENTS, VERSION, ImuCalibration, InstrumentCalibration, normalize_unit, recording_unit
 from .error_model import SensorErrorModel, T_inverse, T_matrix
+from .dynamic import DynamicCalibrationResult, PendulumTrial, calibrate_pendulum, simulate_trial
+from .pendulum import PendulumConfig, PendulumParams, composite_pendulum, load_pendulum_config, simulate_motion
+from .pendulum_identify import PendulumIdentification, identify_pendulum
 
 __all__ = [
     "SensorErrorModel", "T_inverse", "T_matrix",
     "ImuCalibration", "InstrumentCalibration", "FORMAT", "VERSION", "INSTRUMENTS", "normalize_unit", "recording_unit",
+    "PendulumConfig", "PendulumParams", "composite_pendulum", "load_pendulum_config", "simulate_motion",
+    "PendulumIdentification", "identify_pendulum",
+    "DynamicCalibrationResult", "PendulumTrial", "calibrate_pendulum", "simulate_trial",
 ]
