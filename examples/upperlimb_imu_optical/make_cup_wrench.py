@@ -47,7 +47,7 @@ def main(cal_path: str) -> None:
     q_VCS_S = multiply(q_hand, mount.q_BCS_S)
     F_S = rotate(conjugate(q_VCS_S), F_V)
     t = np.arange(kin.time_s[0], kin.time_s[-1], 1 / RATE_HZ)
-    t = np.append(t, kin.time_s[-1])  # cover the last IMU frame too
+    t = np.append(t, np.ceil(kin.time_s[-1] * 1e4) / 1e4)  # cover the last IMU frame too (4-decimal file)
     # Resample the sensor-frame force to 50 Hz (linear per component is fine at this rate).
     F50 = np.stack([np.interp(t, kin.time_s, F_S[:, j]) for j in range(3)], axis=1)
     w = np.concatenate([F50, np.zeros_like(F50)], axis=1)  # the cup's CoM is at the sensor origin: no moment

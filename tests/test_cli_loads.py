@@ -1,0 +1,81 @@
+"""``ergocap loads`` on the bundled drinking trial with the synthetic cup, and ``ergocap limits``."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from ergocap.cli.main import app
+from ergocap.io.table import read_table_csv
+
+EX = Path(__file__).resolve().parents[1] / "examples" / "upperlimb_imu_optical"
+T = EX / "trials"
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def cal(tmp_path_factory):
+    out = tmp_path_factory.mktemp("cli_loads")
+    cal = out / "cal.json"
+    r = runner.invoke(app, ["calibrate-body", str(EX / "suit.toml"), "--static", f"npose={T / '01_N_cali'}:0-1",
+                            "--functional", f"elbow_flexion={T / '02_eFlexCali'}", "-o", str(cal)])
+    assert r.exit_code == 0, r.output
+    return cal
+
+
+def _loads(cal, out, *extra):
+    return runner.invoke(app, ["loads", str(T / "18_drinking"), "--suit", str(EX / "suit.toml"), "--calibration", str(cal),
+                               "-o", str(out), "--mass-kg", "75", *extra])
+
+
+def test_loads_with_the_cup(cal, tmp_path):
+    out = tmp_path / "tq.csv"
+    r = _loads(cal, out, "--wrench", str(EX / "cup_wrench.csv"), "--ft-pose", str(EX / "cup_pose.toml"))
+    assert r.exit_code == 0, r.output
+    tab = read_table_csv(out)
+    names = [k for k in tab if k != "time_s"]
+    assert names[:3] == ["right_shoulder_flexion_Nm", "right_shoulder_abduction_Nm", "right_shoulder_rotation_Nm"]
+    assert len(names) == 9 and tab["time_s"].size == 2999
+    assert np.isfinite(np.stack(list(tab.values()))).all()  # the wrench covers the whole trial
+    assert "50 Hz" in r.output and "120 Hz" in r.output and "gyroscopes" in r.output
+    r0 = _loads(cal, tmp_path / "tq0.csv")
+    tab0 = read_table_csv(tmp_path / "tq0.csv")
+    # The cup (≈2.9 N in the hand) adds a flexor moment at the elbow in the mean.
+    d = tab["right_elbow_flexion_Nm"] - tab0["right_elbow_flexion_Nm"]
+    assert 0.2 < np.mean(d) < 1.5, np.mean(d)
+
+
+def test_loads_wrench_gap_is_stated_and_empty(cal, tmp_path):
+    src = (EX / "cup_wrench.csv").read_text().splitlines()
+    ft = tmp_path / "gap.csv"
+    ft.write_text("\n".join(src[:200] + src[300:]) + "\n")  # 2 s missing
+    out = tmp_path / "tq.csv"
+    r = _loads(cal, out, "--wrench", str(ft), "--ft-pose", str(EX / "cup_pose.toml"))
+    assert r.exit_code == 0, r.output
+    assert "gaps" in r.output and "empty cells" in r.output
+    tab = read_table_csv(out)
+    gap = (tab["time_s"] > 4.0) & (tab["time_s"] < 5.9)
+    assert np.isnan(tab["right_wrist_flexion_Nm"][gap]).all()
+    assert np.isfinite(tab["right_wrist_flexion_Nm"][~gap & (tab["time_s"] < 3.9)]).all()
+
+
+def test_loads_bad_wrench_file_is_a_named_error(cal, tmp_path):
+    ft = tmp_path / "bad.csv"
+    ft.write_text("time_s,fx_N,fy_N,fz_N,tx_Nm,ty_Nm,tz_Nm\n0,0,0,-3,0,0,0\n0.02,0,zero,-3,0,0,0\n")
+    r = _loads(cal, tmp_path / "x.csv", "--wrench", str(ft))
+    assert r.exit_code == 2
+    assert "bad.csv" in r.output and "line 3" in r.output and "fy_N" in r.output
+
+
+def test_limits_json_lists_table9():
+    r = runner.invoke(app, ["limits", "--json"])
+    assert r.exit_code == 0, r.output
+    rows = json.loads(r.stdout)
+    assert len(rows) == 11
+    assert {"activity", "mean_N", "sd_N", "fb_N"} <= set(rows[0])
+    assert rows[1]["activity"] == "Arm work, sitting: upwards" and abs(rows[1]["fb_N"] - 50) < 0.5
+    r = runner.invoke(app, ["limits", "--json", "--height-m", "1.72"])
+    rows = json.loads(r.stdout)
+    assert rows[1]["joint_torques_Nm"]["shoulder_flexion"] == pytest.approx(-21.844, abs=1e-3)
