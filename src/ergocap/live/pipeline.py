@@ -133,6 +133,10 @@ class PipelineConfig:
         late packet: the worker's counter base restarts.
     max_gap_spans : int
         Gap spans kept per worker for the report (the totals are always complete).
+    multi_sensor_packets_are_frames : bool
+        A packet with two or more sensors is a whole suit frame: sensors it lacks are
+        gaps at once (a sensor that stopped), instead of waiting ``assembly_frames``.
+        Single-sensor packets are always assembled by counter.
     """
 
     rate_hz: float | None = None
@@ -142,11 +146,13 @@ class PipelineConfig:
     late_frames: int = 200
     reset_frames: int = 2000
     max_gap_spans: int = 1000
+    multi_sensor_packets_are_frames: bool = True
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], where: str = "pipeline config") -> "PipelineConfig":
         """Build from ``{"rate_hz": …, "zones": [{"angle": …, "bounds_deg": […], "absolute": …}]}``."""
-        known = {"rate_hz", "zones", "unit_tolerance", "assembly_frames", "late_frames", "reset_frames", "max_gap_spans"}
+        known = {"rate_hz", "zones", "unit_tolerance", "assembly_frames", "late_frames", "reset_frames", "max_gap_spans",
+                 "multi_sensor_packets_are_frames"}
         extra = set(data) - known - {"rule", "rules", "alerts"}
         if extra:
             raise InputError(f"{where}: unknown keys {sorted(extra)}; expected {sorted(known)}")
@@ -636,7 +642,12 @@ class LivePipeline:
                     segs.append(k)
             sg = np.array(segs, dtype=int)
             k = len(self.segments)
-            whole = np.argsort(sg, kind="stable") if sorted(segs) == list(range(k)) else None
+            if sorted(segs) == list(range(k)):
+                whole = np.argsort(sg, kind="stable")
+            elif len(sensors) >= 2 and self.config.multi_sensor_packets_are_frames and len(set(segs)) == len(segs):
+                whole = sg  # a suit frame with sensors missing: scattered, the missing ones are gaps
+            else:
+                whole = None
             r = (np.array(rows, dtype=int), sg, unknown, whole)
             if len(self._row_cache) < 4096:
                 self._row_cache[sensors] = r
@@ -681,16 +692,7 @@ class LivePipeline:
             counter = int(round(t * w.rate_hz))
         else:
             counter = int(counter_in)
-        qs = q[rows] if rows.size != len(sensors) else q
-        # 1. Validation: NaN or non-unit rows are gaps, the rest renormalised.
-        n = np.sqrt(np.einsum("ij,ij->i", qs, qs))
-        good = np.abs(n - 1.0) <= self.config.unit_tolerance  # False for NaN too
-        if not good.all():
-            finite = np.isfinite(n)
-            st.quat_nan += int((~finite).sum())
-            st.quat_nonunit += int((finite & ~good).sum())
-        qs = qs / np.where(good, n, np.nan)[:, None]
-        # 2. Ordering by counter.
+        # Ordering by counter first: duplicates and too-late packets go before any work.
         if w.c_max is None:
             w.c_first = w.c_max = counter - 1  # so that the first frame is "new" and opens no span
             state = "new"
@@ -709,11 +711,25 @@ class LivePipeline:
         else:
             st.dropped_duplicate += 1
             return
+        qs = q[rows] if rows.size != len(sensors) else q
+        # Validation (of accepted packets only: a duplicate is not counted twice): NaN or non-unit rows are gaps, the rest renormalised.
+        n = np.sqrt(np.einsum("ij,ij->i", qs, qs))
+        good = np.abs(n - 1.0) <= self.config.unit_tolerance  # False for NaN too
+        if not good.all():
+            finite = np.isfinite(n)
+            st.quat_nan += int((~finite).sum())
+            st.quat_nonunit += int((finite & ~good).sum())
+        qs = qs / np.where(good, n, np.nan)[:, None]
         if state == "new":
             w._observe_rate(counter, t)
         if whole is not None and state != "partial":
             self._enter(w, counter, state)
-            self._queue(w, counter, t, arrival, qs[whole], state == "late")
+            if whole.size == len(self.segments):
+                fq = qs[whole]
+            else:
+                fq = np.full((len(self.segments), 4), np.nan)
+                fq[whole] = qs
+            self._queue(w, counter, t, arrival, fq, state == "late")
         else:
             p = w.partials.get(counter)
             if p is None:

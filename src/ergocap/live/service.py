@@ -34,6 +34,9 @@ from pathlib import Path
 from typing import Any, Callable
 from urllib.parse import quote
 
+from fastapi import Depends, FastAPI, HTTPException, Request, WebSocket, WebSocketDisconnect
+from fastapi.responses import HTMLResponse, JSONResponse, PlainTextResponse, RedirectResponse, Response
+
 from ..io.recording import InputError
 from .alerts import DEFAULT_RULES, Alert, AlertEngine, CallbackSink, Rule, load_rules
 from .pipeline import CalibrationSession, FrameResult, LivePipeline, PipelineConfig, _num
@@ -161,15 +164,12 @@ def open_source(spec: str, suit_format: str | None = None) -> Source:
     InputError
         If the string names no known source.
     """
-    from . import sources  # the sources engineer's parser
+    from .sources import SourceSpecError, parse_source
 
-    parse = getattr(sources, "open_source", None) or getattr(sources, "parse_source", None)
-    if parse is None:
-        raise InputError("this build has no --source parser (ergocap.live.sources.open_source)")
     try:
-        return parse(spec, format=suit_format)
-    except TypeError:
-        return parse(spec)
+        return parse_source(spec, suit_format)
+    except SourceSpecError as e:
+        raise InputError(str(e)) from None
 
 
 class LiveService:
@@ -444,9 +444,6 @@ def create_app(settings: ServiceSettings, source: Source | None = None, service:
     fastapi.FastAPI
         ``app.state.service`` is the :class:`LiveService`.
     """
-    from fastapi import Depends, FastAPI, HTTPException, Request, WebSocket, WebSocketDisconnect
-    from fastapi.responses import HTMLResponse, JSONResponse, PlainTextResponse, RedirectResponse, Response
-
     svc = service or LiveService(settings, source)
 
     @contextlib.asynccontextmanager

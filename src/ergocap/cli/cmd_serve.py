@@ -1,0 +1,59 @@
+"""``ergocap serve``: the live service (a thin shell over :mod:`ergocap.live.service`)."""
+
+from __future__ import annotations
+
+import ipaddress
+import os
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from ..io.recording import InputError
+from .main import _fail, app, console
+
+
+def _is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+@app.command("serve")
+def serve(
+    suit: Path = typer.Option(..., "--suit", help="Suit file."),
+    source: str = typer.Option(..., "--source", help="replay:PATH (or replay:PATH@SPEED), mvn-udp:PORT, motion-sdk:HOST:PORT, lsl:NAME or sim:N_WORKERS."),
+    calibration: Optional[Path] = typer.Option(None, "--calibration", help="Body calibration JSON (else calibrate live from the dashboard)."),
+    record: Optional[Path] = typer.Option(None, "--record", help="Folder of the append-only recording of everything received."),
+    host: str = typer.Option("127.0.0.1", "--host", help="Address to bind (loopback unless told otherwise)."),
+    port: int = typer.Option(8000, "--port", help="HTTP port."),
+    token: Optional[str] = typer.Option(None, "--token", help="Bearer token (default $ERGOCAP_TOKEN, else a random one, printed)."),
+    rules: Optional[Path] = typer.Option(None, "--rules", help="Warning rules, TOML or JSON."),
+    config: Optional[Path] = typer.Option(None, "--config", help="Pipeline settings and posture zones, TOML or JSON."),
+    mqtt: Optional[str] = typer.Option(None, "--mqtt", help="HOST:PORT of an MQTT broker for the warnings."),
+    mqtt_prefix: str = typer.Option("ergocap", "--mqtt-prefix", help="Topic prefix: PREFIX/WORKER/alerts."),
+    lsl_markers: Optional[str] = typer.Option(None, "--lsl-markers", help="Publish the warnings as an LSL marker stream of this name."),
+    height_m: Optional[float] = typer.Option(None, "--height-m", help="Stature (segment lengths of the skeleton)."),
+) -> None:
+    """Serve live monitoring: stream in, same stages as the batch path, dashboard and warnings out."""
+    from ..live.service import ServiceSettings, create_app
+
+    tok = token or os.environ.get("ERGOCAP_TOKEN")
+    settings = ServiceSettings(suit=suit, source=source, calibration=calibration, record=record, host=host, port=port,
+                               token=tok, rules=rules, pipeline_config=config, mqtt=mqtt, mqtt_prefix=mqtt_prefix,
+                               lsl_markers=lsl_markers, height_m=height_m)
+    try:
+        application = create_app(settings)
+    except InputError as e:
+        _fail(str(e))
+    if not _is_loopback(host):
+        console.print(f"[yellow]warning:[/] binding to {host}: the service is reachable from other machines "
+                      "(every endpoint but /health needs the token)")
+    url = f"http://{host if ':' not in host else '[' + host + ']'}:{port}/dashboard/"
+    console.print(f"dashboard: {url}?token={settings.token}" if not tok else f"dashboard: {url}?token=<your token>")
+    import uvicorn
+
+    uvicorn.run(application, host=host, port=port, log_level="warning", ws_max_size=settings.max_request_bytes)
