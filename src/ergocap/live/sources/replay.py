@@ -97,6 +97,9 @@ class ReplaySource:
             self.items = list(zip(offs.tolist(), data.packets))
             self.kind = "live_recording"
             self.recording: Recording | None = None
+            r = data.manifest.get("rate_hz")
+            #: Nominal sample rate (None when unknown).
+            self.rate_hz: float | None = float(r) if r else None
         else:
             from ...io import read_trial
 
@@ -104,6 +107,7 @@ class ReplaySource:
             self.recording = rec
             self.items = packets_from_recording(rec, worker or self.path.name.split(".")[0])
             self.kind = str(rec.source.get("format", "trial"))
+            self.rate_hz = float(rec.rate_hz)
         self.duration_s = self.items[-1][0] if self.items else 0.0
         cs = [p.counter for _, p in self.items if p.counter is not None]
         self._counter_span = (max(cs) - min(cs) + 1) if cs else 0
