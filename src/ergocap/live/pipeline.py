@@ -57,6 +57,7 @@ __all__ = [
     "identity_calibration",
     "skeleton_bones",
     "recording_packets",
+    "json_safe",
     "CalibrationStep",
     "CalibrationSession",
     "default_calibration_steps",
@@ -671,7 +672,7 @@ class LivePipeline:
             t = float(pkt.sample_time_s)
             arrival = float(pkt.arrival_time_s)
             w_name = str(pkt.worker)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, AttributeError):
             st.dropped_malformed += 1
             return
         rows, segs, unknown, whole = self._rows(sensors)
@@ -931,7 +932,20 @@ class LivePipeline:
                 "positions_m": ([[_num(x) for x in p] for p in f.positions_m] if f.positions_m is not None else []),
                 "scores": {k: _num(v) for k, v in f.scores.items()},
             }
-        return out
+        return json_safe(out)
+
+
+def json_safe(obj: Any) -> Any:
+    """A copy with every non-finite float (a gap, an unknown time) as None: JSON has no NaN."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return json_safe(obj.item())
+    return obj
 
 
 def _num(x: float) -> float | None:

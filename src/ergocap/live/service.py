@@ -39,7 +39,7 @@ from fastapi.responses import HTMLResponse, JSONResponse, PlainTextResponse, Red
 
 from ..io.recording import InputError
 from .alerts import DEFAULT_RULES, Alert, AlertEngine, CallbackSink, Rule, load_rules
-from .pipeline import CalibrationSession, FrameResult, LivePipeline, PipelineConfig, _num
+from .pipeline import CalibrationSession, FrameResult, LivePipeline, PipelineConfig, _num, json_safe
 from .types import Source
 
 __all__ = ["ServiceSettings", "LiveService", "create_app", "LatencyHistogram", "DASHBOARD_DIR"]
@@ -258,9 +258,13 @@ class LiveService:
         rec = self.recorder
         try:
             async for pkt in self.source.packets():
-                if rec is not None:
-                    rec.write_packet(pkt)
-                self.pipeline.ingest(pkt)
+                try:
+                    if rec is not None:
+                        rec.write_packet(pkt)  # everything received, before any judgement of it
+                    self.pipeline.ingest(pkt)
+                except Exception:  # one bad packet is counted and dropped; the stream goes on
+                    self.pipeline.stats.dropped_malformed += 1
+                    log.debug("packet dropped", exc_info=True)
                 if not self._flush_scheduled:
                     # Every packet that arrives before the loop comes round again joins this
                     # batch: one kernel call per tick for all workers.
@@ -335,7 +339,7 @@ class LiveService:
             d["active_alerts"] = [a["rule"] for a in self.alerts.active(name)]
             d["coverage"] = w.frames / (w.frames + w.frames_lost) if w.frames + w.frames_lost else None
             out[name] = d
-        return {"type": "frame", "time": time.time(), "workers": out, "source_done": self.source_done}
+        return json_safe({"type": "frame", "time": time.time(), "workers": out, "source_done": self.source_done})
 
     async def broadcast_loop(self) -> None:
         """Push warnings at once and worker frames at the display rate to every dashboard."""
@@ -535,15 +539,15 @@ def create_app(settings: ServiceSettings, source: Source | None = None, service:
 
     @app.get("/api/alerts", dependencies=guard)
     async def api_alerts() -> dict[str, Any]:
-        return {"recent": [a.to_dict() for a in svc.alerts.recent[-100:]], "active": svc.alerts.active()}
+        return json_safe({"recent": [a.to_dict() for a in svc.alerts.recent[-100:]], "active": svc.alerts.active()})
 
     @app.get("/api/stats", dependencies=guard)
     async def api_stats() -> dict[str, Any]:
         st = svc.pipeline.stats
-        return {"pipeline": {**st.__dict__, "frames_dropped": st.frames_dropped},
+        return json_safe({"pipeline": {**st.__dict__, "frames_dropped": st.frames_dropped},
                 "source": getattr(getattr(svc.source, "stats", None), "__dict__", {}),
                 "latency_p50_s": svc.latency.quantile(0.5), "latency_p99_s": svc.latency.quantile(0.99),
-                "source_done": svc.source_done, "source_error": svc.source_error}
+                "source_done": svc.source_done, "source_error": svc.source_error})
 
     # -- live calibration ------------------------------------------------------------------------
     def _session(name: str) -> CalibrationSession:
@@ -556,7 +560,7 @@ def create_app(settings: ServiceSettings, source: Source | None = None, service:
     async def cal_status(name: str) -> dict[str, Any]:
         _worker(name)
         s = svc.calibrations.get(name)
-        return s.status() if s is not None else {"worker": name, "steps": [], "done": False}
+        return json_safe(s.status()) if s is not None else {"worker": name, "steps": [], "done": False}
 
     @app.post("/api/workers/{name}/calibration/start", dependencies=guard)
     async def cal_start(name: str, request: Request) -> dict[str, Any]:
@@ -609,7 +613,7 @@ def create_app(settings: ServiceSettings, source: Source | None = None, service:
             cal = await asyncio.to_thread(s.compute)  # a second of numpy: keep the packet loop running
         except InputError as e:
             s.error = str(e)
-            return JSONResponse(s.status(), status_code=422)
+            return JSONResponse(json_safe(s.status()), status_code=422)
         s.error = None
         s.install()
         if svc.recorder is not None:
@@ -617,7 +621,7 @@ def create_app(settings: ServiceSettings, source: Source | None = None, service:
         if settings.record is not None:
             Path(settings.record).mkdir(parents=True, exist_ok=True)
             cal.save(Path(settings.record) / f"calibration_{name}.json")
-        return JSONResponse(s.status())
+        return JSONResponse(json_safe(s.status()))
 
     @app.post("/api/workers/{name}/calibration/cancel", dependencies=guard)
     async def cal_cancel(name: str) -> dict[str, Any]:
