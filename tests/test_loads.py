@@ -296,7 +296,9 @@ def test_agrees_with_pinocchio_rnea(side):
         cols = [i for i, nm in enumerate(model.names) if nm.startswith(f"{side}_{joint}_")]
         axes = lb.axes[lb.segs.index(s)]  # lb.segs runs hand → shoulder
         M_bcs = tq[:, cols] @ axes  # named components back to BCS x, y, z
-        assert np.max(np.abs(M_bcs - ref[:, 3 * k:3 * k + 3])) < 1e-6  # measured: ~1e-14 N·m
+        err = np.max(np.abs(M_bcs - ref[:, 3 * k:3 * k + 3]))
+        print(f"pinocchio {side} {s}: max |diff| {err:.2e} N·m")
+        assert err < 1e-6
 
 
 # ---------------------------------------------------------------- F/T input
@@ -363,3 +365,23 @@ def test_pose_for_an_absent_hand_is_refused(tmp_path):
 def test_body_without_an_arm_is_refused():
     with pytest.raises(InputError, match="hand, forearm and upper-arm"):
         build_loads_model(build_body_model(["pelvis", "chest", "head"], 1.75), LoadsConfig())
+
+
+def test_loads_benchmark_smoke(tmp_path, capsys):
+    import json
+    import sys
+    from pathlib import Path
+
+    bench = Path(__file__).resolve().parents[1] / "benchmarks"
+    sys.path.insert(0, str(bench))
+    import loads_throughput
+
+    doc = tmp_path / "perf.md"
+    doc.write_text("# Performance\n\n## Other\n\ntext\n")
+    assert loads_throughput.main(["--frames", "3000", "--naive-frames", "50", "--repeat", "1", "--update-doc", str(doc)]) == 0
+    r = json.loads([ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("{")][-1])
+    assert r["moments"] == 24 and r["max_abs_diff_naive_vs_batch_Nm"] < 1e-9
+    text = doc.read_text()
+    assert "## Other\n\ntext" in text and text.count("## Joint loads") == 1
+    loads_throughput.update_doc(doc, loads_throughput.doc_section(r))
+    assert doc.read_text().count("## Joint loads") == 1
