@@ -1198,22 +1198,32 @@ class IndexScoreStage:
 
     def __call__(self, workers: Sequence[WorkerState], frames: Sequence[FrameResult], angles_rad: Array,
                  names: Sequence[str]) -> None:
-        sc = self.batch(angles_rad, names)
+        sc = self.batch(angles_rad, names).tolist()
         key = self.name
+        rate = None
         for w, f, v in zip(workers, frames, sc):
-            hist = w.score_state.get(key)
-            if hist is None:
-                hist = w.score_state[key] = np.zeros(self.top + 2, dtype=np.int64)  # [0] = unscored
-            f.scores[key] = float(v)
-            hist[0 if v != v else int(v)] += 1
-            n = int(hist[1:].sum())
+            # Plain-Python running state: a handful of int operations per frame, no numpy calls.
+            h = w.score_state.get(key)
+            if h is None:
+                h = w.score_state[key] = {"hist": [0] * (self.top + 2), "n": 0, "sum": 0.0, "max": 0, "high": 0}
+            f.scores[key] = v
             r = w.scores_running
-            if n:
-                lv = np.arange(1, self.top + 2)
-                r[f"{key}_max"] = float(lv[hist[1:] > 0].max())
-                r[f"{key}_mean"] = float((hist[1:] * lv).sum() / n)
-                r[f"{key}_high_share"] = float(hist[self.high:].sum() / n)
-            r[f"{key}_uncovered_s"] = float(hist[0]) / (w.rate_hz or float("nan"))
+            if v != v:
+                h["hist"][0] += 1
+            else:
+                iv = int(v)
+                h["hist"][iv] += 1
+                h["n"] += 1
+                h["sum"] += iv
+                h["high"] += iv >= self.high
+                if iv > h["max"]:
+                    h["max"] = iv
+                n = h["n"]
+                r[f"{key}_max"] = float(h["max"])
+                r[f"{key}_mean"] = h["sum"] / n
+                r[f"{key}_high_share"] = h["high"] / n
+            rate = w.rate_hz or float("nan")
+            r[f"{key}_uncovered_s"] = h["hist"][0] / rate
 
 
 def default_score_stages() -> list[IndexScoreStage]:

@@ -1,0 +1,194 @@
+"""Load and latency of the live service: N simulated 17-IMU suits at 100 Hz over loopback UDP.
+
+A sender process (on its own core) streams N suits as Xsens MVN MXTP02 datagrams (one
+avatar per suit, the simulated suit's motion) to 127.0.0.1; the service process, pinned
+to ONE core, receives them with :class:`~ergocap.live.sources.mvn.MvnUdpSource` and runs
+the live service's packet loop (:class:`~ergocap.live.service.LiveService`: validation,
+ordering, batched kinematics of all workers that arrive in the same tick, posture
+exposure, RULA/REBA, warning rules). Latency is the service's own
+``ergocap_frame_latency_seconds``: from the datagram's arrival (stamped on the receive
+thread) to the scores computed.
+
+    python benchmarks/live_load.py [--suits 1 10 20 50] [--seconds 10] [--doc docs/performance.md]
+
+Prints one line per N (p50, p99, max latency, frames expected/processed, drops) and,
+with ``--doc``, appends/replaces the figures in the ``## Live service`` section.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import multiprocessing as mp
+import os
+import platform
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+RATE_HZ = 100.0
+
+
+def _sender(port: int, n: int, seconds: float, start_at: float, core: int | None) -> None:
+    """Stream n suits at 100 Hz on absolute deadlines (a late tick is sent at once)."""
+    if core is not None and hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {core})
+    from ergocap.live.sources.mvn import MvnSender
+    from ergocap.live.sources.sim import SimSource
+
+    sim = SimSource(n_workers=n, rate_hz=RATE_HZ)
+    tx = MvnSender(port)
+    # Pre-encode nothing: the sender does the work a real MVN host would, per sample.
+    while time.time() < start_at:
+        time.sleep(0.001)
+    t0 = time.perf_counter()
+    k = 0
+    total = int(seconds * RATE_HZ)
+    while k < total:
+        delay = t0 + k / RATE_HZ - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+        for w in range(n):
+            tx.send(sim.make_packet(w, k, 0.0), avatar=w)
+        k += 1
+
+
+def _suit_file(tmp: Path) -> Path:
+    from ergocap.body.model import FULL_SUIT
+
+    p = tmp / "sim_suit.toml"
+    p.write_text('name = "sim17"\necs = "ENU"\n[vcs]\nsegment = "pelvis"\n[segments]\n'
+                 + "".join(f'{s} = "{s}"\n' for s in FULL_SUIT))
+    return p
+
+
+async def _serve(n: int, seconds: float, port: int, suit: Path) -> dict:
+    from ergocap.live.service import LiveService, ServiceSettings
+    from ergocap.live.sources.mvn import MvnUdpSource
+
+    src = MvnUdpSource(port)
+    svc = LiveService(ServiceSettings(suit=suit, source=f"mvn-udp:{port}", token="bench"), source=src)
+    svc.pipeline.config.rate_hz = RATE_HZ
+    await svc.start()
+    expected = n * int(seconds * RATE_HZ)
+    t_end = time.monotonic() + seconds + 8.0
+    while svc.pipeline.stats.frames < expected and time.monotonic() < t_end:
+        await asyncio.sleep(0.05)
+    await asyncio.sleep(0.2)
+    st, ss = svc.pipeline.stats, src.stats
+    lat = np.array(svc.latency.recent)
+    out = {
+        "suits": n, "seconds": seconds, "frames_expected": expected, "frames": st.frames,
+        "frames_lost": st.frames_lost, "dropped": st.frames_dropped + ss.dropped_oversize + ss.dropped_malformed,
+        "datagrams_received": ss.received,
+        "p50_ms": float(np.percentile(lat, 50) * 1e3) if lat.size else float("nan"),
+        "p99_ms": float(np.percentile(lat, 99) * 1e3) if lat.size else float("nan"),
+        "max_ms": float(lat.max() * 1e3) if lat.size else float("nan"),
+    }
+    await svc.stop()
+    return out
+
+
+def run_one(n: int, seconds: float, server_core: int | None, sender_core: int | None) -> dict:
+    """One load level: a sender process and the service in this (pinned) process."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    if server_core is not None and hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {server_core})
+    with tempfile.TemporaryDirectory() as tmp:
+        suit = _suit_file(Path(tmp))
+        ctx = mp.get_context("spawn")
+        start_at = time.time() + 2.5  # the service is up and its socket bound before the first datagram
+        proc = ctx.Process(target=_sender, args=(port, n, seconds, start_at, sender_core), daemon=True)
+        proc.start()
+        try:
+            res = asyncio.run(_serve(n, seconds, port, suit))
+        finally:
+            proc.join(seconds + 15)
+            if proc.is_alive():
+                proc.kill()
+    res["cpu_cores_service"] = 1 if server_core is not None else os.cpu_count()
+    return res
+
+
+def _doc_section(results: list[dict], args) -> str:
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                            cwd=Path(__file__).resolve().parents[1]).stdout.strip()
+    rows = "\n".join(
+        f"| {r['suits']} | {r['frames_expected']} | {r['frames']} | {r['frames_lost']} | {r['dropped']} | "
+        f"{r['p50_ms']:.3f} | {r['p99_ms']:.3f} | {r['max_ms']:.2f} |" for r in results)
+    floor = next((r for r in results if r["suits"] == 20), None)
+    goal = next((r for r in results if r["suits"] == 50), None)
+
+    def verdict(r, p99):
+        if r is None:
+            return "not measured"
+        ok = r["p99_ms"] <= p99 and r["frames"] == r["frames_expected"] and r["dropped"] == 0
+        return ("met" if ok else "NOT met") + f" (p99 {r['p99_ms']:.2f} ms, {r['frames_expected'] - r['frames']} frames short)"
+
+    return f"""
+### Load and latency (`benchmarks/live_load.py`)
+
+N simulated 17-IMU suits at 100 Hz, sent by a separate process as Xsens MVN MXTP02 UDP
+datagrams over 127.0.0.1 and received by the service process **pinned to one core**
+(`MvnUdpSource` → `LiveService`: validation, counter ordering, kinematics of every worker
+arriving in the same event-loop tick in one `solve` call, posture exposure, RULA and REBA,
+warning rules). Latency = the service's `ergocap_frame_latency_seconds`, from the datagram's
+arrival on the receive thread to the scores. {args.seconds:g} s per level; machine:
+{platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, commit `{commit}`.
+
+| suits | frames sent | frames processed | lost | dropped | p50 ms | p99 ms | max ms |
+|---|---|---|---|---|---|---|---|
+{rows}
+
+Floor (20 suits, one core, p99 ≤ 5 ms, no drop): {verdict(floor, 5.0)}.
+Goal (50 suits, p99 ≤ 2 ms): {verdict(goal, 2.0)}.
+"""
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--suits", type=int, nargs="+", default=[1, 10, 20, 50])
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--doc", type=Path, default=None, help="Append the figures to this markdown file.")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args()
+    cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    server_core = cores[0] if cores else None
+    sender_core = cores[1] if len(cores) > 1 else None
+    results = []
+    for n in args.suits:
+        # Each level in a fresh process: one level's sockets and threads never load the next.
+        r = subprocess.run([sys.executable, __file__, "--_one", str(n), str(args.seconds), str(server_core),
+                            str(sender_core)], capture_output=True, text=True)
+        if r.returncode != 0:
+            print(r.stderr, file=sys.stderr)
+            raise SystemExit(f"level {n} failed")
+        res = json.loads(r.stdout.strip().splitlines()[-1])
+        results.append(res)
+        print(f"{n:3d} suits: p50 {res['p50_ms']:.3f} ms  p99 {res['p99_ms']:.3f} ms  max {res['max_ms']:.2f} ms  "
+              f"frames {res['frames']}/{res['frames_expected']}  lost {res['frames_lost']}  dropped {res['dropped']}",
+              flush=True)
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1))
+    if args.doc:
+        text = args.doc.read_text() if args.doc.exists() else ""
+        if "## Live service" not in text:
+            text = text.rstrip() + "\n\n## Live service\n"
+        args.doc.write_text(text.rstrip() + "\n" + _doc_section(results, args))
+
+
+if __name__ == "__main__":
+    if len(sys.argv) > 1 and sys.argv[1] == "--_one":
+        n, secs, sc, tc = int(sys.argv[2]), float(sys.argv[3]), sys.argv[4], sys.argv[5]
+        out = run_one(n, secs, None if sc == "None" else int(sc), None if tc == "None" else int(tc))
+        print(json.dumps(out))
+    else:
+        main()
