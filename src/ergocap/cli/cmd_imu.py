@@ -23,7 +23,7 @@ import typer
 from rich.table import Table
 
 from ..io.recording import InputError, Recording
-from .main import app, console
+from .main import _fail, app, console
 
 __all__ = ["imu_app"]
 
@@ -31,11 +31,6 @@ __all__ = ["imu_app"]
 imu_app = typer.Typer(no_args_is_help=True, add_completion=False,
                       help="Calibrate IMU instruments: static (6 positions + 3 rotations), magnetometer, pendulum.")
 app.add_typer(imu_app, name="calibrate-imu")
-
-
-def _fail(msg: str) -> None:
-    console.print(f"[bold red]error:[/] {msg}")
-    raise typer.Exit(2)
 
 
 def read_imu_input(path: Path, rate_hz: Optional[float] = None, acc_unit: str = "m/s^2", gyr_unit: str = "deg/s",

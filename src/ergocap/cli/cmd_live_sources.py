@@ -13,12 +13,7 @@ from typing import Optional
 
 import typer
 
-from .main import app, console
-
-
-def _fail(msg: str) -> None:
-    console.print(f"[bold red]error:[/] {msg}")
-    raise typer.Exit(2)
+from .main import _fail, app, console
 
 
 @app.command("simulate-suit")

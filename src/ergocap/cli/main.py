@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import Optional
+from typing import NoReturn, Optional
 
 import numpy as np
 import typer
@@ -20,13 +20,15 @@ from ..io.table import write_table_csv
 from ..kinematics import compute_kinematics
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="ergocap: wearable-IMU ergonomics.")
-console = Console(stderr=True)
+# soft_wrap: an error message is one line whatever the terminal width (paths stay greppable).
+console = Console(stderr=True, soft_wrap=True)
 
 _SPEC = re.compile(r"^(?P<name>[a-z_]+)=(?P<path>.+?)(?::(?P<t0>[0-9.]+)-(?P<t1>[0-9.]+))?$")
 
 
-def _fail(msg: str) -> None:
-    console.print(f"[bold red]error:[/] {msg}")
+def _fail(msg: str) -> NoReturn:
+    """Print a one-line error and exit with status 2 (bad input), the CLI's only error path."""
+    console.print(f"[bold red]error:[/] {msg}", markup=True, highlight=False)
     raise typer.Exit(2)
 
 
