@@ -28,24 +28,53 @@ class Angles:
         self.invalid = np.zeros(self.n, dtype=bool)
         self.used: list[str] = []
         self.assumed: list[str] = []
+        # One conversion and one finiteness test for the whole chunk (angle-major, so each
+        # column is contiguous) instead of one per look-up: a scorer asks ~25 names per call,
+        # and the live path calls it every tick. Values are those of a per-column np.degrees.
+        self._index = {n: i for i, n in enumerate(self.names)}
+        self._deg: Array | None = None
+        self._fin: NDArray[np.bool_] | None = None
+        self._col_ok: list[bool] = []
 
     def get(self, name: str, assumed_deg: float = 0.0) -> Array:
         """The angle in degrees; a constant ``assumed_deg`` (noted) when the column is absent.
 
         A NaN (gap) in a present column marks the frame invalid: its score is withheld.
         """
-        if name in self.names:
-            x = np.degrees(self.a[:, self.names.index(name)])
-            self.invalid |= ~np.isfinite(x)
+        i = self._index.get(name)
+        if i is not None:
+            if self._deg is None:
+                self._deg = np.degrees(self.a.T)
+                self._fin = np.isfinite(self._deg)
+                self._col_ok = self._fin.all(axis=1).tolist()
+            x = self._deg[i]
             self.used.append(name)
+            if self._col_ok[i]:  # the usual case: nothing to mark, nothing to replace
+                return x.copy()
+            self.invalid |= ~self._fin[i]
             return np.nan_to_num(x)
         self.assumed.append(name)
         return np.full(self.n, float(assumed_deg))
 
 
+def select(conds: Sequence[NDArray[np.bool_]], values: Sequence[int], default: int) -> NDArray[np.int64]:
+    """``np.select(conds, values, default)`` for integer scores: the first true condition wins.
+
+    The same int64 result, several times cheaper on the small chunks of the live path
+    (``np.select`` broadcasts and stacks every choice first): assign from the last
+    condition to the first so that earlier conditions overwrite later ones.
+    """
+    out = np.full(np.shape(conds[0]), default, dtype=np.int64)
+    for c, v in zip(conds[::-1], values[::-1]):
+        out[c] = v
+    return out
+
+
 def clamp(x: NDArray, lo: int, hi: int) -> NDArray[np.int8]:
     """Scores clipped to a table's range, as int8."""
-    return np.clip(x, lo, hi).astype(np.int8)
+    # np.minimum/np.maximum: the same integers as np.clip without its Python-level wrapper
+    # (the scorers clamp ~17 times per call).
+    return np.minimum(np.maximum(x, lo), hi).astype(np.int8)
 
 
 def distribution(scores: NDArray, valid: NDArray[np.bool_], top: int) -> dict[int, float]:

@@ -16,7 +16,7 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._posture import Angles, clamp, distribution, level_shares
+from ._posture import Angles, clamp, select, distribution, level_shares
 from .rula_reba_tables import REBA_A, REBA_B, REBA_C, SOURCE
 
 __all__ = ["RebaConfig", "RebaResult", "reba_scores", "RebaStage", "REBA_LEVELS"]
@@ -119,15 +119,15 @@ def reba_scores(angles_rad: ArrayLike, angle_names: Sequence[str], config: RebaC
     nk = np.where((nf > 20) | (nf < -tol), 2, 1)
     nk = clamp(nk + ((np.abs(A.get("neck_rotation")) > c.twist_deg) | (np.abs(A.get("neck_lateral_bending")) > c.side_bend_deg)), 1, 3)
     tf = A.get("trunk_flexion")
-    tk = np.select([np.abs(tf) <= tol, (tf >= -20) & (tf <= 20), (tf >= -20) & (tf <= 60) | (tf < -20)], [1, 2, 3], 4)
+    tk = select([np.abs(tf) <= tol, (tf >= -20) & (tf <= 20), (tf >= -20) & (tf <= 60) | (tf < -20)], [1, 2, 3], 4)
     tk = clamp(tk + ((np.abs(A.get("trunk_rotation")) > c.twist_deg) | (np.abs(A.get("trunk_lateral_bending")) > c.side_bend_deg)), 1, 5)
     knee = np.maximum(A.get("right_knee_flexion"), A.get("left_knee_flexion"))
     lg = np.full(A.n, 2 if c.unilateral else 1)
     if not c.sitting:
-        lg = lg + np.select([knee > 60, knee >= 30], [2, 1], 0)
+        lg = lg + select([knee > 60, knee >= 30], [2, 1], 0)
     lg = clamp(lg, 1, 4)
     fl = A.get(f"{s}_shoulder_flexion")
-    ua = np.select([fl < -20, fl <= 20, fl <= 45, fl <= 90], [2, 1, 2, 3], 4)
+    ua = select([fl < -20, fl <= 20, fl <= 45, fl <= 90], [2, 1, 2, 3], 4)
     ua = ua + ((A.get(f"{s}_shoulder_abduction") > c.abducted_deg) | (np.abs(A.get(f"{s}_shoulder_rotation")) > c.rotated_deg))
     ua = clamp(ua + int(c.shoulder_raised) - int(c.arm_supported), 1, 6)
     el = A.get(f"{s}_elbow_flexion", 80.0)

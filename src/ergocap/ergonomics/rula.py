@@ -16,7 +16,7 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._posture import Angles, clamp, distribution, level_shares
+from ._posture import Angles, clamp, select, distribution, level_shares
 from .rula_reba_tables import RULA_A, RULA_B, RULA_C, SOURCE
 
 __all__ = ["RulaConfig", "RulaResult", "rula_scores", "RulaStage", "RULA_LEVELS"]
@@ -94,7 +94,7 @@ class RulaResult:
 
 
 def _upper_arm(flex: NDArray, abd: NDArray, c: Any) -> NDArray:
-    s = np.select([flex < -20, flex <= 20, flex <= 45, flex <= 90], [2, 1, 2, 3], 4)
+    s = select([flex < -20, flex <= 20, flex <= 45, flex <= 90], [2, 1, 2, 3], 4)
     return s + (abd > c.abducted_deg) + int(c.shoulder_raised) - int(c.arm_supported)
 
 
@@ -122,13 +122,13 @@ def rula_scores(angles_rad: ArrayLike, angle_names: Sequence[str], config: RulaC
     la = clamp(_lower_arm(A.get(f"{s}_elbow_flexion", 80.0)) + int(c.across_midline), 1, 3)
     wf, wd = A.get(f"{s}_wrist_flexion"), A.get(f"{s}_wrist_deviation")
     aw = np.abs(wf)
-    wr = clamp(np.select([aw <= c.neutral_tol_deg, aw <= 15], [1, 2], 3) + (np.abs(wd) > c.wrist_deviation_deg), 1, 4)
+    wr = clamp(select([aw <= c.neutral_tol_deg, aw <= 15], [1, 2], 3) + (np.abs(wd) > c.wrist_deviation_deg), 1, 4)
     tw = clamp(1 + (np.abs(A.get(f"{s}_elbow_pronation")) > c.twist_end_range_deg), 1, 2)
     nf = A.get("neck_flexion")
-    nk = np.select([nf < -c.neutral_tol_deg, nf <= 10, nf <= 20], [4, 1, 2], 3)
+    nk = select([nf < -c.neutral_tol_deg, nf <= 10, nf <= 20], [4, 1, 2], 3)
     nk = clamp(nk + (np.abs(A.get("neck_rotation")) > c.twist_deg) + (np.abs(A.get("neck_lateral_bending")) > c.side_bend_deg), 1, 6)
     tf = A.get("trunk_flexion")
-    tk = np.select([np.abs(tf) <= c.neutral_tol_deg, tf <= 20, tf <= 60], [1, 2, 3], 4)
+    tk = select([np.abs(tf) <= c.neutral_tol_deg, tf <= 20, tf <= 60], [1, 2, 3], 4)
     tk = clamp(tk + (np.abs(A.get("trunk_rotation")) > c.twist_deg) + (np.abs(A.get("trunk_lateral_bending")) > c.side_bend_deg), 1, 6)
     lg = np.full(A.n, 1 if c.legs_supported else 2, dtype=np.int8)
     sa = clamp(RULA_A[ua - 1, la - 1, wr - 1, tw - 1] + c.muscle_use_a + c.force_a, 1, 8)
