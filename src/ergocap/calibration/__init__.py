@@ -23,3 +23,7 @@ __all__ = [
     "Movement", "axis_in_segment", "calibrate", "correct_heading", "cpose_angle_rad", "estimate_vcs", "functional_axis", "mean_static",
     "pose_orientation", "refine_functional", "static_pose",
 ]
+
+from .heading import HEADING_ALIGNMENTS, HeadingAlignment, align_headings  # noqa: E402
+
+__all__ += ["HEADING_ALIGNMENTS", "HeadingAlignment", "align_headings"]
