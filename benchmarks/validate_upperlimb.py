@@ -36,7 +36,7 @@ DOC = REPO / "docs" / "validation.md"
 IMG = REPO / "docs" / "img"
 
 from ergocap.body.model import build_body_model  # noqa: E402
-from ergocap.calibration import calibrate  # noqa: E402
+from ergocap.calibration import align_headings, calibrate  # noqa: E402
 from ergocap.kinematics import compute_kinematics  # noqa: E402
 from ergocap.rotations import as_matrix, conjugate, from_axis_angle, markley_mean, multiply, rotate  # noqa: E402
 from ergocap.validation.align import align_by_angular_speed  # noqa: E402
@@ -405,10 +405,21 @@ def run(write: bool = True) -> dict:
     cals = calibrations(trials, s_default, s_plain)
     fns = {v: imu_angles(c, s_plain, body) for v, (c, _) in cals.items()}
 
+    # 2b. The same calibrations and angles after ergocap's heading alignment: every
+    #     sensor's raw acc/gyr/mag re-fused with VQF 9D (suit `heading_alignment = "vqf9d"`).
+    aligned = {n: replace(tr, imu=align_headings(tr.imu, "vqf9d")[0]) for n, tr in trials.items()}
+    align_q = {n: tr.imu.source["heading_alignment"] for n, tr in aligned.items()}
+    cals_vqf = calibrations(aligned, s_default, s_plain)
+    vqf_variants = [f"{v} ⊕ VQF 9D" for v in ("N", "Wrist", "Functional")]
+    for v in ("N", "Wrist", "Functional"):
+        fns[f"{v} ⊕ VQF 9D"] = imu_angles(cals_vqf[v][0], s_plain, body, lambda rec: align_headings(rec, "vqf9d")[0])
+
     # 3. Diagnostics: oracle frames from the drinking trial (richest motion), headings per trial.
     X18 = oracle_X(trials[18], lags[18])
     X15 = oracle_X(trials[15], lags[15])
     headings = {n: sensor_headings(trials[n], lags[n], X18) for n in lags}
+    X18v = oracle_X(aligned[18], lags[18])
+    headings_vqf = {n: sensor_headings(aligned[n], lags[n], X18v) for n in lags}
     # Calibrations redone with every arm IMU turned into the chest IMU's heading (per trial, from optics).
     w0, w1 = NPOSE_WINDOW_S
     fix = {n: heading_fix(headings[n]) for n in headings}
@@ -442,7 +453,7 @@ def run(write: bool = True) -> dict:
             tr.optical.time_s, oracle[n], tr.optical.time_s, tr.optical_angles_rad, 0.0, names=ALL_DOFS, trim_s=0.5)
         res[(n, "_optical")] = {d: float(np.subtract(*np.nanpercentile(tr.optical_angles_rad[d], [95, 5]))) for d in ALL_DOFS}
 
-    main_variants = ["N", "Elbow", "Wrist", "Functional"]
+    main_variants = ["N", "Elbow", "Wrist", "Functional"] + vqf_variants
     extra_variants = ["Elbow, no VCS heading", "Functional, no VCS heading"]
     diag_variants = list(diag_cals) + ["Oracle (optical q_TRF_BCS + headings)"]
     t6, best = section_table6(res, main_variants + extra_variants)
@@ -459,6 +470,9 @@ def run(write: bool = True) -> dict:
         he_rows.append([f"{n:02d}"] + cells)
     hd_rows = [[f"{n:02d}"] + [f"{np.degrees(headings[n][s][0]):+.0f} ({np.degrees(headings[n][s][1]):.0f})" for s in SEGMENTS[1:]]
                for n in sorted(headings)]
+    hv_rows = [[f"{n:02d}"] + [f"{np.degrees(headings_vqf[n][s][0]):+.0f} ({np.degrees(headings_vqf[n][s][1]):.0f})" for s in SEGMENTS[1:]]
+               + [f"{align_q[n]['dip_spread_deg']:.1f}", "yes" if align_q[n]["consistent"] else "**no**"]
+               for n in sorted(headings_vqf)]
     tri_rows = []
     for n in (13, 15, 18):
         tn = triad_normals(trials[n], lags[n])
@@ -487,6 +501,7 @@ def run(write: bool = True) -> dict:
         "pertrial": section_pertrial(res, main_variants + extra_variants + diag_variants, lags),
         "handeye": md_table(["trial", "chest", "upper arm", "forearm", "hand"], he_rows),
         "headings": md_table(["trial", "upper arm", "forearm", "hand"], hd_rows),
+        "headings_vqf": md_table(["trial", "upper arm", "forearm", "hand", "dip spread (°)", "consistent"], hv_rows),
         "triads": md_table(["trial", "ST (chest IMU)", "UA (upper arm IMU)", "LA (forearm IMU)", "HA (hand IMU)"], tri_rows)
                   + f"\n\nIn trial 01 the ST triad's normal (the chest IMU's z) lies {st_yaw:+.1f}° from the optical thorax's "
                     f"anterior axis about the vertical (+ = to the left) and {st_elev:.1f}° above it; the chest IMU's z axis is "

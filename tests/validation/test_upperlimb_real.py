@@ -2,16 +2,20 @@
 
 Floors (RMSE after removing the mean offset, on the single-joint trial of each DOF, best
 of ergocap's calibration variants): shoulder flexion and abduction ≤ 8°, elbow flexion
-≤ 5°, elbow pronation ≤ 12°, wrist flexion and deviation ≤ 8°. The two wrist floors are
-not met on this data; ``docs/validation.md`` ("Why the wrist floors are missed") gives
-the evidence, and the tests are marked xfail with that reason.
+≤ 5°, elbow pronation ≤ 12°, wrist flexion and deviation ≤ 8°. Wrist deviation meets
+its floor once every IMU is re-fused into one magnetic-north frame
+(``heading_alignment = "vqf9d"``, ``ergocap.calibration.align_headings``); wrist
+flexion does not on this data, and ``docs/validation.md`` ("Why the wrist floors are
+missed") gives the evidence, so that test is marked xfail with that reason.
 """
 
 import numpy as np
 import pytest
 
 from ergocap.body.model import build_body_model
-from ergocap.calibration import calibrate
+from dataclasses import replace
+
+from ergocap.calibration import align_headings, calibrate
 from ergocap.kinematics import compute_kinematics
 from ergocap.rotations import angle, conjugate, markley_mean, multiply
 from ergocap.validation.upperlimb import (
@@ -30,9 +34,10 @@ FLOORS_DEG = {
     "right_shoulder_flexion": 8.0, "right_shoulder_abduction": 8.0, "right_elbow_flexion": 5.0,
     "right_elbow_pronation": 12.0, "right_wrist_flexion": 8.0, "right_wrist_deviation": 8.0,
 }
-WRIST_REASON = (
-    "the four DOT IMUs' earth frames differ in heading by 20-80° (hand-eye with the markers) and the hand "
-    "IMU disagrees with its own marker triad by 7° RMS in trial 16; see docs/validation.md"
+WRIST_FLEXION_REASON = (
+    "the hand IMU disagrees with its own marker triad by 7° RMS (peaks 20-45° at the reversals) in trial 16: "
+    "best 9.9° after re-fusing every IMU into one heading (VQF 9D), 8.4° with the headings taken from the "
+    "markers, 10.8° for the optical oracle calibration; see docs/validation.md"
 )
 
 
@@ -62,6 +67,11 @@ def results(trials):
         "Wrist": calibrate(s_plain, npose, {k: f[k] for k in ("wrist_flexion", "wrist_deviation")}),
         "Functional": calibrate(s_default, npose, f),
     }
+    # ergocap's heading alignment: every take re-fused from raw acc/gyr/mag (VQF 9D).
+    al = {n: replace(t, imu=align_headings(t.imu, "vqf9d")[0]) for n, t in trials.items()}
+    npose_al = {"npose": al[1].imu.window(0.0, 1.0)}
+    wrist_al = {"wrist_flexion": al[4].imu, "wrist_deviation": al[5].imu}
+    cals_al = {"N ⊕ VQF 9D": calibrate(s_plain, npose_al), "Wrist ⊕ VQF 9D": calibrate(s_plain, npose_al, wrist_al)}
 
     def fn(cal):
         def run(rec):
@@ -70,6 +80,8 @@ def results(trials):
         return run
 
     fns = {v: fn(c) for v, c in cals.items()}
+    for v, c in cals_al.items():
+        fns[v] = (lambda run: lambda rec: run(align_headings(rec, "vqf9d")[0]))(fn(c))
     return {n: evaluate_trial(trials[n], fns) for n in sorted(set(SINGLE_JOINT_TRIAL.values()))}
 
 
@@ -111,8 +123,8 @@ def test_real_alignment_is_consistent_across_segments(trials, n):
         "right_shoulder_abduction",
         "right_elbow_flexion",
         "right_elbow_pronation",
-        pytest.param("right_wrist_flexion", marks=pytest.mark.xfail(reason=WRIST_REASON, strict=False)),
-        pytest.param("right_wrist_deviation", marks=pytest.mark.xfail(reason=WRIST_REASON, strict=False)),
+        pytest.param("right_wrist_flexion", marks=pytest.mark.xfail(reason=WRIST_FLEXION_REASON, strict=False)),
+        "right_wrist_deviation",
     ],
 )
 def test_floor_on_the_single_joint_trial(results, dof):
@@ -120,3 +132,16 @@ def test_floor_on_the_single_joint_trial(results, dof):
     by_variant = {v: np.degrees(c[dof].rmse_rad) for v, c in res.comparisons.items()}
     best = min(by_variant, key=by_variant.get)
     assert by_variant[best] <= FLOORS_DEG[dof], f"{dof}: {by_variant}"
+
+
+def test_heading_alignment_is_what_meets_the_wrist_deviation_floor(results):
+    res = results[SINGLE_JOINT_TRIAL["right_wrist_deviation"]].comparisons
+    dev = {v: np.degrees(c["right_wrist_deviation"].rmse_rad) for v, c in res.items()}
+    assert dev["Wrist ⊕ VQF 9D"] <= 8.0
+    assert min(dev[v] for v in ("N", "Elbow", "Wrist", "Functional")) > 8.0  # the DOT's own headings
+
+
+def test_heading_alignment_flags_the_trial_with_inconsistent_fields(trials):
+    # Trial 05: the sensors' dip angles spread 29°, re-fusion leaves 50-120° of heading error there.
+    assert not align_headings(trials[5].imu)[1].consistent
+    assert align_headings(trials[17].imu)[1].consistent
