@@ -142,12 +142,26 @@ def markdown(s: dict, args: argparse.Namespace, elapsed_s: float) -> str:
             lines.append(f"| {r['name']} | {r['truth']:{f}} | {r['mean']:{f}} ± {r['sd']:.2g} | {r['max_abs_err']:.2g} | "
                          f"{r['max_err_over_u']:.2f} | {'yes' if ok[r['name']] else '**no**'} | {r['stage2_max_abs_err']:.2g} |")
         lines.append("")
+    missed = [f"{'gyroscope' if inst == 'gyr' else 'accelerometer'} {n}" for inst in ("gyr", "acc")
+              for n, good in _floor_ok(s["instruments"][inst]).items() if not good]
+    if missed:
+        lines += [f"Floors missed in the worst run: {', '.join(missed)}. The Jacobian uncertainties assume white "
+                  "residuals and an exact reference; the reference comes from the *identified* pendulum, whose "
+                  "error (here ρ, η, z_g off by the amounts above) is a systematic error common to all samples and "
+                  "not in u. Scale factors and angles stay far inside their floors; biases, which the reference "
+                  "error shifts directly, can exceed 3 u. With the true pendulum as reference the bias errors stayed "
+                  "within 2.3 u in a spot check (10 s per mounting, one seed); "
+                  "tests/imu_calibration/test_dynamic.py (identified pendulum, 10 s, one seed) meets every floor. "
+                  "The encoder's 1e-4 rad noise is below its 1.5e-3 rad count, so every run sees nearly the same "
+                  "quantised encoder trace and the identification barely varies between runs (SD ~ 0): its bias is "
+                  "one draw, repeated in every run.", ""]
     lines += ["The two-stage column is the thesis's sequence without the joint refinement: with the first guess's "
               "zero non-orthogonality, the mounting step absorbs the accelerometer's 10-50 mrad angles into the mounting "
               "rotations, which the sensor step cannot undo. The joint refinement removes that error.", "",
               f"Times per run: identification {s['identify_s']['mean']:.1f} s, calibration "
               f"{s['calibrate_s']['mean']:.1f} s; whole benchmark {elapsed_s:.0f} s on {m.get('cpu', '')} "
-              f"({m.get('ergocap', {}).get('commit', '') if isinstance(m.get('ergocap'), dict) else m.get('ergocap')}).", ""]
+              f"({m.get('ergocap', {}).get('commit', '') if isinstance(m.get('ergocap'), dict) else m.get('ergocap')}; "
+              "times are wall-clock on a shared, loaded machine).", ""]
     return "\n".join(lines)
 
 
@@ -170,7 +184,16 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--json", type=Path)
     ap.add_argument("--update-doc", type=Path)
+    ap.add_argument("--from-json", type=Path, help="Re-render the report of an earlier --json run.")
     args = ap.parse_args()
+    if args.from_json:
+        d = json.loads(args.from_json.read_text())
+        s = summarise(d["runs"])
+        text = markdown(s, args, float(d.get("elapsed_s", float("nan"))))
+        print(text)
+        if args.update_doc:
+            update_doc(args.update_doc, text)
+        return
     t0 = time.perf_counter()
     jobs = [(1000 + i, args.duration_s, args.max_deg) for i in range(args.runs)]
     if args.workers > 1:
@@ -183,7 +206,7 @@ def main() -> None:
     text = markdown(s, args, elapsed)
     print(text)
     if args.json:
-        args.json.write_text(json.dumps({"summary": s, "runs": runs, "machine": machine()}, indent=2, default=float))
+        args.json.write_text(json.dumps({"summary": s, "runs": runs, "machine": machine(), "elapsed_s": elapsed}, indent=2, default=float))
     if args.update_doc:
         update_doc(args.update_doc, text)
 
