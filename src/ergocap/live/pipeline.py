@@ -310,6 +310,48 @@ def exposure_batch(angles_rad: Array, angle_names: Sequence[str], config: Pipeli
     return Exposure(m.specs, zf, cov, len(angles_rad) - cov, float(rate_hz))
 
 
+class _ExposureStore:
+    """Zone, covered and uncovered frame counts of every worker of one exposure model, one row each.
+
+    One matrix per model lets :meth:`LivePipeline.flush` add a whole tick's frames with
+    three ``bincount`` calls, whatever the number of workers, instead of three array
+    operations per frame. Rows are never reused (a recalibrated worker takes a new one).
+    """
+
+    __slots__ = ("zone", "cov", "unc", "rows")
+
+    def __init__(self, n_slots: int, n_specs: int, capacity: int = 16) -> None:
+        self.zone = np.zeros((capacity, n_slots), dtype=np.int64)
+        self.cov = np.zeros((capacity, n_specs), dtype=np.int64)
+        self.unc = np.zeros((capacity, n_specs), dtype=np.int64)
+        self.rows = 0
+
+    def new_row(self) -> int:
+        if self.rows == self.zone.shape[0]:  # grow by doubling; workers read their row by index
+            self.zone = np.concatenate([self.zone, np.zeros_like(self.zone)])
+            self.cov = np.concatenate([self.cov, np.zeros_like(self.cov)])
+            self.unc = np.concatenate([self.unc, np.zeros_like(self.unc)])
+        self.rows += 1
+        return self.rows - 1
+
+    def add(self, rows: NDArray[np.int64], slots: NDArray[np.int64], valid: NDArray[np.bool_]) -> None:
+        """Count ``(B, A)`` zone slots of frames of the workers in ``rows (B,)``."""
+        cap, ns = self.zone.shape
+        na = self.cov.shape[1]
+        r = rows[:, None]
+        if valid.all():
+            self.zone += np.bincount((r * ns + slots).ravel(), minlength=cap * ns).reshape(cap, ns)
+            self.cov += np.bincount(rows, minlength=cap)[:, None]
+            return
+        self.zone += np.bincount((r * ns + slots)[valid], minlength=cap * ns).reshape(cap, ns)
+        flat = r * na + np.arange(na)
+        self.cov += np.bincount(flat[valid], minlength=cap * na).reshape(cap, na)
+        self.unc += np.bincount(flat[~valid], minlength=cap * na).reshape(cap, na)
+
+
+_EMPTY_STORE = _ExposureStore(0, 0, capacity=1)  # workers without a calibration: nothing to count
+
+
 # --------------------------------------------------------------------------------------
 # Per-worker state.
 
@@ -334,6 +376,8 @@ class FrameResult:
         Segments whose quaternion passed validation.
     late : bool
         A late frame (filled a missing span): counted in the exposure, not "current".
+    all_valid : bool
+        ``valid.all()``, computed once (the per-frame bookkeeping reads it).
     scores : dict
         Per-frame scores from the ergonomics stages (empty without them).
     """
@@ -345,6 +389,7 @@ class FrameResult:
     valid: NDArray[np.bool_]
     q_ECS_TRF: Array
     late: bool = False
+    all_valid: bool = True
     done_time_s: float = 0.0
     q_VCS_BCS: Array | None = None
     angles_rad: Array | None = None
@@ -425,10 +470,26 @@ class WorkerState:
     # -- exposure ----------------------------------------------------------------------
     def _reset_exposure(self) -> None:
         m = self.exposure_model
-        a = len(m.specs) if m is not None else 0
-        self.zone_frames = np.zeros(m.n_slots if m is not None else 0, dtype=np.int64)
-        self.covered_frames = np.zeros(a, dtype=np.int64)
-        self.uncovered_frames = np.zeros(a, dtype=np.int64)
+        if m is None:
+            self._store, self._row = _EMPTY_STORE, 0
+        else:
+            self._store = self.pipeline._exposure_store(m)
+            self._row = self._store.new_row()
+
+    @property
+    def zone_frames(self) -> NDArray[np.int64]:
+        """Frames in each zone so far (a view of the worker's row)."""
+        return self._store.zone[self._row]
+
+    @property
+    def covered_frames(self) -> NDArray[np.int64]:
+        """Frames in which each zoned angle had a value."""
+        return self._store.cov[self._row]
+
+    @property
+    def uncovered_frames(self) -> NDArray[np.int64]:
+        """Processed frames in which each zoned angle had none (lost frames not included)."""
+        return self._store.unc[self._row]
 
     def exposure(self) -> Exposure | None:
         """Running exposure (lost frames count as uncovered for every angle)."""
@@ -518,6 +579,23 @@ def skeleton_bones(body: BodyModel, point_names: Sequence[str]) -> list[tuple[in
 ScoreStage = Callable[[Sequence[WorkerState], Sequence[FrameResult], Array, Sequence[str]], None]
 
 
+def _validate_quats(q: Array, tol: float) -> tuple[Array, Any, Any]:
+    """Renormalise quaternion rows ``(..., 4)``; a NaN row or one whose norm is further than
+    ``tol`` from 1 becomes NaN (a gap). Returns ``(q, NaN rows, non-unit rows)`` counted
+    over the last-but-one axis, or ``(q, None, None)`` when every row is good.
+
+    The norm is written out component by component so that one packet and a burst of
+    packets give bit-identical results (no reduction whose order depends on the shape).
+    """
+    qq = q * q
+    n = np.sqrt(qq[..., 0] + qq[..., 1] + qq[..., 2] + qq[..., 3])
+    good = np.abs(n - 1.0) <= tol  # False for NaN too
+    if good.all():
+        return q / n[..., None], None, None
+    finite = np.isfinite(n)
+    return (q / np.where(good, n, np.nan)[..., None], (~finite).sum(axis=-1), (finite & ~good).sum(axis=-1))
+
+
 class LivePipeline:
     """The per-frame pipeline for every worker of a service.
 
@@ -564,6 +642,7 @@ class LivePipeline:
         self._sensor_cache: dict[str, int | None] = {}
         self._models: dict[int, tuple[BodyCalibration, KinematicsModel]] = {}
         self._exposures: dict[int, ExposureModel] = {}
+        self._stores: dict[int, tuple[ExposureModel, _ExposureStore]] = {}
         self._ready: list[tuple[WorkerState, FrameResult]] = []
         self._ident = identity_calibration(self.segments)
         self._seg_index = {s: i for i, s in enumerate(self.segments)}
@@ -594,6 +673,13 @@ class LivePipeline:
             e = ExposureModel.build(self.config.zones, model.angle_names)
             self._exposures[key] = e
         return e
+
+    def _exposure_store(self, em: ExposureModel) -> _ExposureStore:
+        hit = self._stores.get(id(em))
+        if hit is None:
+            hit = (em, _ExposureStore(em.n_slots, len(em.specs)))
+            self._stores[id(em)] = hit
+        return hit[1]
 
     def worker(self, name: str) -> WorkerState:
         """The state of a worker, created on first use."""
@@ -661,17 +747,74 @@ class LivePipeline:
         Never raises on bad data: malformed packets, unknown sensors and invalid
         quaternions are counted in :attr:`stats`.
         """
+        self._ingest(pkt, None)
+
+    def ingest_many(self, packets: Sequence[SensorPacket], quat: Array | None = None) -> None:
+        """:meth:`ingest` for a burst of packets, validating their quaternions in one pass.
+
+        The result is that of ingesting them one by one, in order. Whole-suit packets that
+        share one sensor tuple (every MVN or simulated suit datagram of a tick) are
+        validated and reordered with a handful of array operations for the whole burst;
+        anything else goes packet by packet.
+
+        Parameters
+        ----------
+        packets : sequence of SensorPacket
+        quat : numpy.ndarray, shape (B, S, 4), optional
+            The packets' quaternions already stacked (the MVN decoder has them so), so
+            that ``quat[b]`` is ``packets[b].quat``.
+        """
+        n = len(packets)
+        fast = None
+        if n >= 2:
+            try:
+                s0 = packets[0].sensors
+                if all(p.sensors is s0 or p.sensors == s0 for p in packets):
+                    sensors = tuple(s0)
+                    rows, segs, unknown, whole = self._rows(sensors)
+                    q = np.asarray(quat if quat is not None else np.stack([p.quat for p in packets]), dtype=float)
+                    if whole is not None and rows.size and q.shape == (n, len(sensors), 4):
+                        fast = (q, rows, whole)
+            except (TypeError, ValueError, AttributeError):
+                fast = None
+        if fast is None:
+            for p in packets:
+                self._ingest(p, None)
+            return
+        q, rows, whole = fast
+        qs = q[:, rows] if rows.size != q.shape[1] else q
+        qs, bad_nan, bad_nonunit = _validate_quats(qs, self.config.unit_tolerance)
+        k = len(self.segments)
+        if whole.size == k:
+            fq = qs[:, whole]
+        else:
+            fq = np.full((n, k, 4), np.nan)
+            fq[:, whole] = qs
+        valid = np.isfinite(fq[..., 0])
+        all_valid = valid.all(axis=1).tolist()
+        if bad_nan is None:
+            for b in range(n):
+                self._ingest(packets[b], (fq[b], valid[b], all_valid[b], 0, 0))
+        else:
+            bn, bu = bad_nan.tolist(), bad_nonunit.tolist()
+            for b in range(n):
+                self._ingest(packets[b], (fq[b], valid[b], all_valid[b], bn[b], bu[b]))
+
+    def _ingest(self, pkt: SensorPacket, pre: tuple[Array, NDArray[np.bool_], bool, int, int] | None) -> None:
+        """One packet; ``pre`` = (frame in segment order, valid, all valid, NaN rows, non-unit
+        rows) when :meth:`ingest_many` validated it already."""
         st = self.stats
         st.packets += 1
         try:
-            sensors = tuple(pkt.sensors)
-            q = np.asarray(pkt.quat, dtype=float)
-            if q.shape != (len(sensors), 4) or not sensors:
-                raise ValueError
+            sensors = pkt.sensors if type(pkt.sensors) is tuple else tuple(pkt.sensors)
+            if pre is None:
+                q = np.asarray(pkt.quat, dtype=float)
+                if q.shape != (len(sensors), 4) or not sensors:
+                    raise ValueError
             counter_in = pkt.counter
             t = float(pkt.sample_time_s)
             arrival = float(pkt.arrival_time_s)
-            w_name = str(pkt.worker)
+            w_name = pkt.worker if type(pkt.worker) is str else str(pkt.worker)
         except (TypeError, ValueError, AttributeError):
             st.dropped_malformed += 1
             return
@@ -712,26 +855,34 @@ class LivePipeline:
         else:
             st.dropped_duplicate += 1
             return
-        qs = q[rows] if rows.size != len(sensors) else q
-        # Validation (of accepted packets only: a duplicate is not counted twice): NaN or non-unit rows are gaps, the rest renormalised.
-        n = np.sqrt(np.einsum("ij,ij->i", qs, qs))
-        good = np.abs(n - 1.0) <= self.config.unit_tolerance  # False for NaN too
-        if not good.all():
-            finite = np.isfinite(n)
-            st.quat_nan += int((~finite).sum())
-            st.quat_nonunit += int((finite & ~good).sum())
-        qs = qs / np.where(good, n, np.nan)[:, None]
+        # Validation is counted for accepted packets only: a duplicate is not counted twice.
+        if pre is None:
+            qs, bn, bu = _validate_quats(q[rows] if rows.size != len(sensors) else q, self.config.unit_tolerance)
+            if bn is not None:
+                st.quat_nan += int(bn)
+                st.quat_nonunit += int(bu)
+            fq = valid = None
+        else:
+            fq, valid, all_valid, bn, bu = pre
+            if bn or bu:
+                st.quat_nan += bn
+                st.quat_nonunit += bu
         if state == "new":
             w._observe_rate(counter, t)
         if whole is not None and state != "partial":
             self._enter(w, counter, state)
-            if whole.size == len(self.segments):
-                fq = qs[whole]
+            if fq is None:
+                if whole.size == len(self.segments):
+                    fq = qs[whole]
+                else:
+                    fq = np.full((len(self.segments), 4), np.nan)
+                    fq[whole] = qs
+                self._queue(w, counter, t, arrival, fq, state == "late")
             else:
-                fq = np.full((len(self.segments), 4), np.nan)
-                fq[whole] = qs
-            self._queue(w, counter, t, arrival, fq, state == "late")
+                self._ready.append((w, FrameResult(w.name, counter, t, arrival, valid, fq, state == "late", all_valid)))
         else:
+            if fq is not None:
+                qs = fq[segs]  # back to packet-row order (fq[segs[i]] is row i)
             p = w.partials.get(counter)
             if p is None:
                 p = _Partial(len(self.segments), state == "late")
@@ -758,7 +909,7 @@ class LivePipeline:
 
     def _queue(self, w: WorkerState, counter: int, t: float, arrival: float, q: Array, late: bool) -> None:
         valid = np.isfinite(q[:, 0])
-        self._ready.append((w, FrameResult(w.name, counter, t, arrival, valid, q, late)))
+        self._ready.append((w, FrameResult(w.name, counter, t, arrival, valid, q, late, bool(valid.all()))))
 
     def _advance(self, w: WorkerState, counter: int) -> None:
         """A new newest counter: the frames skipped over become a missing span."""
@@ -843,35 +994,29 @@ class LivePipeline:
                 groups.setdefault(id(w.model), []).append(i)
         for idxs in groups.values():
             model = ready[idxs[0]][0].model
-            q = np.stack([ready[i][1].q_ECS_TRF for i in idxs]) if len(idxs) > 1 else ready[idxs[0]][1].q_ECS_TRF[None]
+            gw = [ready[i][0] for i in idxs]
+            gf = [ready[i][1] for i in idxs]
+            q = np.stack([f.q_ECS_TRF for f in gf]) if len(gf) > 1 else gf[0].q_ECS_TRF[None]
             qv, ang, pos = solve(model, q)
-            for j, i in enumerate(idxs):
-                f = ready[i][1]
+            for j, f in enumerate(gf):
                 f.q_VCS_BCS, f.angles_rad, f.positions_m = qv[j], ang[j], pos[j]
-            # Exposure for the whole group at once; then per-worker accumulation.
-            em = ready[idxs[0]][0].exposure_model
+            # Exposure for the whole group at once, into the model's per-worker count matrix.
+            em = gw[0].exposure_model
             if em is not None and em.specs:
                 slots, valid = em.classify(ang)
-                for j, i in enumerate(idxs):
-                    w = ready[i][0]
-                    v = valid[j]
-                    if v.all():
-                        w.zone_frames[slots[j]] += 1
-                        w.covered_frames += 1
-                    else:
-                        w.zone_frames[slots[j][v]] += 1
-                        w.covered_frames += v
-                        w.uncovered_frames += ~v
+                store = gw[0]._store
+                store.add(np.fromiter((w._row for w in gw), dtype=np.int64, count=len(gw)), slots, valid)
             # Scores: one vectorised call per stage for the whole group, as in the batch path.
             for stage in self.score_stages:
-                stage([ready[i][0] for i in idxs], [ready[i][1] for i in idxs], ang, model.angle_names)
+                stage(gw, gf, ang, model.angle_names)
         st = self.stats
         for w, f in ready:
             w.frames += 1
-            st.frames += 1
-            if not f.valid.all():
+            if not f.all_valid:
                 w.segment_invalid += ~f.valid
-            self._track_sensor_gaps(w, f)
+                self._track_sensor_gaps(w, f)
+            elif w._sensor_gap_open:
+                self._track_sensor_gaps(w, f)
             if f.late:
                 w.frames_late += 1
                 st.frames_late += 1
@@ -879,10 +1024,13 @@ class LivePipeline:
                 w.last = f
             if w.capture is not None and not f.late:
                 w.capture.append(f)
+        st.frames += len(ready)
         now = self.clock()
+        out = []
         for _, f in ready:
             f.done_time_s = now
-        return [f for _, f in ready]
+            out.append(f)
+        return out
 
     def push(self, pkt: SensorPacket) -> list[FrameResult]:
         """:meth:`ingest` then :meth:`flush` (one packet at a time; tests and replays)."""
@@ -1174,56 +1322,85 @@ class IndexScoreStage:
     def __init__(self, name: str, kernel: Callable[[Array, Sequence[str], str], tuple[Array, NDArray[np.bool_]]],
                  top: int, high: int) -> None:
         self.name, self.kernel, self.top, self.high = name, kernel, top, high
-        self._sides: dict[int, tuple[tuple[str, ...], list[str]]] = {}
+        self._sides: dict[int, tuple[tuple[str, ...], list[str], NDArray[np.int64] | None]] = {}
+        k = name
+        self._keys = (f"{k}_max", f"{k}_mean", f"{k}_high_share", f"{k}_uncovered_s")
+
+    def _plan(self, names: Sequence[str]) -> tuple[tuple[str, ...], list[str], NDArray[np.int64] | None]:
+        # Keyed by identity (one tuple per kinematics model), the tuple kept alive with the plan.
+        hit = self._sides.get(id(names))
+        if hit is None or hit[0] is not names:
+            sides = [s for s in ("right", "left") if f"{s}_shoulder_flexion" in names]
+            swap = None
+            if len(sides) == 2:
+                # Column order that puts every left angle where its right twin is, and back:
+                # the left side scored as "right" on these columns reads the same numbers.
+                idx = {n: i for i, n in enumerate(names)}
+                swap = np.arange(len(names))
+                for n, i in idx.items():
+                    for a, b in (("right_", "left_"), ("left_", "right_")):
+                        if n.startswith(a) and b + n[len(a):] in idx:
+                            swap[i] = idx[b + n[len(a):]]
+            hit = (names, sides, swap)
+            self._sides[id(names)] = hit
+        return hit
 
     def sides(self, names: Sequence[str]) -> list[str]:
         """Sides with a shoulder angle (RULA/REBA score one arm at a time)."""
-        hit = self._sides.get(id(names))
-        if hit is None:
-            sides = [s for s in ("right", "left") if f"{s}_shoulder_flexion" in names]
-            hit = (tuple(names), sides)
-            self._sides[id(names)] = hit
-        return hit[1]
+        return self._plan(names)[1]
 
     def batch(self, angles_rad: Array, names: Sequence[str]) -> Array:
-        """Per-frame score (worst side; NaN where unscored) of ``(N, D)`` angles: the batch scorer."""
-        out = None
-        for side in self.sides(names) or ["right"]:
-            sc, ok = self.kernel(angles_rad, names, side)
+        """Per-frame score (worst side; NaN where unscored) of ``(N, D)`` angles: the batch scorer.
+
+        With both arms, the two sides go through **one** kernel call: the frames, then the
+        same frames with right and left columns swapped, scored as the right side. The
+        kernel is elementwise over frames, so each half equals its own per-side call.
+        """
+        _, sides, swap = self._plan(names)
+        a = np.asarray(angles_rad, dtype=float)
+        if swap is not None:
+            n = a.shape[0]
+            sc, ok = self.kernel(np.concatenate([a, a[:, swap]]), names, "right")
             v = np.where(ok, sc.astype(float), np.nan)
             # The worst side; a side that cannot be scored leaves the frame unscored (NaN
             # propagates through np.maximum), rather than reporting the other side alone.
-            out = v if out is None else np.maximum(out, v)
-        return out
+            return np.maximum(v[:n], v[n:])
+        sc, ok = self.kernel(a, names, (sides or ["right"])[0])
+        return np.where(ok, sc.astype(float), np.nan)
 
     def __call__(self, workers: Sequence[WorkerState], frames: Sequence[FrameResult], angles_rad: Array,
                  names: Sequence[str]) -> None:
         sc = self.batch(angles_rad, names).tolist()
-        key = self.name
-        rate = None
+        key, high = self.name, self.high
+        touched: dict[int, WorkerState] = {}
         for w, f, v in zip(workers, frames, sc):
-            # Plain-Python running state: a handful of int operations per frame, no numpy calls.
+            # Plain-Python running state ([histogram, scored frames, sum, max, high]): a few
+            # int operations per frame, no numpy calls; the running figures once per worker.
             h = w.score_state.get(key)
             if h is None:
-                h = w.score_state[key] = {"hist": [0] * (self.top + 2), "n": 0, "sum": 0.0, "max": 0, "high": 0}
+                h = w.score_state[key] = [[0] * (self.top + 2), 0, 0, 0, 0]
             f.scores[key] = v
-            r = w.scores_running
             if v != v:
-                h["hist"][0] += 1
+                h[0][0] += 1
             else:
                 iv = int(v)
-                h["hist"][iv] += 1
-                h["n"] += 1
-                h["sum"] += iv
-                h["high"] += iv >= self.high
-                if iv > h["max"]:
-                    h["max"] = iv
-                n = h["n"]
-                r[f"{key}_max"] = float(h["max"])
-                r[f"{key}_mean"] = h["sum"] / n
-                r[f"{key}_high_share"] = h["high"] / n
-            rate = w.rate_hz or float("nan")
-            r[f"{key}_uncovered_s"] = h["hist"][0] / rate
+                h[0][iv] += 1
+                h[1] += 1
+                h[2] += iv
+                if iv >= high:
+                    h[4] += 1
+                if iv > h[3]:
+                    h[3] = iv
+            touched[id(w)] = w
+        k_max, k_mean, k_high, k_unc = self._keys
+        for w in touched.values():
+            hist, n, tot, mx, hi = w.score_state[key]
+            r = w.scores_running
+            if n:
+                r[k_max] = float(mx)
+                r[k_mean] = tot / n
+                r[k_high] = hi / n
+            r[k_unc] = hist[0] / (w.rate_hz or float("nan"))
 
 
 def default_score_stages() -> list[IndexScoreStage]:
