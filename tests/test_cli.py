@@ -88,3 +88,21 @@ def test_bad_inputs_give_named_errors(tmp_path, calibrated):
     bad.write_text("{not json")
     r = runner.invoke(app, ["kinematics", str(T / "18_drinking"), "--suit", str(EX / "suit.toml"), "--calibration", str(bad), "-o", str(tmp_path / "a.csv")])
     assert r.exit_code == 2 and "bad.json" in r.output and "line 1" in r.output
+
+
+def test_heading_alignment_is_recorded_and_reused(tmp_path):
+    """--heading-alignment vqf9d re-fuses every take; kinematics reuses the calibration's choice."""
+    cal = tmp_path / "cal.json"
+    r = runner.invoke(app, ["calibrate-body", str(EX / "suit.toml"), "--static", f"npose={T / '01_N_cali'}:0-1",
+                            "--functional", f"wrist_deviation={T / '05_wDevCali'}", "--heading-alignment", "vqf9d",
+                            "-o", str(cal)])
+    assert r.exit_code == 0, r.output
+    assert BodyCalibration.load(cal).vcs["heading_alignment"] == "vqf9d"
+    out = tmp_path / "a.csv"
+    r = runner.invoke(app, ["kinematics", str(T / "18_drinking"), "--suit", str(EX / "suit.toml"),
+                            "--calibration", str(cal), "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    assert np.isfinite(read_table_csv(out)["right_wrist_flexion_deg"]).mean() > 0.99
+    r = runner.invoke(app, ["calibrate-body", str(EX / "suit.toml"), "--static", f"npose={T / '01_N_cali'}",
+                            "--heading-alignment", "magic", "-o", str(cal)])
+    assert r.exit_code == 2 and "magic" in r.output

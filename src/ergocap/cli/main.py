@@ -32,12 +32,27 @@ def _fail(msg: str) -> NoReturn:
     raise typer.Exit(2)
 
 
-def _read(path: Path, suit: Suit) -> Recording:
+def _read(path: Path, suit: Suit, heading_alignment: Optional[str] = None) -> Recording:
+    """Read a trial as the suit says; re-fuse it into one shared heading if asked to.
+
+    Every take of a calibration and of its analysis goes through the same alignment:
+    a calibration made in one set of fusion headings does not carry over to another.
+    """
+    from ..calibration.heading import align_headings
     from ..io import read_trial
 
     rec = read_trial(path, format=suit.format)
     rec.source.setdefault("path", str(path))
+    method = heading_alignment or suit.heading_alignment
+    if method != "none":
+        rec, q = align_headings(rec, method)
+        if not q.consistent:
+            console.print(f"[yellow]warning:[/] {path}: the IMUs do not see one magnetic field "
+                          f"(dip angles spread {q.dip_spread_deg:.0f}°): headings may still disagree")
     return rec
+
+
+_ALIGN_HELP = "Re-fuse raw acc/gyr/mag so all IMUs share one heading: none, vqf9d, vqf9d_online (default: the suit's)."
 
 
 def _parse_spec(spec: str, allowed: tuple[str, ...], option: str) -> tuple[str, Path, Optional[tuple[float, float]]]:
@@ -77,6 +92,7 @@ def calibrate_body(
     height_m: Optional[float] = typer.Option(None, "--height-m", help="Stature in metres (for segment lengths and the C-pose)."),
     model: Optional[str] = typer.Option(None, "--model", help="drillis_contini (default), deleva_male, deleva_female."),
     accelerometer: bool = typer.Option(False, "--accelerometer-up", help="Take the vertical from the accelerometer instead of the fusion frame."),
+    heading_alignment: Optional[str] = typer.Option(None, "--heading-alignment", help=_ALIGN_HELP),
     output: Path = typer.Option(..., "-o", "--output", help="Calibration JSON to write."),
 ) -> None:
     """Sensor-to-segment calibration from static poses and functional movements."""
@@ -86,7 +102,7 @@ def calibrate_body(
         statics: dict[str, Recording] = {}
         for spec in static:
             pose, path, win = _parse_spec(spec, POSES, "--static")
-            rec = _read(path, suit)
+            rec = _read(path, suit, heading_alignment)
             t0, t1 = win if win is not None else (0.0, 1.0)
             w = rec.window(t0, t1)
             w.source["window_offset_s"] = t0
@@ -94,9 +110,11 @@ def calibrate_body(
         funcs: dict[str, Recording] = {}
         for spec in functional:
             mv, path, win = _parse_spec(spec, tuple(MOVEMENTS), "--functional")
-            rec = _read(path, suit)
+            rec = _read(path, suit, heading_alignment)
             funcs[mv] = rec.window(*win) if win is not None else rec
         cal = calibrate(suit, statics, funcs, body=body, use_accelerometer=accelerometer)
+        # Kinematics must read its trials with the same alignment as the calibration's.
+        cal.vcs["heading_alignment"] = heading_alignment or suit.heading_alignment
     except InputError as e:
         _fail(str(e))
     output.parent.mkdir(parents=True, exist_ok=True)
@@ -124,6 +142,7 @@ def kinematics(
     mot: Optional[Path] = typer.Option(None, "--mot", help="OpenSim .mot of the joint angles."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="PNG plot of the joint angles."),
     height_m: Optional[float] = typer.Option(None, "--height-m", help="Override the stature of the calibration."),
+    heading_alignment: Optional[str] = typer.Option(None, "--heading-alignment", help=_ALIGN_HELP + " Use the calibration's."),
 ) -> None:
     """Joint angles and segment positions of a trial."""
     try:
@@ -132,7 +151,7 @@ def kinematics(
         body = _body_for(suit, cal, height_m, None)
         with Progress(console=console, transient=True) as prog:
             task = prog.add_task("reading", total=3)
-            rec = _read(trial, suit)
+            rec = _read(trial, suit, heading_alignment or cal.vcs.get("heading_alignment"))
             prog.update(task, advance=1, description="kinematics")
             res = compute_kinematics(rec, suit, cal, body)
             prog.update(task, advance=1, description="writing")

@@ -5,6 +5,8 @@ Example (``examples/upperlimb_imu_optical/suit.toml``)::
     name = "upperlimb_imu_optical"
     format = "movella_dot"        # reader used for the per-sensor files of a trial folder
     ecs = "ENU"                   # fusion earth frame: ENU, NWU (z up) or NED (z down)
+    heading_alignment = "none"    # or "vqf9d": re-fuse raw acc/gyr/mag so that all IMUs
+                                  # share one magnetic-north frame (ergocap.calibration.heading)
 
     [vcs]                         # the heading-free virtual frame of thesis Eq. 3
     segment = "chest"             # the IMU whose mounting is known
@@ -49,6 +51,8 @@ ECS_UP: dict[str, tuple[float, float, float]] = {
 _AXES = {"x": 0, "y": 1, "z": 2}
 #: Functional movements about a medio-lateral axis, usable to fix the VCS heading.
 _HEADING_MOVEMENTS = ("elbow_flexion", "knee_flexion", "ankle_flexion")
+#: Keys of ergocap.calibration.heading.HEADING_ALIGNMENTS (a literal: importing it here would be circular).
+HEADING_ALIGNMENTS = ("none", "vqf9d", "vqf9d_online")
 
 
 def parse_axis(text: str, where: str = "axis") -> np.ndarray:
@@ -96,6 +100,9 @@ class Suit:
         Axis of that IMU (in its TRF) that points anteriorly.
     vcs_heading : str or None
         Functional movement whose medio-lateral axis fixes the VCS heading.
+    heading_alignment : str
+        ``"none"``, ``"vqf9d"`` or ``"vqf9d_online"``: re-fuse every take from raw data
+        before calibration and kinematics (see :func:`ergocap.calibration.align_headings`).
     format : str or None
         Reader for per-sensor files.
     subject : dict
@@ -110,6 +117,7 @@ class Suit:
     vcs_segment: str = "pelvis"
     vcs_forward_axis: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
     vcs_heading: str | None = None
+    heading_alignment: str = "none"
     format: str | None = None
     subject: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
@@ -194,6 +202,9 @@ def load_suit(path: str | Path) -> Suit:
     heading = vcs.get("heading")
     if heading is not None and heading not in _HEADING_MOVEMENTS:
         raise InputError(f"suit file {path}: vcs.heading = {heading!r}: expected one of {list(_HEADING_MOVEMENTS)}")
+    alignment = str(data.get("heading_alignment", "none"))
+    if alignment not in HEADING_ALIGNMENTS:
+        raise InputError(f"suit file {path}: heading_alignment = {alignment!r}: expected one of {list(HEADING_ALIGNMENTS)}")
     subject = data.get("subject", {})
     if not isinstance(subject, dict):
         raise InputError(f"suit file {path}: [subject] must be a table")
@@ -207,6 +218,7 @@ def load_suit(path: str | Path) -> Suit:
         vcs_segment=vseg,
         vcs_forward_axis=fwd,
         vcs_heading=heading,
+        heading_alignment=alignment,
         format=data.get("format"),
         subject=subject,
         path=path,
