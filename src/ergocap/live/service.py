@@ -257,6 +257,9 @@ class LiveService:
         loop = asyncio.get_running_loop()
         rec = self.recorder
         try:
+            if hasattr(self.source, "batches"):
+                await self._run_batches()
+                return
             async for pkt in self.source.packets():
                 try:
                     if rec is not None:
@@ -279,6 +282,22 @@ class LiveService:
             self.pipeline.drain()
             self.flush()
             self.source_done = True
+
+    async def _run_batches(self) -> None:
+        """Bursts from a source that hands them over whole: ingest each in one pass, then
+        process it at once (no extra trip round the event loop between arrival and scores)."""
+        rec = self.recorder
+        pl = self.pipeline
+        async for pkts, quat in self.source.batches():
+            if rec is not None:
+                for pkt in pkts:
+                    rec.write_packet(pkt)  # everything received, before any judgement of it
+            try:
+                pl.ingest_many(pkts, quat)
+            except Exception:  # not expected (ingest counts bad data itself); counted, the stream goes on
+                pl.stats.dropped_malformed += 1
+                log.debug("burst ingest failed", exc_info=True)
+            self.flush()
 
     def flush(self) -> list[FrameResult]:
         """Process the queued frames; warnings; latency."""

@@ -6,7 +6,7 @@ import asyncio
 import collections
 import threading
 import time
-from typing import AsyncIterator, Iterable
+from typing import Any, AsyncIterator, Iterable
 
 from ..types import SensorPacket, SourceStats
 
@@ -27,10 +27,13 @@ class QueueSource:
 
     A receiver thread decodes what arrives and hands batches of packets to the event
     loop with :meth:`_push` (one ``call_soon_threadsafe`` per batch, not per packet, so a
-    burst of datagrams costs one wake-up). :meth:`packets` yields them in arrival order.
+    burst of datagrams costs one wake-up). :meth:`packets` yields them in arrival order;
+    :meth:`batches` yields the bursts as they were handed over (the service ingests a
+    burst in one pass). A source that reads on the event loop itself (MVN UDP) calls
+    :meth:`_accept` directly from its reader callback.
 
     Subclasses implement :meth:`_run` (the thread body; return when ``self._stop`` is
-    set) and may override :meth:`_release`.
+    set) and may override :meth:`_start` and :meth:`_release`.
     """
 
     name = "source"
@@ -40,7 +43,9 @@ class QueueSource:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._buf: collections.deque[SensorPacket] = collections.deque()
+        # Bursts as handed over: (packets, stacked quaternions or None).
+        self._buf: collections.deque[tuple[list[SensorPacket], Any]] = collections.deque()
+        self._backlog = 0
         self._wake: asyncio.Event | None = None
         self._ended = False
         self._closed = False
@@ -77,13 +82,16 @@ class QueueSource:
                 pass
 
     # -- event loop side --------------------------------------------------------------
-    def _accept(self, batch: list[SensorPacket]) -> None:
-        room = MAX_BACKLOG - len(self._buf)
+    def _accept(self, batch: list[SensorPacket], quat: Any = None) -> None:
+        room = MAX_BACKLOG - self._backlog
         if room < len(batch):
             lost = len(batch) - max(room, 0)
             self.stats.extra["dropped_backlog"] = self.stats.extra.get("dropped_backlog", 0) + lost
             batch = batch[: max(room, 0)]
-        self._buf.extend(batch)
+            quat = None if quat is None else quat[: len(batch)]
+        if batch:
+            self._buf.append((batch, quat))
+            self._backlog += len(batch)
         if self._wake is not None:
             self._wake.set()
 
@@ -100,6 +108,29 @@ class QueueSource:
         self._thread = threading.Thread(target=self._thread_main, name=f"ergocap-{self.name}", daemon=True)
         self._thread.start()
 
+    async def batches(self) -> AsyncIterator[tuple[list[SensorPacket], Any]]:
+        """Yield bursts of packets as they arrive until the source ends or is closed.
+
+        Yields
+        ------
+        packets : list of SensorPacket
+        quat : numpy.ndarray of shape (B, S, 4) or None
+            The packets' quaternions stacked, when the decoder had them so.
+        """
+        self._start()
+        assert self._wake is not None
+        while True:
+            while self._buf:
+                b = self._buf.popleft()
+                self._backlog -= len(b[0])
+                yield b
+            if self._ended or self._closed:
+                return
+            self._wake.clear()
+            if self._buf or self._ended or self._closed:
+                continue
+            await self._wake.wait()
+
     async def packets(self) -> AsyncIterator[SensorPacket]:
         """Yield packets as they arrive until the source ends or is closed.
 
@@ -107,17 +138,9 @@ class QueueSource:
         ------
         SensorPacket
         """
-        self._start()
-        assert self._wake is not None
-        while True:
-            while self._buf:
-                yield self._buf.popleft()
-            if self._ended or self._closed:
-                return
-            self._wake.clear()
-            if self._buf or self._ended or self._closed:
-                continue
-            await self._wake.wait()
+        async for batch, _ in self.batches():
+            for p in batch:
+                yield p
 
     def _release(self) -> None:
         """Close sockets / inlets (called once, from :meth:`close`)."""

@@ -18,6 +18,7 @@ is split over several (datagram counter 0, 1, … with 0x80 on the last) and rea
 
 from __future__ import annotations
 
+import asyncio
 import socket
 import struct
 import time
@@ -185,6 +186,8 @@ class MvnAssembler:
         self.max_pending = max_pending
         self._pending: dict[tuple[int, int], list[tuple[MvnPose, bytes]]] = {}
         self._names: dict[int, str] = {}
+        self._tuples: dict[bytes, tuple[str, ...]] = {}  # segment-id row -> sensor names
+        self._workers: dict[int, str] = {}
 
     def _name(self, i: int) -> str:
         n = self._names.get(i)
@@ -242,12 +245,96 @@ class MvnAssembler:
         )
 
 
+    def feed_many(self, datagrams: Sequence[bytes], arrivals: Sequence[float]) -> tuple[list[SensorPacket], NDArray[np.float64] | None]:
+        """Decode a burst of datagrams: the packets :meth:`feed` would give, in order.
+
+        The common case — every datagram a whole sample (one datagram, no continuation)
+        with the same segment ids — is decoded with one ``frombuffer`` for the whole
+        burst; the stacked quaternions are returned too (``quat[b]`` is
+        ``packets[b].quat``) so the pipeline validates them in one pass. Anything else is
+        decoded datagram by datagram (and the second value is None).
+        """
+        n = len(datagrams)
+        if n == 0:
+            return [], None
+        hs, cap = HEADER.size, self.max_bytes
+        unpack = HEADER.unpack_from
+        heads = []
+        n0 = -1
+        for d in datagrams:
+            if len(d) > cap or len(d) < hs:
+                heads = None
+                break
+            h = unpack(d)
+            # Only whole samples of one item count, with the size fields consistent.
+            if h[0] != b"MXTP02" or h[2] != LAST_DATAGRAM or (n0 >= 0 and h[3] != n0) or len(d) - hs < h[3] * ITEM.size \
+                    or h[10] not in (0, h[3] * ITEM.size):
+                heads = None
+                break
+            n0 = h[3]
+            heads.append(h)
+        if heads is None or n0 <= 0:
+            out = []
+            for d, a in zip(datagrams, arrivals):
+                pkt = self.feed(d, a)
+                if pkt is not None:
+                    out.append(pkt)
+            return out, None
+        width = hs + n0 * ITEM.size
+        body = b"".join(d[hs:width] for d in datagrams)
+        it = np.frombuffer(body, dtype=_ITEM_DT).reshape(n, n0)
+        ids = it["id"]
+        limits = np.array([max(h[6] + h[7] + h[8], len(MVN_SEGMENTS)) if h[6] + h[7] + h[8] else len(MVN_SEGMENTS)
+                           for h in heads])
+        id0 = ids[0]
+        if not ((ids == id0).all() and ((ids >= 1) & (ids <= limits[:, None])).all()
+                and np.unique(id0).size == id0.size):
+            out = []
+            for d, a in zip(datagrams, arrivals):
+                pkt = self.feed(d, a)
+                if pkt is not None:
+                    out.append(pkt)
+            return out, None
+        key = id0.tobytes()
+        sensors = self._tuples.get(key)
+        if sensors is None:
+            sensors = tuple(self._name(int(i)) for i in id0)
+            if len(self._tuples) < 256:
+                self._tuples[key] = sensors
+        quat = it["q"].astype(np.float64)
+        workers = self._workers
+        out = []
+        for b, h in enumerate(heads):
+            av = h[5]
+            wn = workers.get(av)
+            if wn is None:
+                wn = workers[av] = f"mvn{av}"
+            out.append(SensorPacket(wn, h[4] / 1000.0, arrivals[b], sensors, quat[b], counter=h[1], segment_level=True,
+                                    raw=datagrams[b]))
+        self.stats.received += n
+        return out, quat
+
+
+#: ``SO_TIMESTAMPNS`` (Linux; Python's socket module does not name it): the kernel stamps
+#: each datagram with its arrival time (CLOCK_REALTIME, ns), read with ``recvmsg``.
+_SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
+_TIMESPEC = struct.Struct("@qq")
+
+
 class MvnUdpSource(QueueSource):
     """Xsens MVN network stream as a Source.
 
     The socket is bound on construction (so ``port=0`` picks a free port, then read
-    :attr:`port`), and read on a dedicated thread with a raised ``SO_RCVBUF``: a burst
-    of datagrams must not overflow the kernel buffer while the event loop is busy.
+    :attr:`port`) with a raised ``SO_RCVBUF``. It is read **on the event loop**
+    (``loop.add_reader``): each time it is readable, every queued datagram is drained
+    and decoded in one pass (:meth:`MvnAssembler.feed_many`) and handed to the consumer
+    as one burst. A receive thread would compete with the event loop for the GIL and,
+    on a one-core deployment, for the core. Where the loop cannot watch sockets
+    (Windows' proactor loop) a receive thread is used instead.
+
+    Arrival times are the kernel's receive time stamps (``SO_TIMESTAMPNS``, Linux) mapped
+    onto ``time.monotonic()``: the latency the service reports then includes the time a
+    datagram waited in the socket buffer, not only the time after it was read.
 
     Parameters
     ----------
@@ -260,6 +347,8 @@ class MvnUdpSource(QueueSource):
     """
 
     name = "mvn-udp"
+    #: Datagrams read per readable event at most (then the loop serves others again).
+    MAX_BURST = 2048
 
     def __init__(self, port: int = DEFAULT_PORT, host: str = "127.0.0.1", rcvbuf_bytes: int = 8 * 1024 * 1024) -> None:
         super().__init__()
@@ -270,13 +359,69 @@ class MvnUdpSource(QueueSource):
             pass
         self.rcvbuf_bytes = self._sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
         self._sock.bind((host, port))
-        self._sock.settimeout(0.1)  # lets the thread notice close() promptly
         self.host, self.port = self._sock.getsockname()[:2]
         self.assembler = MvnAssembler(self.stats)
+        self.kernel_timestamps = False
+        try:
+            self._sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+            self.kernel_timestamps = True
+        except OSError:
+            pass
+        self._reader = False
 
-    def _run(self) -> None:
+    # -- event-loop reader ----------------------------------------------------------------
+    def _start(self) -> None:
+        if self._thread is not None or self._reader:
+            return
+        loop = asyncio.get_running_loop()
+        self._loop = loop
+        self._wake = asyncio.Event()
+        self._sock.setblocking(False)
+        try:
+            loop.add_reader(self._sock.fileno(), self._on_readable)
+            self._reader = True
+        except (NotImplementedError, AttributeError):
+            self._sock.settimeout(0.1)  # the thread notices close() promptly
+            super()._start()
+
+    def _on_readable(self) -> None:
         sock, asm = self._sock, self.assembler
         bufsize = asm.max_bytes + 1  # one byte more than the cap: a full read means oversize
+        data, arr = [], []
+        anc = socket.CMSG_SPACE(_TIMESPEC.size) if self.kernel_timestamps else 0
+        # Kernel stamps are wall-clock: map them onto the monotonic clock once per burst.
+        now = time.monotonic()
+        off = time.time() - now
+        try:
+            for _ in range(self.MAX_BURST):
+                try:
+                    if anc:
+                        d, cm, _, _ = sock.recvmsg(bufsize, anc)
+                        a = now
+                        for lvl, typ, raw in cm:
+                            if lvl == socket.SOL_SOCKET and typ == _SO_TIMESTAMPNS and len(raw) >= _TIMESPEC.size:
+                                sec, ns = _TIMESPEC.unpack_from(raw)
+                                a = min(sec + ns * 1e-9 - off, now)
+                    else:
+                        d = sock.recv(bufsize)
+                        a = time.monotonic()
+                except (BlockingIOError, InterruptedError):
+                    break
+                data.append(d)
+                arr.append(a)
+        except OSError:
+            if self._closed:
+                return
+            self.stats.extra["socket_errors"] = self.stats.extra.get("socket_errors", 0) + 1
+        if data:
+            pkts, quat = asm.feed_many(data, arr)
+            if pkts:
+                self._accept(pkts, quat)
+
+    # -- receive thread (loops that cannot watch sockets) -------------------------------------
+    def _run(self) -> None:
+        sock, asm = self._sock, self.assembler
+        bufsize = asm.max_bytes + 1
         while not self._stop.is_set():
             try:
                 data = sock.recv(bufsize)
@@ -289,31 +434,18 @@ class MvnUdpSource(QueueSource):
                 time.sleep(0.01)
                 continue
             batch = []
-            now = time.monotonic()
-            pkt = asm.feed(data, now)
+            pkt = asm.feed(data, time.monotonic())
             if pkt is not None:
                 batch.append(pkt)
-            # Drain what else is already queued without blocking: one hand-over per burst.
-            sock.setblocking(False)
-            try:
-                for _ in range(256):
-                    try:
-                        data = sock.recv(bufsize)
-                    except (BlockingIOError, InterruptedError):
-                        break
-                    pkt = asm.feed(data, time.monotonic())
-                    if pkt is not None:
-                        batch.append(pkt)
-            except OSError:
-                pass
-            finally:
-                try:
-                    sock.settimeout(0.1)
-                except OSError:
-                    pass
             self._push(batch)
 
     def _release(self) -> None:
+        if self._reader and self._loop is not None:
+            try:
+                self._loop.remove_reader(self._sock.fileno())
+            except (ValueError, OSError, RuntimeError):
+                pass
+            self._reader = False
         try:
             self._sock.close()
         except OSError:
