@@ -35,18 +35,18 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
-from ..io.recording import InputError
+from ..io.recording import InputError, Recording
 from ..rotations import as_matrix, from_euler
 from .artifact import ImuCalibration, InstrumentCalibration
 from .error_model import SensorErrorModel, T_matrix
-from .pendulum import PendulumParams, encoder_angles, simulate_motion
-from .pendulum_identify import release_time
+from .pendulum import PendulumParams, encoder_angles, motion_sensitivities, simulate_motion
+from .pendulum_identify import fit_release_time, release_time
 from .session import check_clipping, check_finite
 
 __all__ = [
     "NOMINAL_MOUNTINGS", "mounting_error_matrix", "reference_signals", "PendulumTrial", "SimulatedTrial",
     "simulate_trial", "six_position_guess", "DynamicCalibrationResult", "calibrate_pendulum",
-    "INT16_MAX", "THESIS_GYROSCOPE", "THESIS_ACCELEROMETER",
+    "INT16_MAX", "THESIS_GYROSCOPE", "THESIS_ACCELEROMETER", "simulate_static_session", "static_first_guess",
 ]
 
 Array = NDArray[np.float64]
@@ -226,6 +226,110 @@ def six_position_guess(up_raw: ArrayLike, down_raw: ArrayLike, g_m_s2: float = 9
     return SensorErrorModel(scale=k, bias=b, unit="m/s^2", raw_unit="LSB")
 
 
+def simulate_static_session(
+    accelerometer: SensorErrorModel,
+    gyroscope: SensorErrorModel,
+    rate_hz: float = 100.0,
+    pose_s: float = 3.0,
+    rotation_s: float = 4.0,
+    acc_noise_raw: float = 4.0,
+    gyr_noise_raw: float = 2.0,
+    g_m_s2: float = 9.81,
+    rng: np.random.Generator | None = None,
+) -> tuple[Recording, dict[str, tuple[int, int]]]:
+    """A raw 16-bit 6-position + 3-rotation session (the input of ``calibrate_static``) with known errors.
+
+    Six still poses (each axis up, then down) and one 360° turn about each axis, with a
+    smooth speed profile, 0.5 s still before and after it; white noise, rounded to counts.
+
+    Parameters
+    ----------
+    accelerometer, gyroscope : SensorErrorModel
+        True sensor errors (physical units m/s² and rad/s, raw counts).
+    rate_hz, pose_s, rotation_s : float
+    acc_noise_raw, gyr_noise_raw : float
+        Noise standard deviations in counts.
+    g_m_s2 : float
+    rng : numpy.random.Generator, optional
+
+    Returns
+    -------
+    recording : Recording
+        One sensor ``"imu"``, ``acc_unit = gyr_unit = "LSB"``.
+    sections : dict of str to (int, int)
+        The section list (``x_p`` … ``z_rot``), end exclusive.
+    """
+    rng = rng or np.random.default_rng()
+    acc_p, gyr_p, sections = [], [], {}
+    n0 = 0
+
+    def add(name: str, a: Array, w: Array) -> None:
+        nonlocal n0
+        acc_p.append(a)
+        gyr_p.append(w)
+        if name:
+            sections[name] = (n0, n0 + len(a))
+        n0 += len(a)
+
+    npose = int(round(pose_s * rate_hz))
+    for i in range(3):
+        for sign, tag in ((1.0, "p"), (-1.0, "a")):
+            add(f"{'xyz'[i]}_{tag}", np.tile(sign * g_m_s2 * np.eye(3)[i], (npose, 1)), np.zeros((npose, 3)))
+    nrot, nstill = int(round(rotation_s * rate_hz)), int(round(0.5 * rate_hz))
+    tt = (np.arange(nrot) + 0.5) / rate_hz
+    rate = 2 * np.pi / rotation_s * (1 - np.cos(2 * np.pi * tt / rotation_s))  # integrates to 2π
+    phi = 2 * np.pi * (tt / rotation_s - np.sin(2 * np.pi * tt / rotation_s) / (2 * np.pi))
+    for i in range(3):
+        j, k = (i + 1) % 3, (i + 2) % 3
+        up = np.zeros((nrot, 3))
+        # Start with axis k up; turning about +e_i by φ, gravity's reading rotates by -φ.
+        up[:, k] = g_m_s2 * np.cos(phi)
+        up[:, j] = g_m_s2 * np.sin(phi)
+        w = np.zeros((nrot, 3))
+        w[:, i] = rate
+        still_a = np.tile(g_m_s2 * np.eye(3)[k], (nstill, 1))
+        add(f"{'xyz'[i]}_rot", np.concatenate([still_a, up, still_a]),
+            np.concatenate([np.zeros((nstill, 3)), w, np.zeros((nstill, 3))]))
+    A, W = np.concatenate(acc_p), np.concatenate(gyr_p)
+    q = lambda x: np.clip(np.round(x), -INT16_MAX - 1, INT16_MAX)  # noqa: E731 - a 16-bit ADC
+    a_raw = q(accelerometer.raw_from_physical(A) + rng.normal(0, acc_noise_raw, A.shape))
+    g_raw = q(gyroscope.raw_from_physical(W) + rng.normal(0, gyr_noise_raw, W.shape))
+    n = len(A)
+    rec = Recording(np.arange(n) / rate_hz, ("imu",), np.full((n, 1, 4), np.nan), rate_hz, acc=a_raw[:, None],
+                    gyr=g_raw[:, None], source={"format": "simulated", "path": "simulated static session",
+                                                "acc_unit": "LSB", "gyr_unit": "LSB"})
+    return rec, sections
+
+
+def static_first_guess(rec: Recording, sections: dict[str, tuple[int, int]] | None = None,
+                       g_m_s2: float = 9.81) -> tuple[SensorErrorModel, SensorErrorModel]:
+    """First guess of the pendulum calibration from a static session (``calibrate_static``, Eq. 12-13).
+
+    The 6-position accelerometer and the static-bias + 3-rotation gyroscope are
+    reduced to the thesis's parameters (scale, bias, non-orthogonality); their
+    rotation part is dropped, since the pendulum fit estimates the mounting rotations.
+
+    Raises
+    ------
+    InputError
+        From ``calibrate_static``; or raw units other than counts (``LSB``), which the
+        pendulum trials are in.
+    """
+    from .static import calibrate_static
+
+    res = calibrate_static(rec, sections, g=g_m_s2)
+    sid = next(iter(res.calibration.sensors))
+    out = []
+    for inst in ("accelerometer", "gyroscope"):
+        m = res.calibration.model(sid, inst)
+        if m.raw_unit not in ("LSB", ""):
+            raise InputError(f"{rec.source.get('path', 'static session')}: the {inst} is in {m.raw_unit}, but the "
+                             "pendulum calibration works on raw counts: give the static session in LSB")
+        out.append(SensorErrorModel(scale=m.scale, bias=m.bias, theta_yz=m.theta_yz, theta_zy=m.theta_zy,
+                                    theta_zx=m.theta_zx, unit=m.unit, raw_unit="LSB"))
+    return out[0], out[1]
+
+
 # --------------------------------------------------------------------------------------
 # Calibration
 # --------------------------------------------------------------------------------------
@@ -255,6 +359,14 @@ class _Prepared:
     ref_acc: Array  # PND
     ref_gyr: Array
     R_nom: Array
+    # d ref / d (rho, eta, zg, t_r) in PND, shape (N, 3, 4)
+    dref_acc: Array
+    dref_gyr: Array
+    release_s: float
+    # conditional variance of the fitted release time and its sensitivity to (rho, eta, zg);
+    # 0 and zeros when the release instant was given
+    release_var_s2: float
+    release_sens: Array
 
 
 @dataclass
@@ -274,6 +386,15 @@ class DynamicCalibrationResult:
         The thesis's two-stage estimate before the joint refinement (parameters and angles).
     fit_time_s : float
     n_samples : int
+    release_s, release_u_s : dict of str to float
+        Release instant per mounting (fitted on its encoder trace unless given) and its
+        standard uncertainty (including the pendulum parameters' part).
+    uncertainty_budget : dict
+        Per instrument (``"accelerometer"``, ``"gyroscope"``), the standard
+        uncertainties of the 9 parameters (order ``k_x..z, b_x..z, θyz, θzy, θzx``)
+        from the IMU noise alone (``"noise"``) and from the reference, i.e. the
+        identified pendulum and the release times (``"reference"``); the reported
+        uncertainty is their root sum of squares.
     """
 
     accelerometer: SensorErrorModel
@@ -285,13 +406,19 @@ class DynamicCalibrationResult:
     stage2: dict[str, Any] = field(default_factory=dict)
     fit_time_s: float = 0.0
     n_samples: int = 0
+    release_s: dict[str, float] = field(default_factory=dict)
+    release_u_s: dict[str, float] = field(default_factory=dict)
+    uncertainty_budget: dict[str, dict[str, Array]] = field(default_factory=dict)
 
     def calibration(self, sensor_id: str = "imu", source: dict[str, Any] | None = None) -> ImuCalibration:
         """The result as an :class:`ImuCalibration` artifact (method ``"pendulum"``)."""
         q = {"rms_acc_m_s2": self.rms_acc_m_s2, "rms_gyr_rad_s": self.rms_gyr_rad_s,
              "mounting_error_deg": {k: np.degrees(v).tolist() for k, v in self.mounting_error_rad.items()},
              "mounting_error_u_deg": {k: np.degrees(v).tolist() for k, v in self.mounting_error_u_rad.items()},
-             "n_samples": self.n_samples, "fit_time_s": self.fit_time_s}
+             "n_samples": self.n_samples, "fit_time_s": self.fit_time_s,
+             "release_s": self.release_s, "release_u_s": self.release_u_s,
+             "uncertainty": "s²(JᵀJ)⁻¹ of the IMU residuals plus the identified pendulum's covariance "
+                            "(rho, eta, zg) and the release times propagated through the fit's sensitivities"}
         src = source or {}
         return ImuCalibration(
             {sensor_id: {"accelerometer": InstrumentCalibration(self.accelerometer, "pendulum", src, q),
@@ -309,11 +436,17 @@ def _prepare(trials: Sequence[PendulumTrial], params: PendulumParams, imu_distan
         check_clipping(tr.acc_raw, tr.where, "acc", first_line=tr.first_line, full_scale=full_scale)
         check_clipping(tr.gyr_raw, tr.where, "gyr", first_line=tr.first_line, full_scale=full_scale)
         t = tr.time_s
+        var_r, sens_r = 0.0, np.zeros(3)
         if tr.release_s is not None:
             t_r = float(tr.release_s)
         elif tr.angle_rad is not None:
+            # The release falls between samples; its error shifts every later reference
+            # sample, so it is fitted on this trial's encoder trace (pendulum held at the
+            # identified values) and its uncertainty is carried into the result.
             cfg_like = _Cfg(params, initial_angle_rad)
-            t_r = release_time(t, tr.angle_rad, cfg_like, params.zg_m, tr.where)  # type: ignore[arg-type]
+            t_r0 = release_time(t, tr.angle_rad, cfg_like, params.zg_m, tr.where)  # type: ignore[arg-type]
+            sel = t <= t_r0 + window_s
+            t_r, var_r, sens_r = fit_release_time(t[sel], tr.angle_rad[sel], params, initial_angle_rad, t_r0)
         else:
             t_r = float(t[0])
         keep = t <= t_r + window_s
@@ -322,24 +455,28 @@ def _prepare(trials: Sequence[PendulumTrial], params: PendulumParams, imu_distan
         if after.sum() < 50:
             raise InputError(f"{tr.where}: trace too short: {int(after.sum())} samples after the release at "
                              f"{t_r:.3f} s, need at least 50")
-        th = np.full(t.size, initial_angle_rad)
-        w = np.zeros(t.size)
-        wd = np.zeros(t.size)
-        m = simulate_motion(params, np.concatenate([[t_r], t[after]]), initial_angle_rad)
-        th[after], w[after], wd[after] = m.theta_rad[1:], m.omega_rad_s[1:], m.omega_dot_rad_s2[1:]
+        ms = motion_sensitivities(params, t, t_r, initial_angle_rad)
+        th, w, wd = ms.theta, ms.omega, ms.omega_dot
         if np.ptp(th) < 0.1:  # pragma: no cover - guarded by the model
             raise InputError(f"{tr.where}: the pendulum never swings")
         gP, aP = reference_signals(th, w, wd, imu_distance_m, params.g_m_s2)
+        L, g = imu_distance_m, params.g_m_s2
+        dg = np.zeros((t.size, 3, 4))
+        dg[:, 0] = ms.d_omega
+        da = np.zeros((t.size, 3, 4))
+        da[:, 1] = -g * np.cos(th)[:, None] * ms.d_theta - L * ms.d_omega_dot
+        da[:, 2] = g * np.sin(th)[:, None] * ms.d_theta - 2 * L * w[:, None] * ms.d_omega
         # ω̇ steps from 0 to its free-fall value at the release, which falls between
         # samples: the samples next to it have no trustworthy reference.
         dt = float(np.median(np.diff(t)))
         ok = np.abs(t - t_r) > 1.5 * dt
-        acc, gyr, aP, gP, after = acc[ok], gyr[ok], aP[ok], gP[ok], after[ok]
+        acc, gyr, aP, gP, after, da, dg = acc[ok], gyr[ok], aP[ok], gP[ok], after[ok], da[ok], dg[ok]
         gyr_span = np.ptp(gyr[after] @ NOMINAL_MOUNTINGS[tr.axis][:, 0])
         if gyr_span < 20 * max(np.std(gyr[~after], axis=0).max() if (~after).sum() > 5 else 1.0, 1.0):
             raise InputError(f"{tr.where}: the gyroscope axis {tr.axis} barely moves (span {gyr_span:.1f} counts): "
                              f"the pendulum never swings, or the trial is not mounted on axis {tr.axis}")
-        out.append(_Prepared(tr.axis, acc, gyr, aP, gP, NOMINAL_MOUNTINGS[tr.axis]))
+        out.append(_Prepared(tr.axis, acc, gyr, aP, gP, NOMINAL_MOUNTINGS[tr.axis], da, dg, t_r, var_r,
+                             np.asarray(sens_r, float)))
     return sorted(out, key=lambda p: p.axis)
 
 
@@ -403,6 +540,7 @@ def calibrate_pendulum(
     window_s: float = 20.0,
     refine: bool = True,
     full_scale: float = INT16_MAX,
+    pendulum_cov: ArrayLike | None = None,
 ) -> DynamicCalibrationResult:
     """Dynamic calibration of accelerometer and gyroscope from three pendulum mountings.
 
@@ -426,6 +564,13 @@ def calibrate_pendulum(
         Step 3: refine the 27 unknowns jointly (see the module docstring).
     full_scale : float
         Samples with ``|raw| >= full_scale`` count as saturated and are refused.
+    pendulum_cov : array_like, shape (3, 3) or (4, 4), optional
+        Covariance of the identified (ρ, η_Nms, z_g_m) (the leading block of
+        :attr:`PendulumIdentification.covariance`; a 4×4 is cut to it). The
+        reference signals inherit this error in every sample, so it is propagated into
+        the sensor parameters' uncertainties (linearised: ``G Σ Gᵀ`` with
+        ``G = (JᵀJ)⁻¹ Jᵀ ∂r/∂(ρ, η, z_g, t_r)``). None: the pendulum is taken as exact
+        (only the release times' uncertainty is propagated).
 
     Returns
     -------
@@ -475,21 +620,70 @@ def calibrate_pendulum(
     J = _jacobian(f3, z)
     n, npar = J.shape
     s2 = float(r @ r) / (n - npar)
-    try:
-        cov = s2 * np.linalg.inv(J.T @ J)
-        u = np.sqrt(np.clip(np.diag(cov), 0, None))
-    except np.linalg.LinAlgError:
-        u = np.full(npar, np.inf)
     xa, xg, angles = z[0:9], z[9:18], z[18:27]
+    Sq = np.zeros((3, 3)) if pendulum_cov is None else np.asarray(pendulum_cov, dtype=float)[:3, :3]
+    if not np.all(np.isfinite(Sq)):
+        raise InputError("pendulum_cov has non-finite entries: the pendulum identification gave no uncertainty")
+    try:
+        JtJ_inv = np.linalg.inv(J.T @ J)
+        cov_noise = s2 * JtJ_inv
+        # Reference error: every residual moves with (rho, eta, zg) and with its own
+        # trial's release time. Linear propagation through the least-squares solution.
+        Jp = _reference_jacobian(prep, angles, wa, wg)
+        G = JtJ_inv @ (J.T @ Jp)
+        Sp = _reference_covariance(prep, Sq)
+        cov_ref = G @ Sp @ G.T
+        u_noise = np.sqrt(np.clip(np.diag(cov_noise), 0, None))
+        u_ref = np.sqrt(np.clip(np.diag(cov_ref), 0, None))
+        u = np.sqrt(u_noise**2 + u_ref**2)
+        rel_u = {p.axis: float(np.sqrt(Sp[3 + i, 3 + i])) for i, p in enumerate(prep)}
+    except np.linalg.LinAlgError:
+        u = u_noise = u_ref = np.full(npar, np.inf)
+        rel_u = {p.axis: float("inf") for p in prep}
     res_a = _residual(prep, xa, xg, angles, 1.0, 1.0, "acc")
     res_g = _residual(prep, xa, xg, angles, 1.0, 1.0, "gyr")
+    budget = {"accelerometer": {"noise": u_noise[0:9], "reference": u_ref[0:9]},
+              "gyroscope": {"noise": u_noise[9:18], "reference": u_ref[9:18]}}
     return DynamicCalibrationResult(
         accelerometer=_unpack(xa, "m/s^2", u[0:9]), gyroscope=_unpack(xg, "rad/s", u[9:18]),
         mounting_error_rad={p.axis: angles[3 * i: 3 * i + 3] for i, p in enumerate(prep)},
         mounting_error_u_rad={p.axis: u[18 + 3 * i: 21 + 3 * i] for i, p in enumerate(prep)},
         rms_acc_m_s2=float(np.sqrt(np.mean(res_a**2))), rms_gyr_rad_s=float(np.sqrt(np.mean(res_g**2))),
         stage2=stage2, fit_time_s=time.perf_counter() - t0, n_samples=int(sum(p.acc.shape[0] for p in prep)),
+        release_s={p.axis: p.release_s for p in prep}, release_u_s=rel_u, uncertainty_budget=budget,
     )
+
+
+def _reference_jacobian(prep: list[_Prepared], angles: Array, wa: float, wg: float) -> Array:
+    """∂(residual of :func:`_residual`)/∂(ρ, η, z_g, t_r,x, t_r,y, t_r,z), same row order."""
+    blocks = []
+    k = len(prep)
+    for i, p in enumerate(prep):
+        R = mounting_error_matrix(angles[3 * i: 3 * i + 3]) @ p.R_nom
+        for dref, w in ((p.dref_acc, wa), (p.dref_gyr, wg)):
+            d = -np.einsum("jk,nkp->njp", R, dref) / w  # (N, 3, 4)
+            blk = np.zeros((d.shape[0] * 3, 3 + k))
+            blk[:, :3] = d[..., :3].reshape(-1, 3)
+            blk[:, 3 + i] = d[..., 3].reshape(-1)
+            blocks.append(blk)
+    return np.concatenate(blocks, axis=0)
+
+
+def _reference_covariance(prep: list[_Prepared], Sq: Array) -> Array:
+    """Covariance of (ρ, η, z_g, t_r per trial).
+
+    Each release time is fitted with the pendulum held at its identified values, so
+    ``t̂_r,i = t_r,i + g_i (q̂ - q) + e_i`` with ``e_i`` the trace's own noise
+    (independent of q̂ and of the other trials).
+    """
+    k = len(prep)
+    S = np.zeros((3 + k, 3 + k))
+    S[:3, :3] = Sq
+    for i, p in enumerate(prep):
+        S[:3, 3 + i] = S[3 + i, :3] = Sq @ p.release_sens
+        for j, q in enumerate(prep):
+            S[3 + i, 3 + j] = p.release_sens @ Sq @ q.release_sens + (p.release_var_s2 if i == j else 0.0)
+    return S
 
 
 def _jacobian(f: Any, z: Array) -> Array:

@@ -47,7 +47,7 @@ __all__ = [
     "PendulumGeometry", "PendulumPart", "PendulumInertia", "PendulumParams", "PendulumMotion",
     "PendulumConfig", "composite_pendulum", "normal_force", "normal_force_eq7", "angular_acceleration",
     "simulate_motion", "mechanical_energy", "small_angle_period", "encoder_angles", "load_pendulum_config",
-    "THESIS_RHO", "THESIS_ETA_NMS", "THESIS_ZG_M", "NormalForce",
+    "THESIS_RHO", "THESIS_ETA_NMS", "THESIS_ZG_M", "NormalForce", "MotionSensitivity", "motion_sensitivities",
 ]
 
 Array = NDArray[np.float64]
@@ -306,6 +306,46 @@ def _accel(th: Array, w: Array, m: Any, I: Any, z: Any, rho: Any, eta: Any, r: f
     return wd
 
 
+def _accel_partials(th: Array, w: Array, m: float, I: float, z: float, rho: float, eta: float, r: float, w0: float,
+                    g: float, full: bool) -> tuple[Array, Array, Array, Array]:
+    """ω̇ and its partial derivatives of the corrected Eq. 8, analytically.
+
+    Returns ``(ω̇, ∂ω̇/∂θ, ∂ω̇/∂ω, ∂ω̇/∂(ρ, η, z_g))``, the last of shape ``(..., 3)``.
+    Analytic partials let the sensitivity equations be integrated with the motion
+    instead of differencing perturbed solutions (which needs very tight tolerances).
+    For the exact pivot force ω̇ is defined implicitly by
+    ``I ω̇ = drive - t F(θ, ω, ω̇)``; its partials follow from the implicit function
+    theorem: ``∂ω̇/∂p = (∂drive/∂p - ∂t/∂p F - t ∂F/∂p) / (I + t ∂F/∂ω̇)``.
+    """
+    s, c = np.sin(th), np.cos(th)
+    th_ = np.tanh(w / w0)
+    t = rho * r * th_
+    dt_dw = rho * r * (1 - th_ * th_) / w0
+    w2 = w * w
+    wd = _accel(th, w, m, I, z, rho, eta, r, w0, g, full)
+    if full:
+        q = g * g + z * z * (w2 * w2 + wd * wd) + 2 * g * z * (w2 * c + wd * s)
+        dq_dth = 2 * g * z * (-w2 * s + wd * c)
+        dq_dz = 2 * z * (w2 * w2 + wd * wd) + 2 * g * (w2 * c + wd * s)
+        dq_dwd = 2 * z * z * wd + 2 * g * z * s
+    else:
+        q = g * g + z * z * w2 * w2 + 2 * g * z * w2 * c
+        dq_dth = -2 * g * z * w2 * s
+        dq_dz = 2 * z * w2 * w2 + 2 * g * w2 * c
+        dq_dwd = np.zeros_like(q)
+    dq_dw = 4 * z * z * w2 * w + 4 * g * z * w * c
+    sq = np.sqrt(np.maximum(q, 1e-300))
+    F = m * sq
+    dF = m / (2 * sq)  # dF/dq
+    den = I + t * dF * dq_dwd
+    a_th = (-m * g * z * c - t * dF * dq_dth) / den
+    a_w = (-eta - dt_dw * F - t * dF * dq_dw) / den
+    a_rho = -(r * th_ * F) / den
+    a_eta = -w / den
+    a_z = (-m * g * s - t * dF * dq_dz) / den
+    return wd, a_th, a_w, np.stack([a_rho, a_eta, a_z], axis=-1)
+
+
 def angular_acceleration(theta: ArrayLike, omega: ArrayLike, p: PendulumParams) -> Array:
     """Angular acceleration ω̇ from the corrected Eq. 8.
 
@@ -382,6 +422,137 @@ def simulate_motion(
         raise RuntimeError(f"pendulum integration failed: {sol.message}")
     th, w = sol.y
     return PendulumMotion(t, th, w, angular_acceleration(th, w, p))
+
+
+def _sens_rhs(m: float, I: float, z: float, rho: float, eta: float, r: float, w0: float, g: float, full: bool):
+    """Right-hand side of the motion + sensitivity ODE, with scalar ``math`` (the solver calls it
+    ~10⁴ times per trace: numpy's per-call overhead on 8-element states would dominate)."""
+    sin, cos, tanh, sqrt = math.sin, math.cos, math.tanh, math.sqrt
+    mgz = m * g * z
+
+    def rhs(_t: float, y: Array) -> Array:
+        th, w, s1, s2, s3, v1, v2, v3 = y
+        s, c = sin(th), cos(th)
+        h = tanh(w / w0)
+        t = rho * r * h
+        w2 = w * w
+        q = g * g + z * z * w2 * w2 + 2 * g * z * w2 * c
+        F = m * sqrt(q if q > 1e-300 else 1e-300)
+        drive = -(eta * w + mgz * s)
+        wd = (drive - t * F) / I
+        if full:
+            for _ in range(3):
+                qf = q + z * z * wd * wd + 2 * g * z * wd * s
+                wd = (drive - t * m * sqrt(qf if qf > 1e-300 else 1e-300)) / I
+            q = q + z * z * wd * wd + 2 * g * z * wd * s
+            dq_th = 2 * g * z * (-w2 * s + wd * c)
+            dq_z = 2 * z * (w2 * w2 + wd * wd) + 2 * g * (w2 * c + wd * s)
+            dq_wd = 2 * z * z * wd + 2 * g * z * s
+            F = m * sqrt(q if q > 1e-300 else 1e-300)
+        else:
+            dq_th = -2 * g * z * w2 * s
+            dq_z = 2 * z * w2 * w2 + 2 * g * w2 * c
+            dq_wd = 0.0
+        dq_w = 4 * z * z * w2 * w + 4 * g * z * w * c
+        dF = m * m / (2 * F)
+        den = I + t * dF * dq_wd
+        a_th = (-mgz * c - t * dF * dq_th) / den
+        a_w = (-eta - rho * r * (1 - h * h) / w0 * F - t * dF * dq_w) / den
+        return np.array([w, wd, v1, v2, v3,
+                         a_th * s1 + a_w * v1 - (r * h * F) / den,
+                         a_th * s2 + a_w * v2 - w / den,
+                         a_th * s3 + a_w * v3 + (-m * g * s - t * dF * dq_z) / den])
+
+    return rhs
+
+
+@dataclass
+class MotionSensitivity:
+    """The motion from a release at rest and its derivatives with respect to (ρ, η, z_g, t_r).
+
+    Attributes
+    ----------
+    theta, omega, omega_dot : numpy.ndarray, shape (N,)
+        θ, ω, ω̇ at the requested times (held at the release angle before the release).
+    d_theta, d_omega, d_omega_dot : numpy.ndarray, shape (N, 4)
+        Partial derivatives with respect to ρ, η (N·m·s), z_g (m) and the release
+        instant t_r (s). A later release delays the whole motion, so
+        ``∂x/∂t_r = -ẋ`` (the equation is autonomous).
+    """
+
+    theta: Array
+    omega: Array
+    omega_dot: Array
+    d_theta: Array
+    d_omega: Array
+    d_omega_dot: Array
+
+
+def motion_sensitivities(
+    p: PendulumParams,
+    time_s: ArrayLike,
+    release_s: float,
+    theta0_rad: float = math.pi / 2,
+    rtol: float = 1e-9,
+    atol: float = 1e-11,
+) -> MotionSensitivity:
+    """Integrate the motion and its forward sensitivities (one ODE solve, analytic partials).
+
+    The state is ``(θ, ω, ∂θ/∂q, ∂ω/∂q)`` for ``q = (ρ, η, z_g)``, with
+    ``d/dt ∂ω/∂q = ∂ω̇/∂θ ∂θ/∂q + ∂ω̇/∂ω ∂ω/∂q + ∂ω̇/∂q``. Sensitivities from the
+    variational equation are exact derivatives of the integrated solution up to the
+    tolerance, so no finite-difference step has to be tuned against the solver's error.
+
+    Parameters
+    ----------
+    p : PendulumParams
+    time_s : array_like, shape (N,)
+        Sample times, any order; samples at or before ``release_s`` are held at rest.
+    release_s : float
+        Release instant (the motion starts at rest at ``theta0_rad`` there).
+    theta0_rad : float
+    rtol, atol : float
+        ``solve_ivp`` (DOP853) tolerances.
+
+    Returns
+    -------
+    MotionSensitivity
+    """
+    t = np.asarray(time_s, dtype=float).ravel()
+    tau = t - float(release_s)
+    n = t.size
+    th = np.full(n, float(theta0_rad))
+    w = np.zeros(n)
+    wd = np.zeros(n)
+    dth = np.zeros((n, 4))
+    dw = np.zeros((n, 4))
+    dwd = np.zeros((n, 4))
+    args = (p.mass_kg, p.inertia_kgm2, p.zg_m, p.rho, p.eta_Nms, p.pivot_radius_m, p.omega0_rad_s, p.g_m_s2,
+            p.normal_force == "full")
+    # Before the release the pendulum is held: ω̇ there is the held value 0, not the
+    # free-fall acceleration.
+    after = tau > 0
+    if after.any():
+        order = np.argsort(tau[after])
+        ta = tau[after][order]
+
+        sol = solve_ivp(_sens_rhs(*args), (0.0, float(ta[-1])), np.r_[theta0_rad, 0.0, np.zeros(6)], method="DOP853",
+                        t_eval=ta, rtol=rtol, atol=atol)
+        if not sol.success:  # pragma: no cover - smooth ODE
+            raise RuntimeError(f"pendulum integration failed: {sol.message}")
+        Y = sol.y.T
+        idx = np.flatnonzero(after)[order]
+        a, b = Y[:, 0], Y[:, 1]
+        wd_a, a_th, a_w, a_q = _accel_partials(a, b, *args)
+        th[idx], w[idx], wd[idx] = a, b, wd_a
+        Sth, Sw = Y[:, 2:5], Y[:, 5:8]
+        dth[idx, :3], dw[idx, :3] = Sth, Sw
+        dwd[idx, :3] = a_th[:, None] * Sth + a_w[:, None] * Sw + a_q
+        # Release-time derivatives: the motion is x(t - t_r).
+        dth[idx, 3] = -b
+        dw[idx, 3] = -wd_a
+        dwd[idx, 3] = -(a_th * b + a_w * wd_a)
+    return MotionSensitivity(th, w, wd, dth, dw, dwd)
 
 
 def mechanical_energy(theta: ArrayLike, omega: ArrayLike, p: PendulumParams) -> Array:

@@ -31,10 +31,10 @@ from scipy.special import ellipk
 
 from ..io.recording import InputError
 from ..io._text import parse_numbers, read_lines, split_rows
-from .pendulum import ATOL, RTOL, PendulumConfig, PendulumParams, _accel
+from .pendulum import PendulumConfig, PendulumParams, motion_sensitivities
 
 __all__ = ["PendulumIdentification", "identify_pendulum", "read_angles_csv", "check_swing",
-           "MIN_SAMPLES", "MIN_PERIODS", "MIN_SWING_RAD", "release_time"]
+           "MIN_SAMPLES", "MIN_PERIODS", "MIN_SWING_RAD", "release_time", "fit_release_time", "PARAM_NAMES"]
 
 Array = NDArray[np.float64]
 
@@ -45,10 +45,10 @@ MIN_PERIODS = 2.0
 #: A trace whose peak-to-peak angle stays below this never swung (held, or not released).
 MIN_SWING_RAD = 0.1
 
-# Internal scaling so that the three unknowns are O(1) for the optimiser and the
-# finite-difference steps.
-_SCALE = np.array([1.0, 1e-5, 0.1])  # rho, eta (N m s), zg (m)
-_FD_STEP = 1e-6
+# Internal scaling so that the four unknowns are O(1) for the optimiser.
+_SCALE = np.array([1.0, 1e-5, 0.1, 1e-3])  # rho, eta (N m s), zg (m), release time (s)
+#: Names of the identified parameters, in the order of :attr:`PendulumIdentification.covariance`.
+PARAM_NAMES = ("rho", "eta_Nms", "zg_m", "t0_s")
 _STATS: dict[str, int] = {}
 
 
@@ -62,7 +62,7 @@ class PendulumIdentification:
         Coulomb coefficient, viscous coefficient and centre-of-mass distance.
     rho_u, eta_u_Nms, zg_u_m : float
         Standard uncertainties from the Jacobian at the solution (``s²(JᵀJ)⁻¹``, white
-        residuals assumed).
+        residuals assumed), marginal over the other unknowns including the release time.
     mse_full_rad2 : float
         Mean squared angle error of the full model (Coulomb + viscous).
     mse_viscous_only_rad2 : float
@@ -75,9 +75,16 @@ class PendulumIdentification:
     n_samples : int
     duration_s : float
     t0_s : float
-        Estimated release instant (the model starts at rest there; earlier samples are a still lead-in).
+        Release instant, fitted with ρ, η, z_g (the model starts at rest there; earlier
+        samples are a still lead-in).
     zg_first_guess_m : float
         From the period of the first swings.
+    t0_u_s : float
+        Standard uncertainty of ``t0_s``.
+    covariance : numpy.ndarray, shape (4, 4)
+        Covariance of (ρ, η, z_g, t0) in SI units (:data:`PARAM_NAMES`): what
+        :func:`~ergocap.imu_calibration.dynamic.calibrate_pendulum` propagates into the
+        sensor parameters' uncertainties.
     """
 
     rho: float
@@ -96,6 +103,8 @@ class PendulumIdentification:
     duration_s: float
     t0_s: float
     zg_first_guess_m: float
+    t0_u_s: float = float("nan")
+    covariance: Array = field(default_factory=lambda: np.full((4, 4), np.nan))
     extra: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -106,7 +115,8 @@ class PendulumIdentification:
             "mse_full_rad2": self.mse_full_rad2, "mse_viscous_only_rad2": self.mse_viscous_only_rad2,
             "viscous_only": {"eta_Nms": self.viscous_only_eta_Nms, "zg_m": self.viscous_only_zg_m},
             "n_samples": self.n_samples, "duration_s": self.duration_s, "t0_s": self.t0_s,
-            "zg_first_guess_m": self.zg_first_guess_m,
+            "zg_first_guess_m": self.zg_first_guess_m, "t0_u_s": self.t0_u_s,
+            "covariance": {"names": list(PARAM_NAMES), "matrix": np.asarray(self.covariance).tolist()},
             "known": self.config.to_dict(),
             "model": "I dw/dt + eta w + m g zg sin(th) + rho r |f_n| tanh(w/w0) = 0, |f_n| "
                      + ("exact" if self.config.normal_force == "full" else "of the corrected Eq. 7"),
@@ -229,10 +239,15 @@ def _zg_from_period(t: Array, th: Array, cfg: PendulumConfig) -> float:
 # Fit
 # --------------------------------------------------------------------------------------
 class _Model:
-    """Angle residuals and their Jacobian for a set of free parameters (one ODE solve each)."""
+    """Angle residuals and their Jacobian for a set of free parameters (one ODE solve each).
 
-    def __init__(self, t: Array, th: Array, cfg: PendulumConfig, free: Sequence[int], fixed: Array, t_r: float):
-        self.t, self.th, self.cfg, self.t_r = t, th, cfg, t_r
+    The Jacobian comes from the forward sensitivity equations integrated with the motion
+    (:func:`~ergocap.imu_calibration.pendulum.motion_sensitivities`) and, for the
+    release time, from ``∂θ/∂t_r = -ω``: exact derivatives, one solve per iteration.
+    """
+
+    def __init__(self, t: Array, th: Array, cfg: PendulumConfig, free: Sequence[int], fixed: Array):
+        self.t, self.th, self.cfg = t, th, cfg
         self.free = list(free)
         self.fixed = fixed  # full scaled vector; entries in `free` are overwritten
         self._key: bytes | None = None
@@ -245,28 +260,11 @@ class _Model:
         return v
 
     def _solve(self, x: Array) -> tuple[Array, Array]:
-        k = len(self.free)
-        P = k + 1
-        sets = np.repeat(self._full(x)[None, :], P, axis=0)
-        for j, f in enumerate(self.free):
-            sets[j + 1, f] += _FD_STEP
-        rho, eta, zg = (sets * _SCALE).T
-        c = self.cfg
-        full = c.normal_force == "full"
-
-        def rhs(_t: float, y: Array) -> Array:
-            th, w = y[:P], y[P:]
-            return np.concatenate([w, _accel(th, w, c.mass_kg, c.inertia_kgm2, zg, rho, eta, c.pivot_radius_m,
-                                             c.omega0_rad_s, c.g_m_s2, full)])
-
-        y0 = np.concatenate([np.full(P, c.initial_angle_rad), np.zeros(P)])
-        sol = solve_ivp(rhs, (self.t_r, self.t[-1]), y0, method="DOP853", t_eval=self.t, rtol=RTOL, atol=ATOL)
-        if not sol.success:  # pragma: no cover - smooth ODE
-            raise RuntimeError(f"pendulum integration failed: {sol.message}")
-        th = sol.y[:P]
-        r = th[0] - self.th
-        J = ((th[1:] - th[0]) / _FD_STEP).T
-        return r, J
+        rho, eta, zg, tr = self._full(x) * _SCALE
+        p = self.cfg.params(rho=max(float(rho), 0.0), eta_Nms=max(float(eta), 0.0), zg_m=float(zg))
+        m = motion_sensitivities(p, self.t, float(tr), self.cfg.initial_angle_rad)
+        _STATS["solves"] = _STATS.get("solves", 0) + 1
+        return m.theta - self.th, (m.d_theta * _SCALE)[:, self.free]
 
     def _eval(self, x: Array) -> None:
         key = np.asarray(x, float).tobytes()
@@ -285,13 +283,12 @@ class _Model:
         return self._J
 
 
-def _fit(t: Array, th: Array, cfg: PendulumConfig, x0: Array, free: Sequence[int], t_r: float,
-         tol: float = 1e-9) -> tuple[Array, Array, Array]:
-    lo = np.array([0.0, 0.0, 0.2 * x0[2]])
-    hi = np.array([5.0, 1e4, 5.0 * x0[2]])
+def _fit(t: Array, th: Array, cfg: PendulumConfig, x0: Array, free: Sequence[int], bounds: tuple[Array, Array],
+         tol: float = 1e-10) -> tuple[Array, Array, Array]:
+    lo, hi = bounds
     free = list(free)
-    m = _Model(t, th, cfg, free, x0.copy(), t_r)
-    start = np.clip(x0[free], lo[free] + 1e-12, hi[free] - 1e-12)
+    m = _Model(t, th, cfg, free, x0.copy())
+    start = np.clip(x0[free], lo[free] + 1e-9, hi[free] - 1e-9)
     res = least_squares(m.fun, start, jac=m.jac, bounds=(lo[free], hi[free]), method="trf",
                         x_scale=1.0, xtol=tol, ftol=tol, gtol=tol, max_nfev=60)
     _STATS["nfev"] = _STATS.get("nfev", 0) + res.nfev
@@ -300,14 +297,68 @@ def _fit(t: Array, th: Array, cfg: PendulumConfig, x0: Array, free: Sequence[int
     return out, res.fun, res.jac
 
 
-def _uncertainty(r: Array, J: Array) -> Array:
+def _covariance(r: Array, J: Array) -> Array:
     n, p = J.shape
     s2 = float(r @ r) / max(n - p, 1)
     try:
-        cov = s2 * np.linalg.inv(J.T @ J)
-        return np.sqrt(np.clip(np.diag(cov), 0, None))
+        return s2 * np.linalg.inv(J.T @ J)
     except np.linalg.LinAlgError:
-        return np.full(p, np.inf)
+        return np.full((p, p), np.inf)
+
+
+def fit_release_time(
+    time_s: ArrayLike,
+    angle_rad: ArrayLike,
+    params: PendulumParams,
+    initial_angle_rad: float,
+    t0_guess_s: float,
+    iterations: int = 6,
+) -> tuple[float, float, Array]:
+    """Release instant of a trace with the pendulum parameters held, and how it depends on them.
+
+    Gauss-Newton on the angle residual over ``t_r`` alone. Besides the estimate it
+    returns its conditional variance (white residuals) and its sensitivity
+    ``∂t̂_r/∂(ρ, η, z_g) = -(jᵀj)⁻¹ jᵀ J_q``, so that a caller can propagate the
+    uncertainty of the identified parameters into ``t̂_r`` (Schur complement: the
+    marginal variance of a jointly fitted t_r equals this conditional variance plus
+    ``g Σ_q gᵀ``).
+
+    Parameters
+    ----------
+    time_s, angle_rad : array_like, shape (N,)
+        Encoder trace from (or before) the release.
+    params : PendulumParams
+    initial_angle_rad : float
+    t0_guess_s : float
+        Starting value (e.g. :func:`release_time`).
+    iterations : int
+
+    Returns
+    -------
+    t_r : float
+    var_conditional_s2 : float
+    sensitivity : numpy.ndarray, shape (3,)
+        ``∂t̂_r/∂(ρ, η_Nms, z_g_m)``.
+    """
+    t = np.asarray(time_s, float)
+    th = np.asarray(angle_rad, float)
+    tr = float(t0_guess_s)
+    keep = t > tr - 0.1
+    t, th = t[keep], th[keep]
+    for _ in range(iterations):
+        m = motion_sensitivities(params, t, tr, initial_angle_rad)
+        r = m.theta - th
+        j = m.d_theta[:, 3]
+        step = -float(j @ r) / float(j @ j)
+        tr += step
+        if abs(step) < 1e-9:
+            break
+    m = motion_sensitivities(params, t, tr, initial_angle_rad)
+    r = m.theta - th
+    j = m.d_theta[:, 3]
+    jj = float(j @ j)
+    s2 = float(r @ r) / max(r.size - 1, 1)
+    return tr, s2 / jj, -(j @ m.d_theta[:, :3]) / jj
 
 
 def identify_pendulum(
@@ -317,7 +368,7 @@ def identify_pendulum(
     where: str = "angles",
     lines: Sequence[int] | None = None,
 ) -> PendulumIdentification:
-    """Identify ρ, η and z_g from an encoder trace of a free swing released at rest.
+    """Identify ρ, η, z_g and the release instant from an encoder trace of a free swing released at rest.
 
     Parameters
     ----------
@@ -349,27 +400,34 @@ def identify_pendulum(
     _check_finite_increasing(t, th, where, lines)
     check_swing(t, th, cfg, where)
     zg0 = _zg_from_period(t, th, cfg)
-    t_r = release_time(t, th, cfg, zg0, where)
-    # Samples before the release are the still lead-in: the model holds them at rest.
-    keep = t > t_r
+    t_r0 = release_time(t, th, cfg, zg0, where)
+    # The release time is fitted (a 4th unknown): the parabolic start only brackets it,
+    # and the error of a fixed release instant would shift every later swing, which the
+    # fit would absorb into z_g and the friction without any trace in their uncertainty.
+    # Samples well before the release are the still lead-in and carry no information.
+    keep = t > t_r0 - 0.1
     t, th = t[keep], th[keep]
-    x0 = np.array([0.15, 2.0, zg0]) / _SCALE
+    x0 = np.array([0.15, 2.0, zg0 / _SCALE[2], t_r0 / _SCALE[3]])
+    dt = float(np.median(np.diff(t)))
+    lo = np.array([0.0, 0.0, 0.2 * x0[2], (t_r0 - 0.1) / _SCALE[3]])
+    hi = np.array([5.0, 1e4, 5.0 * x0[2], (t_r0 + 0.1 + 2 * dt) / _SCALE[3]])
     # Coarse fit on the first periods (no phase wrapping there), then on everything.
     T = 2 * math.pi * math.sqrt(cfg.inertia_kgm2 / (cfg.mass_kg * cfg.g_m_s2 * zg0))
-    head = t <= t[0] + 4 * T
+    head = t <= t_r0 + 4 * T
     x = x0
     if head.sum() < t.size:
-        x, _, _ = _fit(t[head], th[head], cfg, x, [0, 1, 2], t_r, tol=1e-6)
-    x, r, J = _fit(t, th, cfg, x, [0, 1, 2], t_r)
-    u = _uncertainty(r, J) * _SCALE
+        x, _, _ = _fit(t[head], th[head], cfg, x, [0, 1, 2, 3], (lo, hi), tol=1e-6)
+    x, r, J = _fit(t, th, cfg, x, [0, 1, 2, 3], (lo, hi))
+    cov = _covariance(r, J) * np.outer(_SCALE, _SCALE)
+    u = np.sqrt(np.clip(np.diag(cov), 0, None))
     # Viscous-only (Eq. 9): start from the η that dissipates as much as the fitted
     # Coulomb moment at the trace's mean speed, and the fitted z_g (same period).
     w_mean = max(float(np.mean(np.abs(np.gradient(th, t)))), 1e-3)
     eta_eq = x[1] + x[0] * cfg.pivot_radius_m * cfg.mass_kg * cfg.g_m_s2 / w_mean / _SCALE[1]
-    xv = np.array([0.0, eta_eq, x[2]])
+    xv = np.array([0.0, eta_eq, x[2], x[3]])
     if head.sum() < t.size:
-        xv, _, _ = _fit(t[head], th[head], cfg, xv, [1, 2], t_r, tol=1e-6)
-    xv, rv, _ = _fit(t, th, cfg, xv, [1, 2], t_r)
+        xv, _, _ = _fit(t[head], th[head], cfg, xv, [1, 2, 3], (lo, hi), tol=1e-6)
+    xv, rv, _ = _fit(t, th, cfg, xv, [1, 2, 3], (lo, hi), tol=1e-8)
     phys = x * _SCALE
     params = cfg.params(rho=float(phys[0]), eta_Nms=float(phys[1]), zg_m=float(phys[2]))
     return PendulumIdentification(
@@ -377,6 +435,6 @@ def identify_pendulum(
         rho_u=float(u[0]), eta_u_Nms=float(u[1]), zg_u_m=float(u[2]),
         mse_full_rad2=float(np.mean(r * r)), mse_viscous_only_rad2=float(np.mean(rv * rv)),
         viscous_only_eta_Nms=float(xv[1] * _SCALE[1]), viscous_only_zg_m=float(xv[2] * _SCALE[2]),
-        params=params, config=cfg, n_samples=int(t.size), duration_s=float(t[-1] - t[0]), t0_s=t_r,
-        zg_first_guess_m=zg0,
+        params=params, config=cfg, n_samples=int(t.size), duration_s=float(t[-1] - phys[3]), t0_s=float(phys[3]),
+        zg_first_guess_m=zg0, t0_u_s=float(u[3]), covariance=cov,
     )
