@@ -10,7 +10,7 @@ from typer.testing import CliRunner
 from ergocap.cli.main import app
 from ergocap.imu_calibration.pendulum import (
     PendulumConfig, PendulumParams, angular_acceleration, composite_pendulum, encoder_angles, load_pendulum_config,
-    mechanical_energy, normal_force, normal_force_eq7, simulate_motion, small_angle_period,
+    mechanical_energy, motion_sensitivities, normal_force, normal_force_eq7, simulate_motion, small_angle_period,
 )
 from ergocap.imu_calibration.pendulum_identify import identify_pendulum, read_angles_csv
 from ergocap.io.recording import InputError
@@ -87,12 +87,32 @@ def test_full_normal_force_changes_the_motion():
     assert np.abs(a.theta_rad - b.theta_rad).max() > 0.05  # the dropped ω̇ terms of Eq. 6 matter
 
 
+@pytest.mark.parametrize("force", ["eq7", "full"])
+def test_motion_sensitivities_match_finite_differences(force):
+    p = _p(normal_force=force)
+    t = np.arange(0, 6, 0.01)
+    m = motion_sensitivities(p, t, 0.503)
+    for k, (field, h) in enumerate((("rho", 1e-5), ("eta_Nms", 1e-8), ("zg_m", 1e-6), (None, 1e-6))):
+        def run(sign):
+            if field is None:
+                return motion_sensitivities(p, t, 0.503 + sign * h, rtol=1e-12, atol=1e-14)
+            return motion_sensitivities(p.with_(**{field: getattr(p, field) + sign * h}), t, 0.503, rtol=1e-12, atol=1e-14)
+        a, b = run(1), run(-1)
+        for name in ("theta", "omega", "omega_dot"):
+            fd = (getattr(a, name) - getattr(b, name)) / (2 * h)
+            assert np.abs(getattr(m, "d_" + name)[:, k] - fd).max() < 1e-4 * np.abs(fd).max(), (field, name)
+    held = t <= 0.503
+    assert np.all(m.theta[held] == math.pi / 2) and np.all(m.d_theta[held] == 0)
+    ref = simulate_motion(p, np.r_[0.503, t[~held]])
+    assert np.allclose(m.theta[~held], ref.theta_rad[1:], atol=1e-7)
+
+
 @pytest.fixture(scope="module")
 def encoder_trace():
     p = _p()
     t = np.arange(0, 12, 0.01)
     m = simulate_motion(p, t)
-    return t, encoder_angles(m.theta_rad, 4096, 2e-4, np.random.default_rng(3)), p
+    return t, encoder_angles(m.theta_rad, 4096, 1e-3, np.random.default_rng(3)), p
 
 
 def test_identification_recovers_known_parameters(encoder_trace):
@@ -103,8 +123,12 @@ def test_identification_recovers_known_parameters(encoder_trace):
     assert r.rho == pytest.approx(p.rho, rel=0.1)
     assert abs(r.rho - p.rho) < 4 * r.rho_u
     assert abs(r.eta_Nms - p.eta_Nms) < 4 * r.eta_u_Nms + 1e-5
-    assert r.mse_full_rad2 < 1e-6
+    assert abs(r.t0_s) < 4 * r.t0_u_s  # released at the first sample; the release time is fitted
+    assert r.mse_full_rad2 < 1.5e-6  # 1 mrad noise + the 1.53 mrad count
     assert r.mse_viscous_only_rad2 > r.mse_full_rad2
+    C = r.covariance
+    assert C.shape == (4, 4) and np.allclose(C, C.T) and np.all(np.linalg.eigvalsh(C) > 0)
+    assert np.sqrt(np.diag(C))[:3] == pytest.approx([r.rho_u, r.eta_u_Nms, r.zg_u_m])
 
 
 def test_identification_with_still_lead_in(encoder_trace):

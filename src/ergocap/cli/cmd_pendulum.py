@@ -2,8 +2,10 @@
 
 * ``ergocap pendulum model [--config PENDULUM.toml] [--json]`` — Table 2 mass properties.
 * ``ergocap pendulum simulate OUT.csv [...]`` — encoder + 16-bit IMU trace with known truth.
+* ``ergocap pendulum simulate-static OUT.csv [...]`` — a raw 6-position + 3-rotation session and its section list.
 * ``ergocap pendulum identify ANGLES.csv [--config PENDULUM.toml] [--json OUT.json]``
-* ``ergocap calibrate-imu pendulum X.csv Y.csv Z.csv -o CAL.json`` — dynamic calibration.
+* ``ergocap calibrate-imu pendulum X.csv Y.csv Z.csv [--static SESSION.csv [--sections SECTIONS.json]] -o CAL.json``
+  — dynamic calibration, started from the 6-position calibration of the static session.
 """
 
 from __future__ import annotations
@@ -18,7 +20,8 @@ import typer
 from rich.table import Table
 
 from ..imu_calibration.dynamic import (
-    THESIS_ACCELEROMETER, THESIS_GYROSCOPE, PendulumTrial, calibrate_pendulum, simulate_trial,
+    THESIS_ACCELEROMETER, THESIS_GYROSCOPE, PendulumTrial, calibrate_pendulum, simulate_static_session,
+    simulate_trial, static_first_guess,
 )
 from ..imu_calibration.error_model import SensorErrorModel
 from ..imu_calibration.pendulum import THESIS_ETA_NMS, THESIS_RHO, THESIS_ZG_M, load_pendulum_config
@@ -92,6 +95,8 @@ def simulate_cmd(
     rate_hz: float = typer.Option(100.0, "--rate-hz"),
     lead_in_s: float = typer.Option(1.0, "--lead-in-s", help="Still time before the release."),
     encoder_cpr: int = typer.Option(4096, "--encoder-cpr", help="Encoder counts per revolution."),
+    encoder_noise_rad: float = typer.Option(1e-3, "--encoder-noise-rad",
+                                            help="White angle noise before quantisation (rad)."),
     seed: int = typer.Option(0, "--seed"),
 ) -> None:
     """Simulate one mounting: encoder angle and raw IMU with Table 4-like sensor errors; truth in OUT.truth.json."""
@@ -106,7 +111,8 @@ def simulate_cmd(
     A = SensorErrorModel(**THESIS_ACCELEROMETER, unit="m/s^2", raw_unit="LSB")
     G = SensorErrorModel(**THESIS_GYROSCOPE, unit="rad/s", raw_unit="LSB")
     sim = simulate_trial(axis, truth, A, G, err, cfg.imu_distance_m, duration_s, rate_hz, lead_in_s,
-                         cfg.initial_angle_rad, encoder_counts_per_rev=encoder_cpr, rng=np.random.default_rng(seed))
+                         cfg.initial_angle_rad, encoder_counts_per_rev=encoder_cpr, encoder_noise_rad=encoder_noise_rad,
+                         rng=np.random.default_rng(seed))
     tr = sim.trial
     output.parent.mkdir(parents=True, exist_ok=True)
     M = np.column_stack([tr.time_s, tr.angle_rad, tr.acc_raw, tr.gyr_raw])
@@ -116,9 +122,28 @@ def simulate_cmd(
     truth_path.write_text(json.dumps({
         "axis": axis, "release_s": lead_in_s, "rho": rho, "eta_Nms": eta_Nms, "zg_m": zg_m,
         "mounting_error_deg": np.degrees(err).tolist(), "known": cfg.to_dict(),
+        "encoder_counts_per_rev": encoder_cpr, "encoder_noise_rad": encoder_noise_rad,
         "accelerometer": A.to_dict(), "gyroscope": G.to_dict(),
     }, indent=2))
     console.print(f"{tr.time_s.size} samples ({axis} mounting) → {output}; truth → {truth_path}")
+
+
+@pendulum_app.command("simulate-static")
+def simulate_static_cmd(
+    output: Path = typer.Argument(..., metavar="OUT.csv", help="time_s,acc_x..z,gyr_x..z (raw counts)."),
+    seed: int = typer.Option(0, "--seed"),
+) -> None:
+    """Simulate a static 6-position + 3-rotation session with the Table 4 errors; sections → OUT.sections.json."""
+    A = SensorErrorModel(**THESIS_ACCELEROMETER, unit="m/s^2", raw_unit="LSB")
+    G = SensorErrorModel(**THESIS_GYROSCOPE, unit="rad/s", raw_unit="LSB")
+    rec, sections = simulate_static_session(A, G, rng=np.random.default_rng(seed))
+    output.parent.mkdir(parents=True, exist_ok=True)
+    M = np.column_stack([rec.time_s, rec.acc[:, 0], rec.gyr[:, 0]])
+    np.savetxt(output, M, delimiter=",", header="time_s,acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z", comments="",
+               fmt=["%.4f"] + ["%d"] * 6)
+    sec_path = output.with_suffix(".sections.json")
+    sec_path.write_text(json.dumps({k: {"start": a, "end": b} for k, (a, b) in sections.items()}, indent=2))
+    console.print(f"{rec.n_samples} samples → {output}; sections → {sec_path}")
 
 
 @pendulum_app.command("identify")
@@ -167,37 +192,70 @@ def calibrate_pendulum_cmd(
     pendulum: Optional[Path] = typer.Option(None, "--pendulum", metavar="OUT.json",
                                             help="Identified pendulum (pendulum identify --json); default: identify from X.csv's angle_rad."),
     initial: Optional[Path] = typer.Option(None, "--initial", metavar="CAL.json",
-                                           help="First guess, e.g. from calibrate-imu static in raw counts."),
+                                           help="First guess from an earlier calibration in raw counts (instead of --static)."),
+    static: Optional[Path] = typer.Option(None, "--static", metavar="SESSION.csv",
+                                          help="Static 6-position + 3-rotation session in raw counts: the first guess "
+                                               "is its calibrate_static result (Eq. 12-13), as in the thesis."),
+    sections: Optional[Path] = typer.Option(None, "--sections", metavar="SECTIONS.json",
+                                            help="Section list of the static session; detected when absent."),
+    static_rate_hz: Optional[float] = typer.Option(None, "--static-rate-hz",
+                                                   help="Sample rate of the static session if it has no time_s column."),
     window_s: float = typer.Option(20.0, "--window-s", help="Seconds after each release used."),
     sensor_id: str = typer.Option("imu", "--sensor-id"),
 ) -> None:
     """Dynamic pendulum calibration (thesis 1.6): trials CSV time_s,angle_rad,acc_x..z,gyr_x..z in raw counts."""
     try:
+        if static is not None and initial is not None:
+            raise InputError("give either --static (a session to calibrate as the first guess) or --initial, not both")
+        if sections is not None and static is None:
+            raise InputError("--sections belongs to --static SESSION.csv")
         cfg = load_pendulum_config(config)
         trials = [_read_trial(p, a) for p, a in ((x_trial, "x"), (y_trial, "y"), (z_trial, "z"))]
         if pendulum is not None:
             try:
                 pj = json.loads(pendulum.read_text())
                 params = cfg.params(rho=float(pj["rho"]), eta_Nms=float(pj["eta_Nms"]), zg_m=float(pj["zg_m"]))
-            except (OSError, ValueError, KeyError, TypeError) as e:
+                cov = pj.get("covariance", {}).get("matrix") if isinstance(pj.get("covariance"), dict) else None
+                pcov = None if cov is None else np.asarray(cov, dtype=float)
+            except (OSError, ValueError, KeyError, TypeError, AttributeError) as e:
                 raise InputError(f"{pendulum}: expected the JSON of 'pendulum identify' (rho, eta_Nms, zg_m): {e}") from None
-            ident = {"source": str(pendulum)}
+            if pcov is None:
+                # An older or hand-written file: its standard uncertainties, if any, as a diagonal.
+                us = [pj.get(k) for k in ("rho_u", "eta_u_Nms", "zg_u_m")]
+                pcov = np.diag(np.square([float(u) for u in us])) if all(u is not None for u in us) else None
+            ident = {"source": str(pendulum), "covariance_propagated": pcov is not None}
         else:
             res = identify_pendulum(trials[0].time_s, trials[0].angle_rad, cfg, where=str(x_trial))
-            params = res.params
-            ident = {"source": str(x_trial), "rho": res.rho, "eta_Nms": res.eta_Nms, "zg_m": res.zg_m}
+            params, pcov = res.params, res.covariance
+            ident = {"source": str(x_trial), "rho": res.rho, "eta_Nms": res.eta_Nms, "zg_m": res.zg_m,
+                     "rho_u": res.rho_u, "eta_u_Nms": res.eta_u_Nms, "zg_u_m": res.zg_u_m,
+                     "covariance_propagated": True}
         ga = gg = None
-        if initial is not None:
+        guess = "regression of the raw counts on the nominal references (no --static or --initial)"
+        if static is not None:
+            from ..imu_calibration.session import read_sections, read_session_csv
+
+            srec = read_session_csv(static, rate_hz=static_rate_hz, acc_unit="LSB", gyr_unit="LSB")
+            sec = read_sections(sections, srec.n_samples) if sections is not None else None
+            ga, gg = static_first_guess(srec, sec, cfg.g_m_s2)
+            guess = f"calibrate_static on {static} (Eq. 12-13)"
+        elif initial is not None:
             from ..imu_calibration.artifact import ImuCalibration
 
             cal0 = ImuCalibration.load(initial)
             sid = next(iter(cal0.sensors))
             ga, gg = cal0.model(sid, "accelerometer"), cal0.model(sid, "gyroscope")
-        out = calibrate_pendulum(trials, params, cfg.imu_distance_m, cfg.initial_angle_rad, ga, gg, window_s)
+            for inst, m0 in (("accelerometer", ga), ("gyroscope", gg)):
+                if m0.raw_unit not in ("LSB", ""):
+                    raise InputError(f"{initial}: the {inst} maps {m0.raw_unit}, but the pendulum trials are raw "
+                                     "counts (LSB)")
+            guess = f"{initial}"
+        out = calibrate_pendulum(trials, params, cfg.imu_distance_m, cfg.initial_angle_rad, ga, gg, window_s,
+                                 pendulum_cov=pcov)
     except InputError as e:
         _fail(str(e))
     src = {"trials": [str(x_trial), str(y_trial), str(z_trial)], "pendulum": ident,
-           "imu_distance_m": cfg.imu_distance_m, "window_s": window_s}
+           "imu_distance_m": cfg.imu_distance_m, "window_s": window_s, "first_guess": guess}
     cal = out.calibration(sensor_id, src)
     output.parent.mkdir(parents=True, exist_ok=True)
     cal.save(output)
@@ -211,3 +269,4 @@ def calibrate_pendulum_cmd(
     console.print(tab)
     console.print("mounting errors (ξ, β, γ) °: " + "; ".join(
         f"{k}: " + ", ".join(f"{math.degrees(v):.2f}" for v in a) for k, a in out.mounting_error_rad.items()))
+    console.print(f"first guess: {guess}")

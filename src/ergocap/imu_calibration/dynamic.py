@@ -431,10 +431,31 @@ def _prepare(trials: Sequence[PendulumTrial], params: PendulumParams, imu_distan
     axes = [tr.axis for tr in trials]
     if sorted(axes) != ["x", "y", "z"]:
         raise InputError(f"the pendulum calibration needs one trial per mounting axis x, y, z; got {axes}")
-    out = []
+    # Refuse bad input of any trial before the (costlier) release-time fits and references.
+    rough = {}
     for tr in trials:
         check_clipping(tr.acc_raw, tr.where, "acc", first_line=tr.first_line, full_scale=full_scale)
         check_clipping(tr.gyr_raw, tr.where, "gyr", first_line=tr.first_line, full_scale=full_scale)
+        t = tr.time_s
+        if tr.release_s is not None:
+            t_r = float(tr.release_s)
+        elif tr.angle_rad is not None:
+            t_r = release_time(t, tr.angle_rad, _Cfg(params, initial_angle_rad), params.zg_m,  # type: ignore[arg-type]
+                               tr.where)
+        else:
+            t_r = float(t[0])
+        rough[tr.axis] = t_r
+        after = (t > t_r) & (t <= t_r + window_s)
+        if after.sum() < 50:
+            raise InputError(f"{tr.where}: trace too short: {int(after.sum())} samples after the release at "
+                             f"{t_r:.3f} s, need at least 50")
+        before = t < t_r
+        gyr_span = np.ptp(tr.gyr_raw[after] @ NOMINAL_MOUNTINGS[tr.axis][:, 0])
+        if gyr_span < 20 * max(np.std(tr.gyr_raw[before], axis=0).max() if before.sum() > 5 else 1.0, 1.0):
+            raise InputError(f"{tr.where}: the gyroscope axis {tr.axis} barely moves (span {gyr_span:.1f} counts): "
+                             f"the pendulum never swings, or the trial is not mounted on axis {tr.axis}")
+    out = []
+    for tr in trials:
         t = tr.time_s
         var_r, sens_r = 0.0, np.zeros(3)
         if tr.release_s is not None:
@@ -443,8 +464,7 @@ def _prepare(trials: Sequence[PendulumTrial], params: PendulumParams, imu_distan
             # The release falls between samples; its error shifts every later reference
             # sample, so it is fitted on this trial's encoder trace (pendulum held at the
             # identified values) and its uncertainty is carried into the result.
-            cfg_like = _Cfg(params, initial_angle_rad)
-            t_r0 = release_time(t, tr.angle_rad, cfg_like, params.zg_m, tr.where)  # type: ignore[arg-type]
+            t_r0 = rough[tr.axis]
             sel = t <= t_r0 + window_s
             t_r, var_r, sens_r = fit_release_time(t[sel], tr.angle_rad[sel], params, initial_angle_rad, t_r0)
         else:
