@@ -145,8 +145,8 @@ def _floor_ok(inst_rows: list[dict]) -> dict:
     return ok
 
 
-def markdown(s: dict, args: argparse.Namespace, elapsed_s: float) -> str:
-    m = machine()
+def markdown(s: dict, args: argparse.Namespace, elapsed_s: float, m: dict | None = None) -> str:
+    m = m or machine()
     iz, iu = s["ident_max_abs_z"], s["ident_mean_u"]
     lines = [SECTION, "",
              f"Thesis 1.7 sensitivity analysis repeated on simulated truth: {s['n_runs']} runs, each with new mounting "
@@ -200,10 +200,15 @@ def markdown(s: dict, args: argparse.Namespace, elapsed_s: float) -> str:
               for n, good in _floor_ok(s["instruments"][inst]).items() if not good]
     lines += [("Floors missed in the worst run: " + ", ".join(missed) + ".") if missed else
               "Every floor is met in every run.", ""]
-    lines += ["The σ_noise column is the Jacobian uncertainty alone (what the calibration reported before the "
-              "pendulum's covariance was propagated): the reference comes from the *identified* pendulum, whose "
-              "error is common to every sample, so without its part the errors of the biases and scale factors "
-              "exceed their σ many times. An RMS error/σ near 1 means σ is neither too small nor inflated.", "",
+    over = [f"{'gyroscope' if inst == 'gyr' else 'accelerometer'} {r['name']} ({r['max_err_over_u_noise']:.2f})"
+            for inst in ("gyr", "acc") for r in s["instruments"][inst] if r["max_err_over_u_noise"] > 3]
+    lines += ["The σ_noise column is the Jacobian uncertainty alone, what the calibration reported before the "
+              "pendulum's covariance and the release times were propagated: the reference comes from the "
+              "*identified* pendulum, whose error is common to every sample. Measured against σ_noise alone, "
+              + (", ".join(over) + " exceed 3 in the worst run" if over else "no parameter exceeds 3 in the worst run")
+              + "; the reference part matters most for the scale factors and the accelerometer's b_y, b_z, "
+              "which the pendulum's amplitude decay (ρ, η) and period (z_g) move. An RMS error/σ near 1 means σ "
+              "is neither too small nor inflated.", "",
               "The two-stage column is the thesis's sequence without the joint refinement: the mounting step absorbs "
               "part of the first guess's error into the mounting rotations, which the sensor step cannot undo. The "
               "joint refinement removes that error.", "",
@@ -239,7 +244,7 @@ def main() -> None:
     if args.from_json:
         d = json.loads(args.from_json.read_text())
         s = summarise(d["runs"])
-        text = markdown(s, args, float(d.get("elapsed_s", float("nan"))))
+        text = markdown(s, args, float(d.get("elapsed_s", float("nan"))), d.get("machine"))
         print(text)
         if args.update_doc:
             update_doc(args.update_doc, text)
