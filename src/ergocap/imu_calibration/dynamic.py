@@ -17,8 +17,13 @@ Rz(γ)`` (Eq. 14, the thesis's ``R_t^s``) its unknown error. The fit follows the
    by trust-region-reflective least squares on Eq. 11 with the angles held;
 3. (``refine=True``, the default) all 27 unknowns together, because step 1 sees the
    first guess's zero non-orthogonality as a mounting rotation and would otherwise
-   leave that error in the angles. The standard uncertainties come from the Jacobian
-   of this last step (``s² (JᵀJ)⁻¹`` per instrument-weighted residuals).
+   leave that error in the angles.
+
+The standard uncertainties add two parts: the Jacobian of the last step
+(``s² (JᵀJ)⁻¹`` of the instrument-weighted residuals: the IMU noise) and the error of the
+reference, i.e. of the identified pendulum (ρ, η, z_g) and of each mounting's fitted
+release time, which every sample shares; the latter is propagated linearly,
+``G Σ_ψ Gᵀ`` with ``G = (JᵀJ)⁻¹ Jᵀ ∂r/∂ψ``.
 
 Residuals are in physical units, each instrument weighted by the RMS of its own
 residual after step 2 so that neither dominates by its unit.

@@ -1,9 +1,10 @@
-"""Grey-box identification of the pendulum's ρ, η and z_g from an encoder angle series (thesis 1.5).
+"""Grey-box identification of the pendulum's ρ, η, z_g and release time from an encoder angle series (thesis 1.5).
 
 The corrected Eq. 8 is integrated with ``scipy.integrate.solve_ivp`` from the known
-release angle at rest, and ``scipy.optimize.least_squares`` fits ρ, η and z_g to the
-measured angle (the role of Matlab's ``nlgreyest`` in the thesis). The viscous-only
-model of Eq. 9 (ρ = 0) is fitted the same way for comparison by MSE.
+release angle at rest, and ``scipy.optimize.least_squares`` fits ρ, η, z_g and the
+release instant to the measured angle (the role of Matlab's ``nlgreyest`` in the
+thesis). The viscous-only model of Eq. 9 (ρ = 0) is fitted the same way for comparison
+by MSE.
 
 Why the fit is set up as it is:
 
@@ -11,9 +12,13 @@ Why the fit is set up as it is:
   and the angle residual has local minima, so the first guess of z_g comes from the
   measured period of the first swings (large-amplitude period with the complete
   elliptic integral) and the fit first runs on the first few periods, then on all data.
-- *Clean Jacobians.* The nominal and the finite-difference-perturbed parameter sets are
-  integrated as one ODE system: they share the adaptive step sequence, so the
-  differences are smooth in the parameters instead of carrying step-selection noise.
+- *Release time as an unknown.* The release falls between samples; a fixed, slightly
+  wrong instant would be absorbed into z_g and the friction with no trace in their
+  uncertainty, and the dynamic calibration's references inherit it.
+- *Exact Jacobians.* The forward sensitivity equations are integrated with the motion
+  (:func:`~ergocap.imu_calibration.pendulum.motion_sensitivities`), one ODE solve per
+  iteration; the covariance ``s²(JᵀJ)⁻¹`` of all four unknowns is what the calibration
+  propagates.
 """
 
 from __future__ import annotations
