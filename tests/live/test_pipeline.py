@@ -290,3 +290,85 @@ def test_live_calibration_reports_missing_steps(setup):
         sess.compute()
     with pytest.raises(ValueError, match="not one of"):
         sess.start_capture("yoga")
+
+
+def test_parity_loads_and_ocra_with_a_synthetic_wrench(setup):
+    """The drinking trial with a synthetic 0.9 kg cup (the bundled cup wrench x3, one F/T
+    sample per frame) through the live loads and OCRA stages gives the batch path's joint
+    moments, %MVC (force share), Table 12 force multiplier and Table 8 posture multiplier."""
+    from ergocap.ergonomics.ocra import ForceExposure, PostureConfig, PostureExposure, mvc_from_torques
+    from ergocap.live.alerts import AlertEngine, rules_from_dicts
+    from ergocap.live.stages import LoadsSettings, LoadsStage, OcraStage
+    from ergocap.loads import LoadsConfig, compute_loads, read_ft_pose, read_wrench_csv
+    from ergocap.loads.wrench import WrenchSeries
+
+    suit, body, cal, rec, smap, batch = setup
+    pose = read_ft_pose(EX / "cup_pose.toml")
+    cup = read_wrench_csv(EX / "cup_wrench.csv")
+    t = rec.time_s
+    wrench = 3.0 * np.stack([np.interp(t - t[0], cup.time_s, cup.wrench[:, i]) for i in range(6)], axis=1)
+    loads = LoadsStage(body, LoadsSettings(worker="w1", mass_kg=75.0), pose)
+    ocra = OcraStage(loads=loads)
+    pl = _pipeline(setup, score_stages=[loads, *default_score_stages(), ocra])
+    eng = AlertEngine(rules_from_dicts([{"id": "shoulder_load", "kind": "torque", "joint": "right_shoulder",
+                                         "share": 0.5, "for_s": 0.5}]))
+    out, alerts = [], []
+    for i, p in enumerate(recording_packets(rec)):
+        loads.push_wrench("w1", wrench[i, :3], wrench[i, 3:], p.arrival_time_s)  # the F/T sample of this frame
+        fr = pl.push(p)
+        alerts += eng.evaluate(pl.workers["w1"], fr)
+        out += fr
+    pl.finish_stages()
+    # Joint moments: the batch kernel with the batch derivatives (gyroscopes, centred quintic SG).
+    ref = compute_loads(batch, body, LoadsConfig(mass_kg=75.0), WrenchSeries(t, wrench), pose, rec, suit, cal)
+    assert loads.names == ref.names
+    np.testing.assert_allclose(_stack(out, "torques_Nm"), ref.torques_Nm, atol=1e-9, rtol=0)
+    # Force share per frame (%MVC, Eq. 11) and the running force exposure.
+    ref_mvc, _ = mvc_from_torques(ref.torques_Nm, ref.names, loads.limits, "right")
+    np.testing.assert_allclose([f.scores["mvc_pct:right"] for f in out], ref_mvc, atol=1e-9, rtol=0)
+    fe = ForceExposure()
+    fe.update(ref_mvc)
+    live = pl.workers["w1"].ocra["right"]
+    assert live["force"]["frames"] == fe.frames == rec.n_samples
+    assert live["force"]["mvc_mean_pct"] == pytest.approx(fe.mean_pct, abs=1e-9)
+    assert live["force"]["multiplier"] == fe.multiplier()[0]
+    assert 20 < fe.mean_pct < 80  # a load that matters, not a trivial zero
+    # Posture multiplier and every share: the stateful stage fed in chunks equals one batch call.
+    pe = PostureExposure(PostureConfig("right", batch.angle_names))
+    pe.update(batch.angles_rad)
+    pr = pe.result()
+    assert live["posture"]["multiplier"] == pr.multiplier and live["posture"]["driver"] == pr.driver
+    assert live["posture"]["shares"] == pr.shares and live["posture"]["gap_share"] == pr.gap_share
+    assert pl.workers["w1"].scores_running["ocra_pom:right"] == pr.multiplier
+    # Torque rules see the shares (half a filter window late): the load raises a warning.
+    raised = [a for a in alerts if a.rule == "shoulder_load" and a.state == "raised"]
+    assert raised and raised[0].value > 0.5
+
+
+def test_ocra_posture_with_lost_and_late_frames_equals_batch_with_gaps(setup):
+    """Faults: lost frames are NaN rows for the posture stage, late ones inside a chunk are sorted in."""
+    from ergocap.ergonomics.ocra import PostureConfig, PostureExposure
+    from ergocap.live.stages import OcraStage
+
+    suit, body, cal, rec, smap, batch = setup
+    stream, lost, nan_rows, nonunit_rows, stop = _faulty_stream(rec)
+    ocra = OcraStage(chunk_frames=40)
+    pl = _pipeline(setup, score_stages=[ocra])
+    for p in stream:
+        pl.push(p)
+    pl.finish_stages()
+    q = rec.quat.copy()
+    q[nan_rows, 2] = np.nan
+    q[nonunit_rows, 1] = np.nan
+    q[stop, 3] = np.nan
+    q[lost] = np.nan
+    ref = compute_kinematics(replace(rec, quat=q), suit, cal, body)
+    last = max(i for i in range(rec.n_samples) if not lost[i])
+    pe = PostureExposure(PostureConfig("right", ref.angle_names))
+    pe.update(ref.angles_rad[: last + 1])
+    pr = pe.result()
+    live = pl.workers["w1"].ocra["right"]
+    assert live["late_skipped"] == 0
+    assert live["posture"]["multiplier"] == pr.multiplier
+    assert live["posture"]["shares"] == pr.shares  # exact: the same frames in the same order
+    assert live["posture"]["gap_share"] == pr.gap_share

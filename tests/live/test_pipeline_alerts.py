@@ -213,3 +213,19 @@ def test_warnings_as_lsl_markers():
     assert [(g["rule"], g["state"]) for g in got] == [("arm_up", "raised"), ("arm_up", "cleared")]
     assert inlet.info().type() == "Markers"
     del inlet, sink
+
+
+def test_score_rule_below_watches_running_ocra_multipliers():
+    pl = _pipeline()
+    eng = AlertEngine(rules_from_dicts([{"id": "pom", "kind": "score", "score": "ocra_pom:right", "below": 0.7,
+                                         "clear": 0.8}]))
+    w = pl.worker("w1")
+    fs = _frames(pl, [0, 0, 0, 0])
+    got = []
+    for f, pom in zip(fs, (1.0, 0.6, 0.75, 0.85)):
+        w.scores_running["ocra_pom:right"] = pom
+        got += eng.evaluate(w, [f])
+    assert [(a.state, a.value) for a in got] == [("raised", 0.6), ("cleared", 0.85)]
+    assert "below 0.7" in eng.rules[0].describe()
+    with pytest.raises(ValueError, match="not both"):
+        rules_from_dicts([{"kind": "score", "score": "x", "above": 1, "below": 2}])

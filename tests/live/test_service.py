@@ -286,3 +286,55 @@ def test_cli_serve_binds_loopback_and_records(tmp_path, calibration):
             proc.kill()
     parts = list((tmp_path / "rec").glob("part-*"))
     assert parts and sum(p.stat().st_size for p in parts) > 1000
+
+
+def test_ft_stream_feeds_loads_ocra_and_torque_warnings(tmp_path, calibration):
+    """A real F/T UDP stream on loopback: torque shares per frame, a torque warning, running OCRA."""
+    import threading
+
+    from ergocap.live.sources.ft import FtUdpSender
+
+    rec, pk = _drinking_packets(400)
+    cfg = tmp_path / "live.toml"
+    cfg.write_text('[loads]\nft = "udp:127.0.0.1:0"\nworker = "w1"\nmass_kg = 75\n[ocra]\nchunk_frames = 25\n')
+    rules = tmp_path / "rules.toml"
+    rules.write_text('[[rule]]\nid = "shoulder_load"\nkind = "torque"\njoint = "right_shoulder"\nshare = 0.2\nfor_s = 0.2\n')
+    src = ListSource([])
+    src.recording = rec
+    settings = ServiceSettings(suit=EX / "suit.toml", source="test", calibration=calibration, token=TOKEN, rules=rules,
+                               pipeline_config=cfg)
+    app = create_app(settings, source=src)
+    stop = threading.Event()
+    with TestClient(app) as c:
+        svc = app.state.service
+        tx = FtUdpSender(svc.ft_source.port)
+
+        def send():  # 200 Hz, a 5 kg load hanging from the hand (bounded: at most 20 s)
+            k, t_end = 0, time.monotonic() + 20
+            while not stop.is_set() and time.monotonic() < t_end:
+                tx.send([0.0, 0.0, -49.0], [0.0, 0.0, 0.0], counter=k)
+                k += 1
+                time.sleep(0.005)
+
+        th = threading.Thread(target=send, daemon=True)
+        th.start()
+        try:
+            tx.send_raw(b"\x00" * 5)  # malformed: counted, dropped
+            assert _wait(lambda: svc.loads_stage.hold("w1").samples > 0)
+            now = time.monotonic()
+            src.extra.extend(SensorPacket("w1", p.sample_time_s, now + 0.0, p.sensors, p.quat, counter=p.counter) for p in pk)
+            assert _wait(lambda: svc.pipeline.stats.frames >= 400, timeout=20)
+        finally:
+            stop.set()
+            th.join(5)
+            tx.close()
+        w = svc.pipeline.workers["w1"]
+        share = w.last.scores.get("torque_share:right_shoulder")
+        assert share is not None and share > 0.2
+        assert any(a.rule == "shoulder_load" and a.state == "raised" for a in svc.alerts.recent)
+        d = c.get("/api/workers/w1", headers=H).json()
+        assert d["ocra"]["right"]["posture"]["multiplier"] is not None
+        assert d["ocra"]["right"]["force"]["frames"] > 0 and d["scores"]["ocra_fom:right"] <= 1.0
+        m = c.get("/metrics", headers=H).text
+        assert 'ergocap_ft_dropped_total{reason="malformed"} 1' in m
+        assert "ergocap_ft_samples_total" in m

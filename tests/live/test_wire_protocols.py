@@ -127,6 +127,53 @@ def test_mvn_over_udp_several_avatars_faults_and_burst():
     assert sum(n_bad.values()) == 10
 
 
+def test_mvn_burst_decoder_equals_one_by_one():
+    """feed_many (one frombuffer per burst) gives feed's packets, also when the burst is mixed."""
+    sim = SimSource(3)
+    ids = lambda p: [mvn.segment_id(s) for s in p.sensors]  # noqa: E731
+    clean = [mvn.encode_pose(k, 10 * k, w, ids(p), p.quat)[0]
+             for k in range(4) for w in range(3) for p in [sim.make_packet(w, k, 0.0)]]
+    split = mvn.encode_pose(9, 90, 1, ids(sim.make_packet(1, 9, 0.0)), sim.make_packet(1, 9, 0.0).quat, max_items=5)
+    for burst in (clean, clean[:5] + [b"junk"] + split + clean[5:]):
+        a_stats, b_stats = SourceStats(), SourceStats()
+        asm_a, asm_b = mvn.MvnAssembler(a_stats), mvn.MvnAssembler(b_stats)
+        one = [p for p in (asm_a.feed(d, 1.0) for d in burst) if p is not None]
+        many, quat = asm_b.feed_many(burst, [1.0] * len(burst))
+        assert len(one) == len(many) and (quat is not None) == (burst is clean)
+        for x, y in zip(one, many):
+            assert (x.worker, x.counter, x.sample_time_s, x.sensors, x.raw) == (y.worker, y.counter, y.sample_time_s,
+                                                                                  y.sensors, y.raw)
+            np.testing.assert_array_equal(x.quat, y.quat)
+        assert a_stats == b_stats
+
+
+def test_mvn_arrival_is_the_kernel_receive_time():
+    async def main():
+        src = mvn.MvnUdpSource(0)
+        tx = mvn.MvnSender(src.port)
+        sim = SimSource(1)
+        it = src.batches()
+        first = asyncio.ensure_future(it.__anext__())
+        await asyncio.sleep(0.05)
+        t_send = time.monotonic()
+        tx.send(sim.make_packet(0, 0, 0.0))
+        time.sleep(0.02)  # the loop is busy: the datagram waits in the socket buffer
+        pkts, quat = await asyncio.wait_for(first, 5.0)
+        t_read = time.monotonic()
+        await it.aclose()
+        await src.close()
+        tx.close()
+        return src, pkts, t_send, t_read
+
+    src, pkts, t_send, t_read = asyncio.run(main())
+    (p,) = pkts
+    if src.kernel_timestamps:
+        # Stamped on arrival, not when the busy loop got round to it 20 ms later.
+        assert t_send - 0.002 <= p.arrival_time_s <= t_send + 0.010 < t_read
+    else:
+        assert t_send <= p.arrival_time_s <= t_read
+
+
 # ----------------------------------------------------------------------- Motion SDK
 
 def test_motion_sdk_configurable_round_trip_bytes():

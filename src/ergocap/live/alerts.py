@@ -34,6 +34,12 @@ back (with optional hysteresis). Rules come from TOML or JSON::
     above = 5
     for_s = 5
 
+    [[rule]]
+    id = "ocra_posture"
+    kind = "score"                   # running scores too: ocra_pom:right, ocra_fom:right, ...
+    score = "ocra_pom:right"
+    below = 0.7                      # the multipliers fall as exposure gets worse
+
 Sinks deliver every raise and clear: the dashboard (the service's WebSocket hub),
 MQTT (:class:`MqttSink`, paho-mqtt), an LSL marker stream (:class:`LslMarkerSink`,
 pylsl) and the recorder.
@@ -87,6 +93,8 @@ class Rule:
     severity : str
         ``"warning"`` or ``"danger"`` (the dashboard's colour and sound).
     message : str
+    below : bool
+        Score rules: the warning is for values *below* the threshold (OCRA multipliers).
     """
 
     id: str
@@ -100,6 +108,7 @@ class Rule:
     min_time_s: float = 0.0
     severity: str = "warning"
     message: str = ""
+    below: bool = False
 
     def describe(self) -> str:
         """A one-line human description used when the rule gives no message."""
@@ -112,7 +121,8 @@ class Rule:
             return f"{self.target} torque above {100 * self.threshold:g}% of its limit for more than {self.for_s:g} s"
         if self.kind == "exposure":
             return f"{self.target} beyond {self.beyond_deg:g}° for more than {100 * self.threshold:g}% of the time"
-        return f"{self.target} score above {self.threshold:g} for more than {self.for_s:g} s"
+        return (f"{self.target} {'below' if self.below else 'above'} {self.threshold:g} "
+                f"for more than {self.for_s:g} s")
 
 
 def rules_from_dicts(items: Iterable[Mapping[str, Any]], where: str = "rules") -> list[Rule]:
@@ -134,7 +144,10 @@ def rules_from_dicts(items: Iterable[Mapping[str, Any]], where: str = "rules") -
             elif kind == "exposure":
                 target, thr = str(r["angle"]), float(r["max_share"])
             else:
-                target, thr = str(r["score"]), float(r["above"])
+                target = str(r["score"])
+                if "below" in r and "above" in r:
+                    raise InputError(f"{w}: give above or below, not both")
+                thr = float(r["below"]) if "below" in r else float(r["above"])
             rule = Rule(
                 id=str(r.get("id", f"{kind}_{target}_{i}")),
                 kind=kind,
@@ -147,10 +160,11 @@ def rules_from_dicts(items: Iterable[Mapping[str, Any]], where: str = "rules") -
                 min_time_s=float(r.get("min_time_s", 0.0)),
                 severity=str(r.get("severity", "warning")),
                 message=str(r.get("message", "")),
+                below=kind == "score" and "below" in r,
             )
         except KeyError as e:
             need = {"posture": "angle, above_deg", "torque": "joint, share", "exposure": "angle, beyond_deg, max_share",
-                    "score": "score, above"}[kind]
+                    "score": "score, above (or below)"}[kind]
             raise InputError(f"{w}: missing {e.args[0]!r}; a {kind} rule needs {need}") from None
         except (TypeError, ValueError) as e:
             raise InputError(f"{w}: {e}") from None
@@ -346,8 +360,12 @@ class AlertEngine:
                         # A gap: the rule cannot see the figure; the timer stops, state is kept.
                         st.since = None if not st.active else st.since
                         continue
-                    beyond = value > r.threshold
-                    clear = value <= (r.clear if r.clear is not None else r.threshold)
+                    if r.below:
+                        beyond = value < r.threshold
+                        clear = value >= (r.clear if r.clear is not None else r.threshold)
+                    else:
+                        beyond = value > r.threshold
+                        clear = value <= (r.clear if r.clear is not None else r.threshold)
                     if beyond and st.since is None:
                         st.since = t
                     dur_ok = st.since is not None and t - st.since >= r.for_s - 1e-9

@@ -138,6 +138,12 @@ class PipelineConfig:
         A packet with two or more sensors is a whole suit frame: sensors it lacks are
         gaps at once (a sensor that stopped), instead of waiting ``assembly_frames``.
         Single-sensor packets are always assembled by counter.
+    loads : dict or None
+        The ``[loads]`` table (:class:`~ergocap.live.stages.LoadsSettings`): an F/T stream
+        and what the joint-moment stage needs; None: no loads stage.
+    ocra : dict
+        The ``[ocra]`` table: ``chunk_frames``, ``tables_version``, ``interpolation``
+        (:class:`~ergocap.live.stages.OcraStage`).
     """
 
     rate_hz: float | None = None
@@ -148,16 +154,21 @@ class PipelineConfig:
     reset_frames: int = 2000
     max_gap_spans: int = 1000
     multi_sensor_packets_are_frames: bool = True
+    loads: dict[str, Any] | None = None
+    ocra: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], where: str = "pipeline config") -> "PipelineConfig":
         """Build from ``{"rate_hz": …, "zones": [{"angle": …, "bounds_deg": […], "absolute": …}]}``."""
         known = {"rate_hz", "zones", "unit_tolerance", "assembly_frames", "late_frames", "reset_frames", "max_gap_spans",
-                 "multi_sensor_packets_are_frames"}
+                 "multi_sensor_packets_are_frames", "loads", "ocra"}
         extra = set(data) - known - {"rule", "rules", "alerts"}
         if extra:
             raise InputError(f"{where}: unknown keys {sorted(extra)}; expected {sorted(known)}")
         kw: dict[str, Any] = {k: data[k] for k in known - {"zones"} if k in data}
+        for k in ("loads", "ocra"):
+            if k in data and not isinstance(data[k], Mapping):
+                raise InputError(f"{where}: [{k}] must be a table")
         if "zones" in data:
             zs = []
             for i, z in enumerate(data["zones"]):
@@ -380,6 +391,11 @@ class FrameResult:
         ``valid.all()``, computed once (the per-frame bookkeeping reads it).
     scores : dict
         Per-frame scores from the ergonomics stages (empty without them).
+    gyr_TRF : numpy.ndarray (K, 3) or None
+        Gyroscope samples in segment order, when the packet had them (the loads stage
+        rotates them into each BCS, as the batch path does).
+    torques_Nm : numpy.ndarray (J,) or None
+        Joint moments from the loads stage (``LoadsStage.names`` order).
     """
 
     worker: str
@@ -395,6 +411,8 @@ class FrameResult:
     angles_rad: Array | None = None
     positions_m: Array | None = None
     scores: dict[str, float] = field(default_factory=dict)
+    gyr_TRF: Array | None = None
+    torques_Nm: Array | None = None
 
 
 @dataclass
@@ -462,10 +480,12 @@ class WorkerState:
         self.lost_base = 0
         self.segment_invalid = np.zeros(k, dtype=np.int64)
         self.last: FrameResult | None = None
+        self.last_arrival_s = -math.inf  # arrival of the newest processed frame (activity)
         self.capture: list[FrameResult] | None = None  # live calibration window
         self._reset_exposure()
         self.score_state: dict[str, Any] = {}
         self.scores_running: dict[str, float] = {}
+        self.ocra: dict[str, Any] = {}  # running OCRA figures per limb (OcraStage)
 
     # -- exposure ----------------------------------------------------------------------
     def _reset_exposure(self) -> None:
@@ -509,6 +529,7 @@ class WorkerState:
         self.lost_base = self.frames_lost
         self.score_state = {}
         self.scores_running = {}
+        self.ocra = {}
 
     # -- times -----------------------------------------------------------------------------
     def _observe_rate(self, counter: int, t: float) -> None:
@@ -769,7 +790,7 @@ class LivePipeline:
         if n >= 2:
             try:
                 s0 = packets[0].sensors
-                if all(p.sensors is s0 or p.sensors == s0 for p in packets):
+                if all((p.sensors is s0 or p.sensors == s0) and p.gyr is None for p in packets):
                     sensors = tuple(s0)
                     rows, segs, unknown, whole = self._rows(sensors)
                     q = np.asarray(quat if quat is not None else np.stack([p.quat for p in packets]), dtype=float)
@@ -878,6 +899,17 @@ class LivePipeline:
                     fq = np.full((len(self.segments), 4), np.nan)
                     fq[whole] = qs
                 self._queue(w, counter, t, arrival, fq, state == "late")
+                g = pkt.gyr
+                if g is not None:
+                    g = np.asarray(g, dtype=float)
+                    if g.shape == (len(sensors), 3):  # the same row mapping as the quaternions
+                        gk = g[rows] if rows.size != len(sensors) else g
+                        if whole.size == len(self.segments):
+                            gg = gk[whole]
+                        else:
+                            gg = np.full((len(self.segments), 3), np.nan)
+                            gg[whole] = gk
+                        self._ready[-1][1].gyr_TRF = gg
             else:
                 self._ready.append((w, FrameResult(w.name, counter, t, arrival, valid, fq, state == "late", all_valid)))
         else:
@@ -964,6 +996,14 @@ class LivePipeline:
         if self.config.rate_hz is None:
             w._t_first = None
 
+    def finish_stages(self) -> None:
+        """Bring every stage's running figures up to the last processed frame (OCRA chunks)."""
+        for st in self.score_stages:
+            fin = getattr(st, "finish", None)
+            if fin is not None:
+                for w in self.workers.values():
+                    fin(w)
+
     def drain(self) -> None:
         """End of stream: complete every frame still waiting for sensors."""
         for w in self.workers.values():
@@ -976,6 +1016,32 @@ class LivePipeline:
     def pending(self) -> int:
         """Frames queued for the next :meth:`flush`."""
         return len(self._ready)
+
+    def ready_to_flush(self, now: float, gather_s: float, active_s: float = 0.5) -> bool:
+        """Whether the queued frames should be processed now rather than wait for more.
+
+        True when every worker that sent a frame in the last ``active_s`` seconds has one
+        queued (the tick is complete: workers streamed by one host arrive together), or
+        when the oldest queued frame arrived ``gather_s`` ago or more. Waiting for the
+        rest of a tick costs the first frames a fraction of a millisecond and saves a
+        whole extra pass of the kernels, whose cost is mostly per call, not per frame.
+        """
+        ready = self._ready
+        if not ready:
+            return False
+        if gather_s <= 0 or now - ready[0][1].arrival_time_s >= gather_s:
+            return True
+        queued = {id(w) for w, _ in ready}
+        horizon = now - active_s
+        for w in self.workers.values():
+            if id(w) not in queued and w.last_arrival_s >= horizon:
+                return False
+        return True
+
+    @property
+    def oldest_pending_arrival_s(self) -> float | None:
+        """Arrival time of the first queued frame (None when nothing is queued)."""
+        return self._ready[0][1].arrival_time_s if self._ready else None
 
     def flush(self) -> list[FrameResult]:
         """Run kinematics, exposure and scores on every queued frame (batched per calibration).
@@ -1012,6 +1078,8 @@ class LivePipeline:
         st = self.stats
         for w, f in ready:
             w.frames += 1
+            if f.arrival_time_s > w.last_arrival_s:
+                w.last_arrival_s = f.arrival_time_s
             if not f.all_valid:
                 w.segment_invalid += ~f.valid
                 self._track_sensor_gaps(w, f)
@@ -1069,6 +1137,7 @@ class LivePipeline:
             "coverage": w.coverage(),
             "exposure": exp.to_dict() if exp is not None else {},
             "scores": dict(w.scores_running),
+            "ocra": w.ocra,
         }
         if f is not None:
             out["frame"] = {
@@ -1117,7 +1186,8 @@ def recording_packets(rec: Recording, worker: str = "w1", sensor_ids: Sequence[s
     """
     ids = tuple(sensor_ids or rec.sensor_ids)
     for i in range(rec.n_samples):
-        yield SensorPacket(worker, float(rec.time_s[i]), t0 + float(rec.time_s[i]), ids, rec.quat[i], counter=i)
+        yield SensorPacket(worker, float(rec.time_s[i]), t0 + float(rec.time_s[i]), ids, rec.quat[i], counter=i,
+                           acc=None if rec.acc is None else rec.acc[i], gyr=None if rec.gyr is None else rec.gyr[i])
 
 
 # --------------------------------------------------------------------------------------

@@ -79,6 +79,10 @@ class ServiceSettings:
     height_m : float, optional
     display_hz : float
         Rate of the frames pushed to dashboards.
+    gather_ms : float
+        Burst sources (MVN UDP): queued frames wait at most this long for the other
+        active workers' frames of the same tick, so that one kernel pass serves them all
+        (0: process every burst at once). See :meth:`LivePipeline.ready_to_flush`.
     max_request_bytes : int
         Largest accepted HTTP request body / WebSocket message from a client.
     """
@@ -97,6 +101,7 @@ class ServiceSettings:
     lsl_markers: str | None = None
     height_m: float | None = None
     display_hz: float = 20.0
+    gather_ms: float = 1.0
     max_request_bytes: int = 64 * 1024
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -208,8 +213,39 @@ class LiveService:
         rec = getattr(self.source, "recording", None)
         if config.rate_hz is None and rec is not None:
             config.rate_hz = float(rec.rate_hz)
+        self.loads_stage, self.ocra_stage, self.ft_source = None, None, None
+        stages: list[Any] = []
+        if config.loads is not None:
+            from .sources.ft import parse_ft_source
+            from .stages import LoadsSettings, LoadsStage
+
+            ls = LoadsSettings.from_dict(config.loads, where=f"{settings.pipeline_config}: [loads]")
+            try:
+                self.loads_stage = LoadsStage(self.body, ls)
+            except ValueError as e:
+                raise InputError(f"{settings.pipeline_config}: [loads]: {e}") from None
+            stages.append(self.loads_stage)
+            if ls.ft:
+                try:
+                    self.ft_source = parse_ft_source(ls.ft)
+                except (ValueError, OSError) as e:
+                    raise InputError(f"{settings.pipeline_config}: [loads] ft: {e}") from None
+        stages += _score_stages()
+        try:
+            from .stages import OcraStage
+
+            oc = dict(config.ocra)
+            self.ocra_stage = OcraStage(chunk_frames=int(oc.pop("chunk_frames", 50)), tables_version=oc.pop("tables_version", None),
+                                        interpolation=str(oc.pop("interpolation", "linear")), loads=self.loads_stage)
+            if oc:
+                raise InputError(f"{settings.pipeline_config}: [ocra]: unknown keys {sorted(oc)}; expected chunk_frames, "
+                                 "tables_version, interpolation")
+            stages.append(self.ocra_stage)
+        except ImportError:  # no ergonomics package in this build: no OCRA stage
+            pass
         self.pipeline = LivePipeline(self.suit, self.body, cal, config, sensor_segments=self._sensor_map(rec),
-                                     score_stages=_score_stages())
+                                     score_stages=stages)
+        self.ft_unassigned = 0
         rules: list[Rule] = load_rules(settings.rules) if settings.rules else list(DEFAULT_RULES)
         self.sinks: list[Any] = []
         self.clients: set[Any] = set()
@@ -238,6 +274,7 @@ class LiveService:
         self.source_done = False
         self.source_error: str | None = None
         self._flush_scheduled = False
+        self._gather_timer: asyncio.TimerHandle | None = None
         self._tasks: list[asyncio.Task] = []
         self.on_frames: list[Callable[[list[FrameResult]], None]] = []
 
@@ -281,13 +318,38 @@ class LiveService:
         finally:
             self.pipeline.drain()
             self.flush()
+            self.pipeline.finish_stages()
             self.source_done = True
+
+    async def run_ft(self) -> None:
+        """Feed the F/T stream to the loads stage (and the recording); never stops on bad data."""
+        src, stage, rec = self.ft_source, self.loads_stage, self.recorder
+        if src is None or stage is None:
+            return
+        try:
+            async for fp in src.packets():
+                if rec is not None:
+                    rec.write_event("ft", {"sensor": fp.sensor, "arrival_time_s": fp.arrival_time_s,
+                                           "sample_time_s": fp.sample_time_s, "counter": fp.counter,
+                                           "force_N": [float(x) for x in fp.force_N],
+                                           "torque_Nm": [float(x) for x in fp.torque_Nm]})
+                worker = stage.settings.worker or next(iter(self.pipeline.workers), None)
+                if worker is None:
+                    self.ft_unassigned += 1  # no worker yet to give it to
+                    continue
+                stage.push_wrench(worker, fp.force_N, fp.torque_Nm, fp.arrival_time_s)
+        except asyncio.CancelledError:
+            raise
+        except Exception:  # an F/T stream that dies is logged; kinematics and scores go on
+            log.exception("F/T source failed")
 
     async def _run_batches(self) -> None:
         """Bursts from a source that hands them over whole: ingest each in one pass, then
         process it at once (no extra trip round the event loop between arrival and scores)."""
         rec = self.recorder
         pl = self.pipeline
+        loop = asyncio.get_running_loop()
+        gather = max(0.0, float(self.settings.gather_ms)) / 1000.0
         async for pkts, quat in self.source.batches():
             if rec is not None:
                 for pkt in pkts:
@@ -297,7 +359,24 @@ class LiveService:
             except Exception:  # not expected (ingest counts bad data itself); counted, the stream goes on
                 pl.stats.dropped_malformed += 1
                 log.debug("burst ingest failed", exc_info=True)
+            self._flush_when_ready(loop, gather)
+
+    def _flush_when_ready(self, loop: asyncio.AbstractEventLoop, gather_s: float) -> None:
+        """Flush now if the tick is complete (or waited long enough), else by a deadline."""
+        pl = self.pipeline
+        now = time.monotonic()
+        if pl.ready_to_flush(now, gather_s):
+            if self._gather_timer is not None:
+                self._gather_timer.cancel()
+                self._gather_timer = None
             self.flush()
+        elif self._gather_timer is None and pl.pending:
+            wait = gather_s - (now - (pl.oldest_pending_arrival_s or now))
+            self._gather_timer = loop.call_later(max(wait, 0.0), self._gather_deadline)
+
+    def _gather_deadline(self) -> None:
+        self._gather_timer = None
+        self.flush()
 
     def flush(self) -> list[FrameResult]:
         """Process the queued frames; warnings; latency."""
@@ -387,11 +466,16 @@ class LiveService:
         """Start the source and broadcast tasks."""
         self._tasks = [asyncio.create_task(self.run_source(), name="ergocap-source"),
                        asyncio.create_task(self.broadcast_loop(), name="ergocap-broadcast")]
+        if self.ft_source is not None:
+            self._tasks.append(asyncio.create_task(self.run_ft(), name="ergocap-ft"))
 
     async def stop(self) -> None:
         """Stop the source, flush the recorder, close the sinks."""
         with contextlib.suppress(Exception):
             await self.source.close()
+        if self.ft_source is not None:
+            with contextlib.suppress(Exception):
+                await self.ft_source.close()
         for t in self._tasks:
             t.cancel()
         for t in self._tasks:
@@ -438,6 +522,11 @@ class LiveService:
         counter("ergocap_quaternions_invalid_total", "Sensor samples flagged as gaps, by reason.",
                 {"nan": st.quat_nan, "non_unit": st.quat_nonunit})
         counter("ergocap_alerts_total", "Warnings raised and cleared.", dict(self.alerts.counts), label="state")
+        if self.ft_source is not None:
+            fs = self.ft_source.stats
+            counter("ergocap_ft_samples_total", "F/T samples received.", fs.received)
+            counter("ergocap_ft_dropped_total", "F/T datagrams dropped, by reason.",
+                    {"oversize": fs.dropped_oversize, "malformed": fs.dropped_malformed, "unassigned": self.ft_unassigned})
         lines += [f"# HELP ergocap_workers Workers seen.", "# TYPE ergocap_workers gauge",
                   f"ergocap_workers {len(self.pipeline.workers)}"]
         lines += self.latency.prometheus("ergocap_frame_latency_seconds", "Packet arrival to scores computed.")
