@@ -235,7 +235,7 @@ class LiveService:
             from .stages import OcraStage
 
             oc = dict(config.ocra)
-            self.ocra_stage = OcraStage(chunk_frames=int(oc.pop("chunk_frames", 50)), tables_version=oc.pop("tables_version", None),
+            self.ocra_stage = OcraStage(chunk_frames=int(oc.pop("chunk_frames", 100)), tables_version=oc.pop("tables_version", None),
                                         interpolation=str(oc.pop("interpolation", "linear")), loads=self.loads_stage)
             if oc:
                 raise InputError(f"{settings.pipeline_config}: [ocra]: unknown keys {sorted(oc)}; expected chunk_frames, "

@@ -356,8 +356,6 @@ class LoadsStage:
 class _LimbOcra:
     posture: Any
     force: Any
-    fed_counter: int | None = None
-    late_skipped: int = 0
 
 
 @dataclass
@@ -365,6 +363,8 @@ class _WorkerOcra:
     model_id: int
     names: tuple[str, ...]
     limbs: dict[str, _LimbOcra]
+    fed_counter: int | None = None
+    late_skipped: int = 0
     buf: list[tuple[int, Array, Any]] = field(default_factory=list)
     next_at: int = 0
     result: dict[str, Any] = field(default_factory=dict)
@@ -377,7 +377,7 @@ class OcraStage:
     ----------
     chunk_frames : int
         Frames buffered per worker between updates of the stateful stages (and of the
-        running figures): 50 is half a second at 100 Hz.
+        running figures): 100 is a second at 100 Hz (OCRA exposure is a figure of minutes).
     tables_version : str, optional
         OCRA table version (default the package's).
     interpolation : {"linear", "column"}
@@ -395,7 +395,7 @@ class OcraStage:
 
     name = "ocra"
 
-    def __init__(self, chunk_frames: int = 50, tables_version: str | None = None, interpolation: str = "linear",
+    def __init__(self, chunk_frames: int = 100, tables_version: str | None = None, interpolation: str = "linear",
                  max_lost_rows: int = 6000, loads: LoadsStage | None = None, reorder_frames: int = 5) -> None:
         from ..ergonomics.ocra_tables import get_tables
 
@@ -459,25 +459,32 @@ class OcraStage:
             buf = [x for x in buf if x[0] <= lim]
         else:
             s.buf = []
-        d = len(s.names)
+        last = s.fed_counter
+        if last is not None:
+            keep = [x for x in buf if x[0] > last]
+            s.late_skipped += len(buf) - len(keep)  # came after its chunk was fed (it was a NaN row there)
+            buf = keep
+        if not buf:
+            return
+        # One angle block for every limb, NaN rows where counters are missing (lost frames).
+        c = np.array([x[0] for x in buf])
+        a = np.stack([x[1] for x in buf])
+        start = c[0] if last is None else last + 1
+        jumps = np.diff(np.concatenate(([start - 1], c))) - 1
+        if jumps.any():
+            gaps = np.minimum(jumps, self.max_lost_rows)
+            pos = np.repeat(np.arange(len(buf)), gaps)  # NaN rows go before the frame after the gap
+            a = np.insert(a, pos, np.nan, axis=0)
+        else:
+            pos = None
+        s.fed_counter = int(c[-1])
         for side, lb in s.limbs.items():
-            rows, mv = [], []
-            last = lb.fed_counter
-            for c, a, m in buf:
-                if last is not None and c <= last:
-                    lb.late_skipped += 1  # came after its chunk was fed (it was a NaN row there)
-                    continue
-                if last is not None and c > last + 1:
-                    k = min(c - last - 1, self.max_lost_rows)
-                    rows.append(np.full((k, d), np.nan))
-                    mv.append(np.full(k, np.nan))
-                rows.append(a[None])
-                mv.append(np.array([m.scores.get(f"mvc_pct:{side}", math.nan)]))
-                last = c
-            lb.fed_counter = last
-            if rows:
-                lb.posture.update(np.concatenate(rows))
-                lb.force.update(np.concatenate(mv))
+            key = f"mvc_pct:{side}"
+            m = np.array([x[2].scores.get(key, math.nan) for x in buf])
+            if pos is not None:
+                m = np.insert(m, pos, np.nan)
+            lb.posture.update(a)
+            lb.force.update(m)
 
     def _publish(self, w: Any, s: _WorkerOcra) -> None:
         r = w.scores_running
@@ -500,7 +507,7 @@ class OcraStage:
                                 "how": how, "frames": fe.frames, "gap_frames": fe.gap_frames}
             else:
                 out["force"] = {"multiplier": None, "frames": 0, "gap_frames": fe.gap_frames}
-            out["late_skipped"] = lb.late_skipped
+            out["late_skipped"] = s.late_skipped
             s.result[side] = out
         w.ocra = s.result
 
