@@ -2,17 +2,20 @@
 
 A sender process (on its own core) streams N suits as Xsens MVN MXTP02 datagrams (one
 avatar per suit, the simulated suit's motion) to 127.0.0.1; the service process, pinned
-to ONE core, receives them with :class:`~ergocap.live.sources.mvn.MvnUdpSource` and runs
-the live service's packet loop (:class:`~ergocap.live.service.LiveService`: validation,
-ordering, batched kinematics of all workers that arrive in the same tick, posture
-exposure, RULA/REBA, warning rules). Latency is the service's own
-``ergocap_frame_latency_seconds``: from the datagram's arrival (stamped on the receive
-thread) to the scores computed.
+to ONE core, receives them with :class:`~ergocap.live.sources.mvn.MvnUdpSource` (read on
+the event loop) and runs the live service's packet loop
+(:class:`~ergocap.live.service.LiveService`: validation, ordering, kinematics of every
+worker of a tick in one ``solve`` call, posture exposure, RULA and REBA (both sides in
+one call each), running OCRA posture exposure, warning rules). Latency is the service's
+own ``ergocap_frame_latency_seconds``: from the datagram's arrival — the kernel's receive
+time stamp, so time spent waiting in the socket buffer counts — to the scores computed.
 
-    python benchmarks/live_load.py [--suits 1 10 20 50] [--seconds 10] [--doc docs/performance.md]
+    python benchmarks/live_load.py [--suits 1 10 20 50] [--seconds 10] [--repeat 3] [--doc docs/performance.md]
 
-Prints one line per N (p50, p99, max latency, frames expected/processed, drops) and,
-with ``--doc``, appends/replaces the figures in the ``## Live service`` section.
+Each level runs ``--repeat`` times (a fresh process each); it prints every run and the
+median over runs of p50, p99 and max, with the load average around each run (the
+machine may be shared). ``--doc`` replaces the ``### Load and latency`` part of the
+``## Live service`` section.
 """
 
 from __future__ import annotations
@@ -123,7 +126,9 @@ def _doc_section(results: list[dict], args) -> str:
                             cwd=Path(__file__).resolve().parents[1]).stdout.strip()
     rows = "\n".join(
         f"| {r['suits']} | {r['frames_expected']} | {r['frames']} | {r['frames_lost']} | {r['dropped']} | "
-        f"{r['p50_ms']:.3f} | {r['p99_ms']:.3f} | {r['max_ms']:.2f} |" for r in results)
+        f"{r['p50_ms']:.3f} | {r['p99_ms']:.3f} | {r['max_ms']:.2f} | "
+        f"{', '.join('%.2f' % x['p99_ms'] for x in r.get('runs', [r]))} | "
+        f"{r.get('loadavg', [float('nan')] * 2)[0]:.2f}-{r.get('loadavg', [float('nan')] * 2)[1]:.2f} |" for r in results)
     floor = next((r for r in results if r["suits"] == 20), None)
     goal = next((r for r in results if r["suits"] == 50), None)
 
@@ -138,14 +143,18 @@ def _doc_section(results: list[dict], args) -> str:
 
 N simulated 17-IMU suits at 100 Hz, sent by a separate process as Xsens MVN MXTP02 UDP
 datagrams over 127.0.0.1 and received by the service process **pinned to one core**
-(`MvnUdpSource` → `LiveService`: validation, counter ordering, kinematics of every worker
-arriving in the same event-loop tick in one `solve` call, posture exposure, RULA and REBA,
-warning rules). Latency = the service's `ergocap_frame_latency_seconds`, from the datagram's
-arrival on the receive thread to the scores. {args.seconds:g} s per level; machine:
-{platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}, commit `{commit}`.
+(`MvnUdpSource` read on the event loop → `LiveService`: validation, counter ordering, the
+frames of every worker of a tick through one `solve` call, posture exposure, RULA and REBA
+with both sides in one call each, running OCRA posture exposure, warning rules).
+Latency = the service's `ergocap_frame_latency_seconds`, from the datagram's arrival (the
+kernel's receive time stamp, `SO_TIMESTAMPNS`: waiting in the socket buffer counts) to
+the scores. {args.seconds:g} s per run, {args.repeat} runs per level (a fresh process each),
+medians over the runs; machine: {platform.machine()}, {os.cpu_count()} CPUs, Python
+{platform.python_version()}, commit `{commit}`; load average (1 min) around the runs in the
+last column: the machine was shared with other work.
 
-| suits | frames sent | frames processed | lost | dropped | p50 ms | p99 ms | max ms |
-|---|---|---|---|---|---|---|---|
+| suits | frames sent | frames processed (min) | lost (max) | dropped (max) | p50 ms | p99 ms | max ms | p99 per run | load avg |
+|---|---|---|---|---|---|---|---|---|---|
 {rows}
 
 Floor (20 suits, one core, p99 ≤ 5 ms, no drop): {verdict(floor, 5.0)}.
@@ -159,30 +168,53 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--doc", type=Path, default=None, help="Append the figures to this markdown file.")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--repeat", type=int, default=3, help="Runs per level (medians are reported).")
     args = ap.parse_args()
     cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     server_core = cores[0] if cores else None
     sender_core = cores[1] if len(cores) > 1 else None
     results = []
     for n in args.suits:
-        # Each level in a fresh process: one level's sockets and threads never load the next.
-        r = subprocess.run([sys.executable, __file__, "--_one", str(n), str(args.seconds), str(server_core),
-                            str(sender_core)], capture_output=True, text=True)
-        if r.returncode != 0:
-            print(r.stderr, file=sys.stderr)
-            raise SystemExit(f"level {n} failed")
-        res = json.loads(r.stdout.strip().splitlines()[-1])
-        results.append(res)
-        print(f"{n:3d} suits: p50 {res['p50_ms']:.3f} ms  p99 {res['p99_ms']:.3f} ms  max {res['max_ms']:.2f} ms  "
-              f"frames {res['frames']}/{res['frames_expected']}  lost {res['frames_lost']}  dropped {res['dropped']}",
-              flush=True)
+        runs = []
+        for k in range(max(1, args.repeat)):
+            load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+            # Each run in a fresh process: one run's sockets and state never load the next.
+            r = subprocess.run([sys.executable, __file__, "--_one", str(n), str(args.seconds), str(server_core),
+                                str(sender_core)], capture_output=True, text=True)
+            if r.returncode != 0:
+                print(r.stderr, file=sys.stderr)
+                raise SystemExit(f"level {n} failed")
+            res = json.loads(r.stdout.strip().splitlines()[-1])
+            res["loadavg_1min"] = [load, os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")]
+            runs.append(res)
+            print(f"{n:3d} suits, run {k + 1}: p50 {res['p50_ms']:.3f} ms  p99 {res['p99_ms']:.3f} ms  "
+                  f"max {res['max_ms']:.2f} ms  frames {res['frames']}/{res['frames_expected']}  lost {res['frames_lost']}  "
+                  f"dropped {res['dropped']}  load {res['loadavg_1min'][0]:.2f}->{res['loadavg_1min'][1]:.2f}", flush=True)
+        med = {k: float(np.median([r[k] for r in runs])) for k in ("p50_ms", "p99_ms", "max_ms")}
+        agg = dict(runs[0], **med)
+        agg.update(frames=min(r["frames"] for r in runs), frames_lost=max(r["frames_lost"] for r in runs),
+                   dropped=max(r["dropped"] for r in runs), runs=runs,
+                   loadavg=[min(min(r["loadavg_1min"]) for r in runs), max(max(r["loadavg_1min"]) for r in runs)])
+        results.append(agg)
+        print(f"{n:3d} suits, median of {len(runs)}: p50 {med['p50_ms']:.3f} ms  p99 {med['p99_ms']:.3f} ms  "
+              f"max {med['max_ms']:.2f} ms", flush=True)
     if args.json:
         args.json.write_text(json.dumps(results, indent=1))
     if args.doc:
         text = args.doc.read_text() if args.doc.exists() else ""
         if "## Live service" not in text:
             text = text.rstrip() + "\n\n## Live service\n"
-        args.doc.write_text(text.rstrip() + "\n" + _doc_section(results, args))
+        head, _, tail = text.partition("## Live service")
+        # Replace the load-and-latency part of the section; keep whatever follows it.
+        body, sep, rest = tail.partition("\n### Load and latency")
+        after = ""
+        if sep:
+            nxt = rest.find("\n### ")
+            nxt2 = rest.find("\n## ")
+            cut = min([x for x in (nxt, nxt2) if x >= 0], default=-1)
+            after = rest[cut:] if cut >= 0 else ""
+        args.doc.write_text(head + "## Live service" + body.rstrip() + "\n" + _doc_section(results, args).rstrip()
+                            + "\n" + after)
 
 
 if __name__ == "__main__":

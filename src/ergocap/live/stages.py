@@ -179,6 +179,7 @@ class LoadsStage:
     name = "loads"
 
     def __init__(self, body: BodyModel, settings: LoadsSettings, ft_pose: Any = None) -> None:
+        from ..ergonomics import ocra as _ocra  # noqa: F401  (used per tick: import it now)
         from ..ergonomics.en1005_3 import joint_torque_limits
         from ..loads import HandMount, LoadsConfig, build_loads_model, read_ft_pose
         from ..loads.wrench import FtPose
@@ -272,7 +273,7 @@ class LoadsStage:
 
     def _solve_rows(self, s: _WorkerLoads, positions: Sequence[int]) -> None:
         """Moments of the buffered frames at window positions ``positions`` (batch formulas)."""
-        from ..loads import solve
+        from ..loads import solve  # already imported by __init__ (build_loads_model): no stall
         from ..rotations import multiply
 
         pos = [p for p in positions if s.frames[p] is not None]
@@ -292,7 +293,7 @@ class LoadsStage:
         self._score([s.frames[p] for p in pos], tq)
 
     def _score(self, frames: Sequence[Any], tq: Array) -> None:
-        from ..ergonomics.ocra import mvc_from_torques
+        from ..ergonomics.ocra import mvc_from_torques  # imported by __init__'s en1005_3 import chain
 
         mvc = {s: mvc_from_torques(tq, self.names, self.limits, s)[0] for s in self.sides}
         shares = {}
@@ -397,8 +398,11 @@ class OcraStage:
 
     def __init__(self, chunk_frames: int = 100, tables_version: str | None = None, interpolation: str = "linear",
                  max_lost_rows: int = 6000, loads: LoadsStage | None = None, reorder_frames: int = 5) -> None:
+        # Imported here, not on the first frame: an import in the packet path is a 10 ms stall.
+        from ..ergonomics.ocra import ForceExposure, PostureConfig, PostureExposure
         from ..ergonomics.ocra_tables import get_tables
 
+        self._classes = (ForceExposure, PostureConfig, PostureExposure)
         self.loads = loads
         self.reorder_frames = max(0, int(reorder_frames))
         self.chunk = max(1, int(chunk_frames))
@@ -408,8 +412,7 @@ class OcraStage:
         self._workers: dict[str, _WorkerOcra] = {}
 
     def _state(self, w: Any, names: tuple[str, ...]) -> _WorkerOcra | None:
-        from ..ergonomics.ocra import ForceExposure, PostureConfig, PostureExposure
-
+        ForceExposure, PostureConfig, PostureExposure = self._classes
         s = self._workers.get(w.name)
         if s is None or s.model_id != id(w.model):
             limbs = {}
