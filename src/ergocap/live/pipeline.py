@@ -658,6 +658,9 @@ class LivePipeline:
         self.stats = PipelineStats()
         self.workers: dict[str, WorkerState] = {}
         self.score_stages = list(score_stages)
+        self._background = [st for st in self.score_stages if hasattr(st, "run_due")]
+        #: True: :meth:`flush` leaves :meth:`run_background` to the caller (the service).
+        self.defer_background = False
         self.clock = clock
         self._sensor_segments = dict(sensor_segments or {})
         self._sensor_cache: dict[str, int | None] = {}
@@ -998,6 +1001,7 @@ class LivePipeline:
 
     def finish_stages(self) -> None:
         """Bring every stage's running figures up to the last processed frame (OCRA chunks)."""
+        self.run_background()
         for st in self.score_stages:
             fin = getattr(st, "finish", None)
             if fin is not None:
@@ -1098,7 +1102,15 @@ class LivePipeline:
         for _, f in ready:
             f.done_time_s = now
             out.append(f)
+        if not self.defer_background:
+            self.run_background()
         return out
+
+    def run_background(self) -> None:
+        """Work of the stages that is not part of any frame's scores (the running OCRA
+        updates): run after each flush, or by the service once the tick is delivered."""
+        for st in self._background:
+            st.run_due()
 
     def push(self, pkt: SensorPacket) -> list[FrameResult]:
         """:meth:`ingest` then :meth:`flush` (one packet at a time; tests and replays)."""

@@ -246,6 +246,9 @@ class LiveService:
         self.pipeline = LivePipeline(self.suit, self.body, cal, config, sensor_segments=self._sensor_map(rec),
                                      score_stages=stages)
         self.ft_unassigned = 0
+        # Running OCRA updates after the tick's scores and warnings, not before them.
+        self.pipeline.defer_background = True
+        self._background_scheduled = False
         rules: list[Rule] = load_rules(settings.rules) if settings.rules else list(DEFAULT_RULES)
         self.sinks: list[Any] = []
         self.clients: set[Any] = set()
@@ -395,7 +398,17 @@ class LiveService:
             obs(now - f.arrival_time_s)
         for cb in self.on_frames:
             cb(frames)
+        if not self._background_scheduled:
+            self._background_scheduled = True
+            try:
+                asyncio.get_running_loop().call_soon(self._run_background)
+            except RuntimeError:  # no loop (a direct call): run it now
+                self._run_background()
         return frames
+
+    def _run_background(self) -> None:
+        self._background_scheduled = False
+        self.pipeline.run_background()
 
     def _on_alert(self, a: Alert) -> None:
         self._alert_queue.append({"type": "alert", "alert": a.to_dict()})
@@ -471,6 +484,9 @@ class LiveService:
 
     async def stop(self) -> None:
         """Stop the source, flush the recorder, close the sinks."""
+        if self._gather_timer is not None:
+            self._gather_timer.cancel()
+            self._gather_timer = None
         with contextlib.suppress(Exception):
             await self.source.close()
         if self.ft_source is not None:

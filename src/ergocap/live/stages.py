@@ -410,6 +410,7 @@ class OcraStage:
         self.interpolation = interpolation
         self.max_lost_rows = max_lost_rows
         self._workers: dict[str, _WorkerOcra] = {}
+        self._due: dict[str, tuple[Any, _WorkerOcra]] = {}
 
     def _state(self, w: Any, names: tuple[str, ...]) -> _WorkerOcra | None:
         ForceExposure, PostureConfig, PostureExposure = self._classes
@@ -430,7 +431,7 @@ class OcraStage:
 
     def __call__(self, workers: Sequence[Any], frames: Sequence[Any], angles_rad: Array, names: Sequence[str]) -> None:
         names = tuple(names)
-        due = {}
+        due = self._due
         for j, (w, f) in enumerate(zip(workers, frames)):
             s = self._state(w, names)
             if s is None:
@@ -438,6 +439,11 @@ class OcraStage:
             s.buf.append((f.counter, angles_rad[j], f))
             if len(s.buf) >= s.next_at:
                 due[w.name] = (w, s)
+
+    def run_due(self) -> None:
+        """Update the stateful stages of the workers whose chunk is full (background work:
+        the pipeline runs it after the tick's scores, the service after their delivery)."""
+        due, self._due = self._due, {}
         for w, s in due.values():
             self._feed(s, self.settle_frames(w))
             s.next_at = self.chunk

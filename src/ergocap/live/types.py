@@ -70,7 +70,14 @@ class SourceStats:
 
 
 class Source(Protocol):
-    """What the pipeline needs from a source."""
+    """What the pipeline needs from a source.
+
+    A source may also offer ``batches()``: an async iterator of ``(packets, quat)``
+    bursts, ``quat`` being the packets' quaternions stacked ``(B, S, 4)`` or None. The
+    service then ingests each burst in one pass (:meth:`LivePipeline.ingest_many`) and
+    processes it without a further trip round the event loop; every
+    :class:`~ergocap.live.sources.QueueSource` has it.
+    """
 
     stats: SourceStats
 
