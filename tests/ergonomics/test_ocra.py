@@ -264,3 +264,29 @@ def test_no_force_information_is_an_error(tmp_path):
 def test_infinite_index_when_no_recovery_at_all():
     r = compute_ocra(_task(ISSUE_TOML.replace("= 4", "= 8")))["right"]
     assert r.ocra_index == float("inf") and r.risk_band == "red" and r.notes
+
+
+def test_elbow_movement_share_survives_random_packet_loss():
+    """10 % random single-frame loss must not end every elbow swing (short gaps are bridged)."""
+    from ergocap.ergonomics.ocra import PostureConfig, PostureExposure
+
+    names = ("right_elbow_flexion",)
+    t = np.arange(6000) / 120.0
+    elbow = np.radians(50 + 45 * np.sin(2 * np.pi * 0.4 * t))[:, None]  # 90° swings, 2.5 s period
+    clean = PostureExposure(PostureConfig("right", names))
+    clean.update(elbow)
+    lossy = elbow.copy()
+    lossy[np.random.default_rng(0).random(len(t)) < 0.1] = np.nan
+    pe = PostureExposure(PostureConfig("right", names))
+    for a in range(0, len(t), 120):  # in 1 s chunks, as the live service feeds it
+        pe.update(lossy[a:a + 120])
+    mv = "flexion-extension movement >= 60°"
+    share_clean = clean.result().shares["elbow"][mv]
+    assert share_clean > 0.9
+    assert pe.result().shares["elbow"][mv] == pytest.approx(share_clean, abs=0.02)
+    # A long gap (0.5 s) still ends the movement in progress.
+    gapped = elbow.copy()
+    gapped[150:210] = np.nan
+    pe2 = PostureExposure(PostureConfig("right", names))
+    pe2.update(gapped)
+    assert pe2._zz[[k for k in pe2._zz][0]]["vcount"] == np.isfinite(gapped[:, 0]).sum()

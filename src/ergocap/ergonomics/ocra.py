@@ -294,12 +294,19 @@ class PostureConfig:
     hysteresis_deg : float
         Reversal size that ends a movement in the excursion detector (5°: above the
         ~1-2° noise of IMU joint angles, well below the 60° movement threshold).
+    max_bridged_gap_frames : int
+        Gaps of at most this many frames do not interrupt a movement: the excursion
+        detector continues over them on the valid frames (a few lost packets inside an
+        elbow swing are not the end of the swing; ending it there would make the
+        movement share collapse under random packet loss). Longer gaps end the movement.
+        12 frames = 0.1 s at 120 Hz.
     """
 
     side: str
     angle_names: tuple[str, ...]
     tables: OcraTables = field(default_factory=get_tables)
     hysteresis_deg: float = 5.0
+    max_bridged_gap_frames: int = 12
 
     def movements(self) -> list[tuple[PostureMovement, int | None]]:
         """The version's movements with the column index of their angle (None if absent or a grip)."""
@@ -389,19 +396,22 @@ class PostureExposure:
         self.frames += n
 
     def _excursion(self, k: int, x: Array, ok: NDArray[np.bool_], amp: float) -> int:
-        st = self._zz.setdefault(k, {"dir": None})
+        # The detector runs on *valid* frames, indexed by their count ("vcount"), so its
+        # frame counts are in the same unit as ``_valid`` (gaps are excluded from shares).
+        st = self._zz.setdefault(k, {"dir": None, "vcount": 0, "gap": 0})
         h = self.config.hysteresis_deg
-        if ok.all():
-            return _excursion_marks(x, st, self.frames, h, amp)
-        # A gap ends the movement in progress (counted if wide enough); a new one starts after it.
         counted = 0
+        gap = st["gap"]  # a gap that began at the end of the previous chunk
         edges = np.flatnonzero(np.diff(np.concatenate(([0], ok.view(np.int8), [0]))))
+        i = 0
         for a, b in zip(edges[::2], edges[1::2]):
-            if a > 0:
-                counted += self._close(st, amp)
-            counted += _excursion_marks(x[a:b], st, self.frames + int(a), h, amp)
-        if not ok[-1]:
-            counted += self._close(st, amp)
+            gap += int(a) - i
+            if gap > self.config.max_bridged_gap_frames:
+                counted += self._close(st, amp)  # a long gap ends the movement in progress
+            counted += _excursion_marks(x[a:b], st, st["vcount"], h, amp)
+            st["vcount"] += int(b - a)
+            gap, i = 0, int(b)
+        st["gap"] = gap + (x.size - i)
         return counted
 
     @staticmethod
@@ -410,8 +420,9 @@ class PostureExposure:
         n = 0
         if st.get("dir") not in (None, 0) and abs(st["ext"] - st["vstart"]) >= amp:
             n = st["last"] - st["start"] + 1
+        vcount = st.get("vcount", 0)
         st.clear()
-        st["dir"] = None
+        st.update(dir=None, vcount=vcount, gap=0)
         return n
 
     def step(self, angles_rad: ArrayLike) -> None:
