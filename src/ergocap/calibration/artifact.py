@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from ..io.files import read_json_file
 from ..io.recording import InputError
 from ..rotations import normalize
 
@@ -128,13 +129,7 @@ class BodyCalibration:
     @classmethod
     def load(cls, path: str | Path) -> "BodyCalibration":
         """Read an artifact written by :meth:`save`."""
-        path = Path(path)
-        try:
-            d = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise InputError(f"calibration file {path} does not exist") from None
-        except json.JSONDecodeError as e:
-            raise InputError(f"calibration file {path}: not valid JSON (line {e.lineno}): {e.msg}") from None
+        d = read_json_file(path, "calibration file")
         return cls.from_dict(d, where=f"calibration file {path}")
 
 

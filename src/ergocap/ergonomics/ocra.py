@@ -26,7 +26,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .ocra_tables import DEFAULT_VERSION, OcraTables, PostureMovement, get_tables
+from .ocra_tables import OcraTables, PostureMovement, get_tables
 
 __all__ = [
     "force_multiplier", "force_multiplier_from_borg", "mvc_from_actions", "mvc_from_activity",

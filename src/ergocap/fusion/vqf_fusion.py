@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ..imu_calibration.artifact import normalize_unit, recording_unit
+from ..imu_calibration.artifact import recording_unit
 from ..io.recording import InputError, Recording
 
 __all__ = ["FusionResult", "fuse", "MODES"]

@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from ..io.files import read_json_file
 from ..io.recording import InputError, Recording
 from .error_model import SensorErrorModel
 
@@ -276,13 +277,7 @@ class ImuCalibration:
     def load(cls, path: str | Path) -> "ImuCalibration":
         """Read an artifact; :class:`InputError` names the file on any problem."""
         p = Path(path)
-        try:
-            d = json.loads(p.read_text())
-        except FileNotFoundError:
-            raise InputError(f"{p}: no such IMU calibration file") from None
-        except json.JSONDecodeError as e:
-            raise InputError(f"{p}: line {e.lineno}: not valid JSON ({e.msg})") from None
-        return cls.from_dict(d, str(p))
+        return cls.from_dict(read_json_file(p, "IMU calibration file"), str(p))
 
 
 def _jsonable(v: Any) -> Any:

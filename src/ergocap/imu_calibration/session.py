@@ -11,11 +11,11 @@ y_rot, z_rot``.
 from __future__ import annotations
 
 import csv
-import json
 from pathlib import Path
 
 import numpy as np
 
+from ..io.files import read_json_file
 from ..io.recording import InputError, Recording
 
 __all__ = ["read_session_csv", "read_sections", "STATIC_POSES", "ROTATIONS", "SECTIONS", "check_finite", "check_clipping"]
@@ -173,12 +173,7 @@ def read_sections(path: str | Path, n_samples: int | None = None, required: tupl
         Missing sections, non-integer or reversed bounds, bounds past ``n_samples``.
     """
     p = Path(path)
-    try:
-        d = json.loads(p.read_text())
-    except FileNotFoundError:
-        raise InputError(f"{p}: no such section list") from None
-    except json.JSONDecodeError as e:
-        raise InputError(f"{p}: line {e.lineno}: not valid JSON ({e.msg})") from None
+    d = read_json_file(p, "section list")
     if not isinstance(d, dict):
         raise InputError(f"{p}: expected an object of sections, got {type(d).__name__}")
     missing = [k for k in required if k not in d]

@@ -29,13 +29,13 @@ Example (``examples/upperlimb_imu_optical/suit.toml``)::
 from __future__ import annotations
 
 import fnmatch
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .files import read_toml_file
 from .recording import InputError, Recording
 
 __all__ = ["Suit", "load_suit", "parse_axis", "ECS_UP"]
@@ -177,12 +177,7 @@ def load_suit(path: str | Path) -> Suit:
     from ..body.model import SEGMENTS  # local import: body depends on nothing in io
 
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(f"suit file {path} does not exist") from None
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"suit file {path}: not valid TOML: {e}") from None
+    data = read_toml_file(path, "suit file")
     segs = data.get("segments")
     if not isinstance(segs, dict) or not segs:
         raise InputError(f"suit file {path}: needs a [segments] table mapping segment names to sensor ids or globs")

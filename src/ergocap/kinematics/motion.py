@@ -17,8 +17,7 @@ from ..body.model import SEGMENTS, BodyModel
 from ..calibration.artifact import BodyCalibration
 from ..io.recording import InputError, Recording
 from ..io.suit import Suit
-from ..rotations import conjugate, multiply, rotate
-from ..rotations import as_euler
+from ..rotations import as_euler, conjugate, multiply, rotate
 from .angles import JOINTS, joint_for_child, vector_map
 
 __all__ = ["KinematicsModel", "KinematicsResult", "build_model", "solve", "compute_kinematics", "LiveKinematics"]
@@ -132,39 +131,6 @@ def build_model(body: BodyModel, calibration: BodyCalibration) -> KinematicsMode
     )
 
 
-def _mul(a: Array, b: Array) -> Array:
-    """:func:`ergocap.rotations.multiply` for float arrays, written into one output array.
-
-    The same products and sums in the same order (so bit-identical results), without
-    ``moveaxis`` and ``stack``: on the few-frame chunks of the live path those wrappers
-    cost more than the arithmetic.
-    """
-    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
-    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
-    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
-    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
-    return out
-
-
-def _cross3(a: Array, b: Array) -> Array:
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a1 * b2 - a2 * b1
-    out[..., 1] = a2 * b0 - a0 * b2
-    out[..., 2] = a0 * b1 - a1 * b0
-    return out
-
-
-def _rotate(q: Array, v: Array) -> Array:
-    """:func:`ergocap.rotations.rotate` (same expanded sandwich product, same bits)."""
-    t = 2.0 * _cross3(q[..., 1:], v)
-    return v + q[..., :1] * t + _cross3(q[..., 1:], t)
-
-
 def solve(model: KinematicsModel, q_ECS_TRF: Array) -> tuple[Array, Array, Array]:
     """The motion kernel for any number of frames.
 
@@ -184,17 +150,16 @@ def solve(model: KinematicsModel, q_ECS_TRF: Array) -> tuple[Array, Array, Array
         Points of ``model.point_names`` in VCS (Eq. 16).
     """
     q = np.asarray(q_ECS_TRF, dtype=float)
-    q_VCS_BCS = _mul(_mul(model.q_VCS_ECS, q), model.q_TRF_BCS)
-    n = q_VCS_BCS.shape[0]
+    q_VCS_BCS = multiply(multiply(model.q_VCS_ECS, q), model.q_TRF_BCS)
     # Eq. 14 for every joint at once, then each joint's change of axes on the vector part.
-    qj = _mul(conjugate(q_VCS_BCS[:, model._jp]), q_VCS_BCS[:, model._jc])
+    qj = multiply(conjugate(q_VCS_BCS[:, model._jp]), q_VCS_BCS[:, model._jc])
     qj[..., 1:] = np.einsum("jab,njb->nja", model._jB, qj[..., 1:])
     eul = np.empty(qj.shape[:-1] + (3,))
     for seq, js in model._seq_groups:
         eul[:, js] = as_euler(qj[:, js], seq)
     angles = eul[:, model._dof_j, model._dof_i] * model._dof_sign
     # Eq. 16: every segment origin is the sum of the rotated offsets along its path to the root.
-    rotated = _rotate(q_VCS_BCS[:, model._seg_parent], model._offsets)
+    rotated = rotate(q_VCS_BCS[:, model._seg_parent], model._offsets)
     gap = ~np.isfinite(rotated[..., 0])  # (N, K): a sensor gap must not leak into other chains
     if gap.any():
         rotated = np.where(gap[..., None], 0.0, rotated)
@@ -202,7 +167,7 @@ def solve(model: KinematicsModel, q_ECS_TRF: Array) -> tuple[Array, Array, Array
     if gap.any():
         origin[(gap.astype(float) @ model._path.T) > 0] = np.nan
     seg = model._point_seg
-    positions = origin[:, seg] + _rotate(q_VCS_BCS[:, seg], model._point_off)
+    positions = origin[:, seg] + rotate(q_VCS_BCS[:, seg], model._point_off)
     return q_VCS_BCS, angles, positions
 
 

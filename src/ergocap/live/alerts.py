@@ -50,12 +50,12 @@ from __future__ import annotations
 import json
 import logging
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Protocol, Sequence
 
-import numpy as np
 
+from ..io.files import read_json_file
 from ..io.recording import InputError
 from .pipeline import FrameResult, WorkerState, _load_mapping
 
@@ -183,12 +183,7 @@ def load_rules(path: str | Path) -> list[Rule]:
     """Rules from a TOML (``[[rule]]`` tables) or JSON (``{"rules": [...]}`` or a list) file."""
     p = Path(path)
     if p.suffix.lower() == ".json":
-        try:
-            data = json.loads(p.read_text())
-        except FileNotFoundError:
-            raise InputError(f"rules file {p} does not exist") from None
-        except json.JSONDecodeError as e:
-            raise InputError(f"rules file {p}: not valid JSON: {e}") from None
+        data = read_json_file(p, "rules file")
     else:
         data = _load_mapping(p)
     items = data if isinstance(data, list) else (data.get("rule") or data.get("rules") or [])

@@ -543,7 +543,7 @@ class LiveService:
             counter("ergocap_ft_samples_total", "F/T samples received.", fs.received)
             counter("ergocap_ft_dropped_total", "F/T datagrams dropped, by reason.",
                     {"oversize": fs.dropped_oversize, "malformed": fs.dropped_malformed, "unassigned": self.ft_unassigned})
-        lines += [f"# HELP ergocap_workers Workers seen.", "# TYPE ergocap_workers gauge",
+        lines += ["# HELP ergocap_workers Workers seen.", "# TYPE ergocap_workers gauge",
                   f"ergocap_workers {len(self.pipeline.workers)}"]
         lines += self.latency.prometheus("ergocap_frame_latency_seconds", "Packet arrival to scores computed.")
         return "\n".join(lines) + "\n"
