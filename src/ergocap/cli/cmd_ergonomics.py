@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import tomllib
 from pathlib import Path
 from typing import Any, Optional
 
@@ -12,6 +11,7 @@ import numpy as np
 import typer
 from rich.table import Table
 
+from ..io.files import read_toml_file
 from ..io.recording import InputError
 from .main import _body_for, _fail, _read, app, console
 
@@ -102,10 +102,7 @@ def _torques_from_csv(path: Path, limits_path: Optional[Path], height_m: Optiona
 
 def _limits(limits_path: Optional[Path], names: list[str], height_m: Optional[float] = None) -> dict[str, float]:
     if limits_path is not None:
-        try:
-            d = tomllib.loads(limits_path.read_text())
-        except (OSError, tomllib.TOMLDecodeError) as e:
-            raise InputError(f"{limits_path}: {e}") from None
+        d = read_toml_file(limits_path, "torque limits file")
         lim = d.get("limits_Nm", d)
         bad = [k for k, v in lim.items() if isinstance(v, bool) or not isinstance(v, (int, float)) or v == 0]
         if bad:

@@ -21,13 +21,13 @@ Task file::
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
+from ..io.files import read_toml_file
 from ..io.recording import InputError
 
 __all__ = ["LiftingTask", "lifting_index", "load_lifting_tasks", "FM_TABLE", "SOURCE"]
@@ -126,12 +126,7 @@ def _lift(d: Mapping[str, Any], where: str) -> LiftingTask:
 def load_lifting_tasks(path: str | Path) -> list[LiftingTask]:
     """Read ``[[lifts]]`` tables from a TOML file (unknown keys and bad values raise InputError)."""
     path = Path(path)
-    try:
-        d = tomllib.loads(path.read_text())
-    except OSError as e:
-        raise InputError(f"{path}: cannot read: {e.strerror}") from None
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"{path}: not valid TOML: {e}") from None
+    d = read_toml_file(path, "lifting task file")
     bad = sorted(set(d) - {"lifts"})
     if bad:
         raise InputError(f"{path}: unknown top-level key(s) {', '.join(map(repr, bad))} (expected [[lifts]])")

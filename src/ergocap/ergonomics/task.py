@@ -23,11 +23,11 @@ Every key is checked: an unknown key, a wrong type or an impossible value raises
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+from ..io.files import read_toml_file
 from ..io.recording import InputError
 from .ocra_tables import TABLES
 
@@ -246,10 +246,4 @@ def load_task(path: str | Path) -> TaskFile:
         Unreadable TOML, unknown keys or impossible values, naming the file and key.
     """
     path = Path(path)
-    try:
-        d = tomllib.loads(path.read_text())
-    except OSError as e:
-        raise InputError(f"{path}: cannot read: {e.strerror}") from None
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"{path}: not valid TOML: {e}") from None
-    return task_from_dict(d, str(path))
+    return task_from_dict(read_toml_file(path, "task file"), str(path))

@@ -32,7 +32,6 @@ and y = z × x. In it the specific force at distance L from the pivot is
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -41,6 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
+from ..io.files import read_toml_file
 from ..io.recording import InputError
 
 __all__ = [
@@ -669,13 +669,7 @@ def load_pendulum_config(path: str | Path | None = None) -> PendulumConfig:
     if path is None:
         return PendulumConfig.from_geometry()
     path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            d = tomllib.load(fh)
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"{path}: not valid TOML: {e}") from None
+    d = read_toml_file(path, "pendulum config")
     geo = d.pop("geometry", {}) or {}
     if not isinstance(geo, dict):
         raise InputError(f"{path}: [geometry] must be a table")

@@ -14,7 +14,16 @@ from typing import Any
 
 from .recording import InputError
 
-__all__ = ["read_json_file", "read_toml_file"]
+__all__ = ["read_json_file", "read_toml_file", "read_mapping_file"]
+
+
+def _text(p: Path, what: str) -> str:
+    try:
+        return p.read_text()
+    except FileNotFoundError:
+        raise InputError(f"{what} {p} does not exist") from None
+    except OSError as e:  # a folder, no permission, …
+        raise InputError(f"{what} {p}: cannot read: {e.strerror}") from None
 
 
 def read_json_file(path: str | Path, what: str) -> Any:
@@ -37,10 +46,9 @@ def read_json_file(path: str | Path, what: str) -> Any:
         The file is missing or not valid JSON (with the line of the error).
     """
     p = Path(path)
+    text = _text(p, what)
     try:
-        return json.loads(p.read_text())
-    except FileNotFoundError:
-        raise InputError(f"{what} {p} does not exist") from None
+        return json.loads(text)
     except json.JSONDecodeError as e:
         raise InputError(f"{what} {p}: not valid JSON (line {e.lineno}): {e.msg}") from None
 
@@ -48,9 +56,14 @@ def read_json_file(path: str | Path, what: str) -> Any:
 def read_toml_file(path: str | Path, what: str) -> dict[str, Any]:
     """Parse a TOML file; errors as :func:`read_json_file` (tomllib reports line and column)."""
     p = Path(path)
+    text = _text(p, what)
     try:
-        return tomllib.loads(p.read_text())
-    except FileNotFoundError:
-        raise InputError(f"{what} {p} does not exist") from None
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise InputError(f"{what} {p}: not valid TOML: {e}") from None
+
+
+def read_mapping_file(path: str | Path, what: str) -> Any:
+    """JSON when the name ends in ``.json``, TOML otherwise (files that accept both)."""
+    p = Path(path)
+    return read_json_file(p, what) if p.suffix.lower() == ".json" else read_toml_file(p, what)

@@ -25,10 +25,8 @@ Its batch twin for the parity test is :func:`exposure_batch` over
 from __future__ import annotations
 
 import fnmatch
-import json
 import math
 import time
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
@@ -38,6 +36,7 @@ from numpy.typing import NDArray
 
 from ..body.model import SEGMENTS, BodyModel
 from ..calibration.artifact import BodyCalibration, SegmentCalibration
+from ..io.files import read_mapping_file
 from ..io.recording import InputError, Recording
 from ..io.suit import Suit
 from ..kinematics.motion import KinematicsModel, build_model, solve
@@ -189,15 +188,7 @@ class PipelineConfig:
 
 
 def _load_mapping(path: str | Path) -> dict[str, Any]:
-    p = Path(path)
-    try:
-        text = p.read_text()
-    except FileNotFoundError:
-        raise InputError(f"config file {p} does not exist") from None
-    try:
-        return json.loads(text) if p.suffix.lower() == ".json" else tomllib.loads(text)
-    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as e:
-        raise InputError(f"config file {p}: not valid {'JSON' if p.suffix.lower() == '.json' else 'TOML'}: {e}") from None
+    return read_mapping_file(path, "config file")
 
 
 # --------------------------------------------------------------------------------------

@@ -29,7 +29,6 @@ each).
 from __future__ import annotations
 
 import csv
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -37,6 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..io.files import read_toml_file
 from ..io.recording import InputError
 
 __all__ = ["WRENCH_COLUMNS", "WrenchSeries", "HandMount", "FtPose", "read_wrench_csv", "read_ft_pose",
@@ -192,12 +192,7 @@ def read_ft_pose(path: str | Path) -> FtPose:
         0.5 m from the wrist.
     """
     path = Path(path)
-    try:
-        d = tomllib.loads(path.read_text())
-    except OSError as e:
-        raise InputError(f"{path}: cannot read the F/T pose file ({e.strerror})") from None
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(f"{path}: {e}") from None
+    d = read_toml_file(path, "F/T pose file")
     unknown = [k for k in d if k not in ("measures", "hands")]
     if unknown:
         raise InputError(f"{path}: unknown keys {unknown}; expected 'measures' and [hands.right] / [hands.left] tables")
