@@ -338,3 +338,17 @@ def test_ft_stream_feeds_loads_ocra_and_torque_warnings(tmp_path, calibration):
         m = c.get("/metrics", headers=H).text
         assert 'ergocap_ft_dropped_total{reason="malformed"} 1' in m
         assert "ergocap_ft_samples_total" in m
+
+
+def test_ft_flag_enables_the_loads_stage_without_a_config(calibration):
+    """--ft (ServiceSettings.ft) alone sets up the loads stage and opens the F/T stream."""
+    rec, _ = _drinking_packets(10)
+    src = ListSource([])
+    src.recording = rec
+    settings = ServiceSettings(suit=EX / "suit.toml", source="test", calibration=calibration, token=TOKEN,
+                               ft="udp:127.0.0.1:0")
+    app = create_app(settings, source=src)
+    with TestClient(app):
+        svc = app.state.service
+        assert svc.loads_stage is not None
+        assert svc.ft_source is not None and svc.ft_source.port > 0

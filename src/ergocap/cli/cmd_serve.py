@@ -36,6 +36,7 @@ def serve(
     mqtt: Optional[str] = typer.Option(None, "--mqtt", help="HOST:PORT of an MQTT broker for the warnings."),
     mqtt_prefix: str = typer.Option("ergocap", "--mqtt-prefix", help="Topic prefix: PREFIX/WORKER/alerts."),
     lsl_markers: Optional[str] = typer.Option(None, "--lsl-markers", help="Publish the warnings as an LSL marker stream of this name."),
+    ft: Optional[str] = typer.Option(None, "--ft", help="F/T sensor stream for the joint loads: udp:[HOST:]PORT or lsl:NAME (overrides [loads] ft of --config)."),
     height_m: Optional[float] = typer.Option(None, "--height-m", help="Stature (segment lengths of the skeleton)."),
 ) -> None:
     """Serve live monitoring: stream in, same stages as the batch path, dashboard and warnings out."""
@@ -44,7 +45,7 @@ def serve(
     tok = token or os.environ.get("ERGOCAP_TOKEN")
     settings = ServiceSettings(suit=suit, source=source, calibration=calibration, record=record, host=host, port=port,
                                token=tok, rules=rules, pipeline_config=config, mqtt=mqtt, mqtt_prefix=mqtt_prefix,
-                               lsl_markers=lsl_markers, height_m=height_m)
+                               lsl_markers=lsl_markers, height_m=height_m, ft=ft)
     try:
         application = create_app(settings)
     except InputError as e:

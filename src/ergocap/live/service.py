@@ -76,6 +76,9 @@ class ServiceSettings:
     mqtt_prefix : str
     lsl_markers : str, optional
         Name of an LSL marker stream for the warnings.
+    ft : str, optional
+        F/T sensor stream (``udp:[HOST:]PORT`` or ``lsl:NAME``) for the loads stage; the
+        same as ``ft`` in the config's ``[loads]`` table, which it overrides.
     height_m : float, optional
     display_hz : float
         Rate of the frames pushed to dashboards.
@@ -99,6 +102,7 @@ class ServiceSettings:
     mqtt: str | None = None
     mqtt_prefix: str = "ergocap"
     lsl_markers: str | None = None
+    ft: str | None = None
     height_m: float | None = None
     display_hz: float = 20.0
     gather_ms: float = 1.0
@@ -213,6 +217,8 @@ class LiveService:
         rec = getattr(self.source, "recording", None)
         if config.rate_hz is None and rec is not None:
             config.rate_hz = float(rec.rate_hz)
+        if settings.ft:
+            config.loads = dict(config.loads or {}, ft=settings.ft)
         self.loads_stage, self.ocra_stage, self.ft_source = None, None, None
         stages: list[Any] = []
         if config.loads is not None:
