@@ -28,18 +28,13 @@ from ..imu_calibration.pendulum import THESIS_ETA_NMS, THESIS_RHO, THESIS_ZG_M, 
 from ..imu_calibration.pendulum_identify import identify_pendulum, read_angles_csv
 from ..io.recording import InputError
 from .cmd_imu import imu_app
-from .main import app, console
+from .main import _fail, app, console
 
 __all__ = ["pendulum_app"]
 
 pendulum_app = typer.Typer(no_args_is_help=True, add_completion=False,
                            help="Calibration pendulum: mass properties, simulation, identification of rho, eta, zg.")
 app.add_typer(pendulum_app, name="pendulum")
-
-
-def _fail(msg: str) -> None:
-    console.print(f"[bold red]error:[/] {msg}")
-    raise typer.Exit(2)
 
 
 @pendulum_app.command("model")

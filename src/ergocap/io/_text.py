@@ -15,6 +15,15 @@ from .recording import UNIT_NORM_TOLERANCE, InputError, check_quaternions
 GZIP_MAGIC = b"\x1f\x8b"
 
 
+def is_float(x: str) -> bool:
+    """True if ``x`` parses as a float (used to point at the first bad cell of a row)."""
+    try:
+        float(x)
+        return True
+    except ValueError:
+        return False
+
+
 def is_gzip(path: str | Path) -> bool:
     """True if the file starts with the gzip magic bytes (whatever its name)."""
     with open(path, "rb") as f:

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..rotations import as_euler, conjugate, from_axis_angle, identity, multiply
+from ._text import is_float as _is_float
 from ._text import read_lines
 from .recording import InputError
 
@@ -339,10 +340,3 @@ def read_bvh(path: str | Path, length_unit: Literal["cm", "m"] = "cm") -> BvhMot
         end_offsets_m=ends,
     )
 
-
-def _is_float(x: str) -> bool:
-    try:
-        float(x)
-        return True
-    except ValueError:
-        return False

@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._streams import Stream, align
+from ._text import is_float as _is_float
 from ._text import open_text
 from .recording import UNIT_NORM_TOLERANCE, InputError, Recording, check_quaternions
 
@@ -150,13 +151,6 @@ def _unit(where: str, q: Array, frames: list[dict[str, Any]], tag: str, labels: 
         )
     return check_quaternions(q, f"{where}: <{tag}>")
 
-
-def _is_float(x: str) -> bool:
-    try:
-        float(x)
-        return True
-    except ValueError:
-        return False
 
 
 def _timing(where: str, p: dict[str, Any]) -> tuple[float, NDArray[np.int64], Array]:
