@@ -14,6 +14,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import InputError
+
 __all__ = ["Recording", "MarkerRecording", "Gap", "InputError", "check_quaternions"]
 
 Array = NDArray[np.float64]
@@ -21,10 +23,6 @@ Array = NDArray[np.float64]
 #: Quaternions whose norm is further than this from 1 are rejected, not renormalised:
 #: text exports round to ~1e-6, anything much larger is a wrong column or a corrupt row.
 UNIT_NORM_TOLERANCE = 1e-2
-
-
-class InputError(ValueError):
-    """Bad input data: the message names the file, line or field and what was expected."""
 
 
 @dataclass(frozen=True)
