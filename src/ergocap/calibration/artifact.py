@@ -11,13 +11,18 @@ from typing import Any
 import numpy as np
 
 from ..io.files import read_json_file
+from ..io.jsonable import jsonable
 from ..io.recording import InputError
 from ..rotations import normalize
+from .domain import CalibrationDomain, HeadingSpec, heading_method
 
 __all__ = ["BodyCalibration", "SegmentCalibration", "FORMAT", "VERSION"]
 
 FORMAT = "ergocap.body_calibration"
-VERSION = 1
+#: 2: the ``domain`` field (earth frame, heading method, sensors, rate) was added; version-1
+#: files are still read (their heading choice was ``vcs.heading_alignment``).
+VERSION = 2
+READABLE_VERSIONS = (1, 2)
 
 
 @dataclass
@@ -59,6 +64,10 @@ class BodyCalibration:
         Anthropometry used (``height_m``, ``model``, ``lengths_m``).
     created : str
         ISO time stamp (UTC).
+    domain : CalibrationDomain
+        The data the calibration applies to: earth frame and heading method of its
+        trials, sensors, rate. Consumers give new data the same treatment or refuse
+        (:func:`ergocap.calibration.domain.prepare`).
     """
 
     q_ECS_VCS: np.ndarray
@@ -67,6 +76,7 @@ class BodyCalibration:
     sources: list[dict[str, Any]] = field(default_factory=list)
     body: dict[str, Any] = field(default_factory=dict)
     created: str = field(default_factory=lambda: datetime.now(timezone.utc).isoformat(timespec="seconds"))
+    domain: CalibrationDomain = field(default_factory=CalibrationDomain)
 
     def q_TRF_BCS(self, segments: list[str] | tuple[str, ...]) -> np.ndarray:
         """``(K, 4)`` sensor-to-segment quaternions in the given segment order."""
@@ -83,13 +93,14 @@ class BodyCalibration:
             "units": {"quaternion": "[w, x, y, z] Hamilton, q_A_B maps B to A", "angles": "deg", "lengths": "m"},
             "created": self.created,
             "q_ECS_VCS": [float(x) for x in self.q_ECS_VCS],
-            "vcs": _jsonable(self.vcs),
+            "vcs": jsonable(self.vcs),
             "segments": {
-                k: {"q_TRF_BCS": [float(x) for x in v.q_TRF_BCS], "method": v.method, "quality": _jsonable(v.quality)}
+                k: {"q_TRF_BCS": [float(x) for x in v.q_TRF_BCS], "method": v.method, "quality": jsonable(v.quality)}
                 for k, v in self.segments.items()
             },
-            "sources": _jsonable(self.sources),
-            "body": _jsonable(self.body),
+            "sources": jsonable(self.sources),
+            "body": jsonable(self.body),
+            "domain": jsonable(self.domain.to_dict()),
         }
 
     def save(self, path: str | Path) -> None:
@@ -101,8 +112,9 @@ class BodyCalibration:
         """Parse and validate a dictionary produced by :meth:`to_dict`."""
         if d.get("format") != FORMAT:
             raise InputError(f"{where}: field 'format' is {d.get('format')!r}, expected {FORMAT!r}")
-        if d.get("version") != VERSION:
-            raise InputError(f"{where}: field 'version' is {d.get('version')!r}; this ergocap reads version {VERSION}")
+        if d.get("version") not in READABLE_VERSIONS:
+            raise InputError(f"{where}: field 'version' is {d.get('version')!r}; this ergocap reads versions "
+                             f"{list(READABLE_VERSIONS)}")
 
         def quat(v: Any, field_name: str) -> np.ndarray:
             a = np.asarray(v, dtype=float) if isinstance(v, list) else np.array([])
@@ -124,6 +136,8 @@ class BodyCalibration:
             sources=list(d.get("sources", [])),
             body=dict(d.get("body", {})),
             created=str(d.get("created", "")),
+            domain=(CalibrationDomain.from_dict(d.get("domain"), where) if d["version"] >= 2
+                    else _v1_domain(d.get("vcs", {}), where)),
         )
 
     @classmethod
@@ -133,17 +147,10 @@ class BodyCalibration:
         return cls.from_dict(d, where=f"calibration file {path}")
 
 
-def _jsonable(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        return None if not np.isfinite(x) else float(x)
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, Path):
-        return str(x)
-    return x
+def _v1_domain(vcs: Any, where: str) -> CalibrationDomain:
+    """The domain of a version-1 artifact: its heading choice was ``vcs.heading_alignment``,
+    where ``vqf9d`` meant VQF's offline filter (now ``vqf9d_offline``)."""
+    old = vcs.get("heading_alignment", "none") if isinstance(vcs, dict) else "none"
+    name = {"vqf9d": "vqf9d_offline", "vqf9d_online": "vqf9d"}.get(str(old), str(old))
+    m = heading_method(name, f"{where}: field 'vcs.heading_alignment'")
+    return CalibrationDomain(m.earth("ENU"), HeadingSpec(m.name))

@@ -25,6 +25,7 @@ from typing import Iterable, Mapping
 import numpy as np
 
 from ..body.model import SEGMENTS, BodyModel
+from ..errors import CalibrationError
 from ..io.recording import InputError, Recording
 from ..io.suit import Suit
 from ..rotations import (
@@ -42,7 +43,9 @@ from ..rotations import (
     rotation_axes,
     spread_rad,
 )
+from ..io.suit import ECS_UP
 from .artifact import BodyCalibration, SegmentCalibration
+from .domain import CalibrationDomain, HeadingSpec, prepare, recording_earth, suit_heading
 
 __all__ = [
     "POSES",
@@ -171,8 +174,11 @@ def estimate_vcs(
         up = up / np.linalg.norm(up)
         source = "accelerometer"
     else:
-        up = suit.ecs_up
-        source = f"ecs:{suit.ecs}"
+        # The vertical of the frame the orientations are in: the suit's convention for a
+        # sensor's own fusion, ENU once a heading method re-fused the take.
+        e = recording_earth(recording, suit.ecs)
+        up = np.array(ECS_UP[e.up])
+        source = f"ecs:{e.up}"
     fwd = rotate(qm, suit.vcs_forward_axis)
     h = fwd - np.dot(fwd, up) * up
     tilt = float(np.degrees(np.arcsin(np.clip(abs(np.dot(fwd, up)), 0, 1))))
@@ -540,8 +546,14 @@ def calibrate(
     use_accelerometer: bool = False,
     min_range_deg: float = 20.0,
     hinge_to_parent: bool = False,
+    heading: HeadingSpec | str | None = None,
 ) -> BodyCalibration:
     """Full calibration: static poses (Markley mean if several), then functional axes.
+
+    Every trial first gets the heading treatment (``heading``, default the suit's
+    ``heading_alignment``; :mod:`ergocap.calibration.domain`), and the artifact records
+    it with the trials' earth frame, sensors and rate (:attr:`BodyCalibration.domain`):
+    kinematics gives every later take the same treatment, or refuses.
 
     Parameters
     ----------
@@ -555,6 +567,8 @@ def calibrate(
     min_range_deg : float
     hinge_to_parent : bool
         See :func:`refine_functional`.
+    heading : HeadingSpec or str, optional
+        Heading method (and parameters) for every trial; default the suit's.
 
     Returns
     -------
@@ -562,6 +576,9 @@ def calibrate(
     """
     if not static_trials:
         raise InputError("a body calibration needs at least one static pose (npose, tpose or cpose)")
+    spec = suit_heading(suit, heading)
+    static_trials = {k: _prepared(r, spec, suit) for k, r in static_trials.items()}
+    functional_trials = {k: _prepared(r, spec, suit) for k, r in (functional_trials or {}).items()}
     # Each pose gets the VCS of its own trial: separate recordings need not share the
     # fusion's heading, while q_TRF_BCS (in the IMU case frame) does not depend on it.
     cals = [static_pose(rec, suit, pose, body, None, use_accelerometer) for pose, rec in static_trials.items()]
@@ -585,4 +602,38 @@ def calibrate(
         cal = refine_functional(cal, functional_trials, suit, min_range_deg, hinge_to_parent)
     if body is not None:
         cal.body = {"height_m": body.lengths.height_m, "model": body.lengths.model, "lengths_m": dict(body.overrides_m)}
+    cal.domain = _domain(spec, suit, [*static_trials.values(), *functional_trials.values()])
     return cal
+
+
+def _prepared(rec: Recording, spec: HeadingSpec, suit: Suit) -> Recording:
+    """A calibration trial in the heading method's frame.
+
+    A heading method runs over a whole take from its start (VQF needs seconds to settle):
+    a window cut before the treatment is refused, one cut after it is used as it is.
+    """
+    if "window_s" in rec.source and spec.method != "none" and recording_earth(rec, suit.ecs).heading != spec.method:
+        raise CalibrationError(
+            f"{rec.source.get('path', 'trial')}: a window of a take that heading method {spec.method!r} has not "
+            "treated; prepare the whole take first (ergocap.calibration.domain.prepare, or ergocap.pipeline.Pipeline."
+            "calibrate, which does) and cut the window after"
+        )
+    out, quality = prepare(rec, spec, suit.ecs)
+    if quality:
+        out.source.setdefault("heading_quality", quality)
+    return out
+
+
+def _domain(spec: HeadingSpec, suit: Suit, trials: list[Recording]) -> CalibrationDomain:
+    """What the calibration applies to, from its (prepared) trials; they must share one frame."""
+    earths = {recording_earth(r, suit.ecs) for r in trials}
+    if len(earths) > 1:
+        raise InputError("calibration trials are in different earth frames: "
+                         + "; ".join(sorted(e.describe() for e in earths)))
+    first = trials[0]
+    try:
+        cols = suit.match(first)
+        ids = {seg: first.sensor_ids[c] for seg, c in cols.items()}
+    except InputError:
+        ids = {}
+    return CalibrationDomain(earths.pop(), spec, "TRF", ids, float(first.rate_hz), first.source.get("format"))

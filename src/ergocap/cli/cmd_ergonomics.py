@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any, Optional
 
@@ -11,19 +10,10 @@ import numpy as np
 import typer
 from rich.table import Table
 
-from ..io.files import read_toml_file
-from ..io.recording import InputError
-from .main import _body_for, _fail, _read, app, console
-
-
-def _clean(o: Any) -> Any:
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    if isinstance(o, dict):
-        return {str(k): _clean(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_clean(v) for v in o]
-    return o
+from ..errors import InputError, UsageError
+from ..io.jsonable import jsonable
+from ._common import console, errors, fail, note, pipeline
+from .main import app
 
 
 @app.command("ocra")
@@ -40,13 +30,13 @@ def ocra_cmd(
         task = load_task(task_path)
         res = compute_ocra(task)
     except (InputError, ValueError) as e:
-        _fail(str(e))
+        fail(str(e))
     if as_json:
         out = {k: v.to_dict() for k, v in res.items()}
         if checklist:
             for k, c in ocra_checklist(task).items():
                 out[k]["checklist"] = c
-        typer.echo(json.dumps(_clean(out), indent=2))
+        typer.echo(json.dumps(jsonable(out), indent=2))
         return
     t = Table(title=f"OCRA index — {task_path} ({task.table_version})")
     for c in ("limb", "OCRA", "band", "5-band", "ATA", "RTA", "F/min", "FoM", "PoM", "ReM", "AdM", "RcM", "DuM"):
@@ -74,9 +64,9 @@ def niosh_cmd(
     try:
         res = [lifting_index(x) for x in load_lifting_tasks(task_path)]
     except InputError as e:
-        _fail(str(e))
+        fail(str(e))
     if as_json:
-        typer.echo(json.dumps(_clean(res), indent=2))
+        typer.echo(json.dumps(jsonable(res), indent=2))
         return
     t = Table(title=f"NIOSH lifting index — {task_path}")
     for c in ("lift", "RWL kg", "LI", "HM", "VM", "DM", "AM", "FM", "CM", ""):
@@ -85,37 +75,6 @@ def niosh_cmd(
         t.add_row(r["name"], f"{r['rwl_kg']:.2f}", f"{r['lifting_index']:.2f}",
                   *(f"{r[k]:.3f}" for k in ("hm", "vm", "dm", "am", "fm", "cm")), r["interpretation"])
     console.print(t)
-
-
-def _torques_from_csv(path: Path, limits_path: Optional[Path], height_m: Optional[float] = None) -> dict[str, Any]:
-    from ..io.table import read_table_csv
-
-    tab = read_table_csv(path)
-    if "time_s" not in tab:
-        raise InputError(f"{path}: no time_s column")
-    names = [k for k in tab if k.endswith("_Nm")]
-    if not names:
-        raise InputError(f"{path}: no <side>_<joint>_<axis>_Nm column")
-    return {"time_s": tab["time_s"], "names": names, "torques_Nm": np.stack([tab[k] for k in names], axis=1),
-            "limits_Nm": _limits(limits_path, names, height_m)}
-
-
-def _limits(limits_path: Optional[Path], names: list[str], height_m: Optional[float] = None) -> dict[str, float]:
-    if limits_path is not None:
-        d = read_toml_file(limits_path, "torque limits file")
-        lim = d.get("limits_Nm", d)
-        bad = [k for k, v in lim.items() if isinstance(v, bool) or not isinstance(v, (int, float)) or v == 0]
-        if bad:
-            raise InputError(f"{limits_path}: limits must be non-zero numbers (N·m): {bad}")
-        return {k: float(v) for k, v in lim.items()}
-    try:  # EN 1005-3 joint-torque limits (thesis 3.4.1, Table 14) from the loads stage
-        from ..ergonomics.en1005_3 import joint_torque_limits  # type: ignore[attr-defined]
-    except ImportError:
-        raise InputError("no joint-torque limits: give --torque-limits LIMITS.toml (name = N·m), "
-                         "the EN 1005-3 limits module is not available in this build") from None
-    # Limits scale with stature (lever arms of Table 14); without one, the thesis's 1.72 m subject.
-    lim = joint_torque_limits(height_m) if height_m else joint_torque_limits()
-    return {(k[:-3] if k.endswith("_Nm") else k): abs(float(v)) for k, v in dict(lim).items()}
 
 
 @app.command("assess")
@@ -130,57 +89,51 @@ def assess_cmd(
     torques: Optional[Path] = typer.Option(None, "--torques", help="Joint torques CSV (ergocap loads output) instead of --wrench."),
     torque_limits: Optional[Path] = typer.Option(None, "--torque-limits", help="TOML of joint-torque limits (N·m) by torque name."),
     summary: Optional[Path] = typer.Option(None, "--json", help="Also write the summary as JSON."),
+    live: bool = typer.Option(False, "--live", help="Run the take frame by frame through the live service's path "
+                              "(ergocap serve, sources aside): its stages give the assessment."),
 ) -> None:
     """Assess a trial against a task: OCRA, checklist, RULA, REBA, as a self-contained HTML report."""
-    from ..calibration import BodyCalibration
-    from ..ergonomics.report import assess, summary_json, write_html
-    from ..ergonomics.task import load_task
-    from ..io.suit import load_suit
-    from ..kinematics import compute_kinematics
+    from ..ergonomics.report import summary_json, write_html
 
-    try:
-        task = load_task(task_path)
-        suit = load_suit(suit_path)
-        cal = BodyCalibration.load(calibration)
-        body = _body_for(suit, cal, None, None)
-        rec = _read(trial, suit)
-        kin = compute_kinematics(rec, suit, cal, body)
-        tq = None
+    with errors():
+        p = pipeline(suit_path, calibration, task=task_path, ft_pose=ft_pose)
         if wrench is not None and torques is not None:
-            _fail("give --wrench or --torques, not both")
-        if wrench is not None:
-            tq = _torques_from_wrench(rec, suit, cal, body, kin, wrench, ft_pose, torque_limits)
-        elif torques is not None:
-            tq = _torques_from_csv(torques, torque_limits, _stature(suit, cal))
-        ass = assess(kin.time_s, kin.angle_names, kin.angles_rad, task, trial=trial.name, torques=tq)
-    except (InputError, ValueError) as e:
-        _fail(str(e))
-    output.parent.mkdir(parents=True, exist_ok=True)
-    write_html(ass, output)
-    if summary is not None:
-        summary.parent.mkdir(parents=True, exist_ok=True)
-        summary.write_text(summary_json(ass))
+            raise UsageError("give --wrench or --torques, not both")
+        rec = p.read(trial)
+        if live:
+            if torques is not None:
+                raise UsageError("--live computes the torques live: give --wrench, not --torques")
+            from ..service.offline import run_offline
+
+            run = run_offline(p, rec, wrench)
+            ass = run.assessment(torque_limits, trial=trial.name)
+            from .cmd_body import _report_live
+
+            _report_live(run)
+        else:
+            tq = _torques_from_csv(torques) if torques is not None else None
+            ass = p.assess(rec, wrench, tq, torque_limits, trial=trial.name)
+        if ass.torques is not None:
+            for n in ass.torques.get("notes", []) or []:
+                note(f"note: {n}")
+        output.parent.mkdir(parents=True, exist_ok=True)
+        write_html(ass, output)
+        if summary is not None:
+            summary.parent.mkdir(parents=True, exist_ok=True)
+            summary.write_text(summary_json(ass))
     verdict, drivers = ass.verdict()
     console.print(f"verdict [bold]{verdict}[/] → {output}")
     for d in drivers:
         console.print(f"  {d}")
 
 
-def _stature(suit, cal) -> Optional[float]:
-    h = (getattr(cal, "body", {}) or {}).get("height_m") or (suit.subject or {}).get("height_m")
-    return float(h) if h else None
+def _torques_from_csv(path: Path) -> dict[str, Any]:
+    from ..io.table import read_table_csv
 
-
-def _torques_from_wrench(rec, suit, cal, body, kin, wrench: Path, ft_pose: Optional[Path],
-                         limits_path: Optional[Path]) -> dict[str, Any]:
-    try:
-        from ..loads import loads_for_trial
-    except ImportError:
-        raise InputError("--wrench needs the joint-loads stage (ergocap.loads), not available in this build; "
-                         "compute torques elsewhere and pass --torques TORQUES.csv") from None
-    res = loads_for_trial(rec, suit, cal, body, kin, wrench, ft_pose)
-    for n in getattr(res, "notes", []) or []:
-        console.print(f"[yellow]note:[/] {n}")
-    names = list(res.names)
-    return {"time_s": np.asarray(res.time_s), "names": names, "torques_Nm": np.asarray(res.torques_Nm),
-            "limits_Nm": _limits(limits_path, names, _stature(suit, cal))}
+    tab = read_table_csv(path)
+    if "time_s" not in tab:
+        raise InputError(f"{path}: no time_s column")
+    names = [k for k in tab if k.endswith("_Nm")]
+    if not names:
+        raise InputError(f"{path}: no <side>_<joint>_<axis>_Nm column")
+    return {"time_s": tab["time_s"], "names": names, "torques_Nm": np.stack([tab[k] for k in names], axis=1)}

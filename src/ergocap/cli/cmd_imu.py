@@ -23,7 +23,9 @@ import typer
 from rich.table import Table
 
 from ..io.recording import InputError, Recording
-from .main import _fail, app, console
+from ._common import console
+from ._common import fail as _fail
+from .main import app
 
 __all__ = ["imu_app"]
 

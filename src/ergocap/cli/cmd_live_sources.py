@@ -12,7 +12,9 @@ from typing import Optional
 
 import typer
 
-from .main import _fail, app, console
+from ._common import console
+from ._common import fail as _fail
+from .main import app
 
 
 @app.command("simulate-suit")

@@ -9,8 +9,9 @@ from typing import Optional
 import numpy as np
 import typer
 
-from ..io.recording import InputError
-from .main import _body_for, _fail, _read, app, console
+from ..io.table import write_table_csv
+from ._common import console, errors, pipeline
+from .main import app
 
 
 @app.command("loads")
@@ -30,33 +31,16 @@ def loads_cmd(
     angular_velocity: str = typer.Option("auto", "--angular-velocity", help="auto, gyroscope or orientation."),
 ) -> None:
     """Upper-limb joint moments (thesis 3.4.2) from a trial and a hand F/T recording."""
-    from ..calibration import BodyCalibration
-    from ..io.suit import load_suit
-    from ..io.table import write_table_csv
-    from ..kinematics import compute_kinematics
-    from ..loads import LoadsConfig, loads_for_trial
+    from ..loads import LoadsConfig
 
-    try:
-        suit = load_suit(suit_path)
-        cal = BodyCalibration.load(calibration)
-        body = _body_for(suit, cal, height_m, None)
-        rec = _read(trial, suit)
-        kin = compute_kinematics(rec, suit, cal, body)
-        config = None
-        if mass_kg is not None or inertia != "winter" or cutoff_hz != 6.0 or angular_velocity != "auto":
-            m = mass_kg or (cal.body or {}).get("mass_kg") or suit.subject.get("mass_kg")
-            if m is None:
-                console.print("[yellow]warning:[/] no body mass given (--mass-kg or [subject] mass_kg): using 75 kg")
-                m = 75.0
-            config = LoadsConfig(mass_kg=float(m), inertia_model=inertia, cutoff_hz=cutoff_hz,
-                                 angular_velocity=angular_velocity)
-        res = loads_for_trial(rec, suit, cal, body, kin, wrench, ft_pose, config)
-    except (InputError, ValueError) as e:
-        _fail(str(e))
-    output.parent.mkdir(parents=True, exist_ok=True)
-    write_table_csv(output, res.table())
-    if forces is not None:
-        write_table_csv(forces, res.forces_table())
+    with errors():
+        cfg = LoadsConfig(inertia_model=inertia, cutoff_hz=cutoff_hz, angular_velocity=angular_velocity)
+        p = pipeline(suit_path, calibration, height_m=height_m, mass_kg=mass_kg, ft_pose=ft_pose, loads_config=cfg)
+        res = p.loads(p.read(trial), wrench)
+        output.parent.mkdir(parents=True, exist_ok=True)
+        write_table_csv(output, res.table())
+        if forces is not None:
+            write_table_csv(forces, res.forces_table())
     from rich.markup import escape
 
     for n in res.notes:

@@ -28,7 +28,9 @@ from ..imu_calibration.pendulum import THESIS_ETA_NMS, THESIS_RHO, THESIS_ZG_M, 
 from ..imu_calibration.pendulum_identify import identify_pendulum, read_angles_csv
 from ..io.recording import InputError
 from .cmd_imu import imu_app
-from .main import _fail, app, console
+from ._common import console
+from ._common import fail as _fail
+from .main import app
 
 __all__ = ["pendulum_app"]
 

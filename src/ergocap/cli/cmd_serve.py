@@ -1,4 +1,4 @@
-"""``ergocap serve``: the live service (a thin shell over :mod:`ergocap.live.service`)."""
+"""``ergocap serve``: the live service (a thin shell over :mod:`ergocap.service`)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ from typing import Optional
 
 import typer
 
-from ..io.recording import InputError
-from .main import _fail, app, console
+from ._common import console, errors
+from .main import app
 
 
 def _is_loopback(host: str) -> bool:
@@ -40,16 +40,14 @@ def serve(
     height_m: Optional[float] = typer.Option(None, "--height-m", help="Stature (segment lengths of the skeleton)."),
 ) -> None:
     """Serve live monitoring: stream in, same stages as the batch path, dashboard and warnings out."""
-    from ..live.service import ServiceSettings, create_app
+    from ..service import ServiceSettings, create_app
 
     tok = token or os.environ.get("ERGOCAP_TOKEN")
     settings = ServiceSettings(suit=suit, source=source, calibration=calibration, record=record, host=host, port=port,
                                token=tok, rules=rules, pipeline_config=config, mqtt=mqtt, mqtt_prefix=mqtt_prefix,
                                lsl_markers=lsl_markers, height_m=height_m, ft=ft)
-    try:
+    with errors():
         application = create_app(settings)
-    except InputError as e:
-        _fail(str(e))
     if not _is_loopback(host):
         console.print(f"[yellow]warning:[/] binding to {host}: the service is reachable from other machines "
                       "(every endpoint but /health needs the token)")

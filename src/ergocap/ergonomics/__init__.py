@@ -1,7 +1,33 @@
-"""Ergonomic risk indices (thesis ch. 3): OCRA (index and checklist), RULA, REBA, NIOSH, report.
+"""Ergonomic risk (thesis ch. 3): OCRA (index and checklist), RULA, REBA, NIOSH, EN 1005-3, the report.
 
-Modules: ``ocra_tables`` (versioned tables with sources and confidence tags), ``ocra``
-(posture and force stages, the index), ``task`` (task files), ``rula``, ``reba``,
-``niosh``, ``report`` (the HTML assessment), ``en1005_3`` (EN 1005-3 force limits, Table 9,
-and the joint-torque limits of Table 14 keyed like the ``ergocap.loads`` columns).
+Entry points
+------------
+- :func:`assess` → :class:`Assessment` (OCRA per limb with every multiplier and its
+  source, checklist, RULA, REBA), :func:`write_html`, :func:`summary_json`;
+- :func:`compute_ocra` from a task file (:func:`load_task`), :func:`ocra_checklist`; the
+  stateful stages :class:`PostureExposure` and :class:`ForceExposure`;
+- :func:`rula_scores`, :func:`reba_scores` (per frame, one side);
+- :func:`lifting_index` (revised NIOSH), :func:`load_lifting_tasks`;
+- EN 1005-3: :func:`fb_n` (Table 9), :func:`joint_torque_limits` (Table 14).
+
+Modules: ``ocra_tables`` (versioned tables with sources and confidence tags), ``ocra``,
+``task``, ``rula``, ``reba``, ``niosh``, ``en1005_3``, ``assessment``, ``report``.
 """
+
+from .assessment import MAX_GAP_SHARE, Assessment, assess, assessment_from_stages
+from .en1005_3 import fb_n, joint_torque_limits
+from .niosh import LiftingTask, lifting_index, load_lifting_tasks
+from .ocra import ForceExposure, LimbOcra, PostureConfig, PostureExposure, PostureResult, compute_ocra, ocra_checklist
+from .ocra_tables import TABLES, get_tables
+from .reba import RebaConfig, RebaResult, reba_scores
+from .report import summary_json, write_html
+from .rula import RulaConfig, RulaResult, rula_scores
+from .task import TaskFile, load_task, task_from_dict
+
+__all__ = [
+    "MAX_GAP_SHARE", "Assessment", "assess", "assessment_from_stages", "fb_n", "joint_torque_limits", "LiftingTask",
+    "lifting_index", "load_lifting_tasks", "ForceExposure", "LimbOcra", "PostureConfig", "PostureExposure",
+    "PostureResult", "compute_ocra", "ocra_checklist", "TABLES", "get_tables", "RebaConfig", "RebaResult",
+    "reba_scores", "summary_json", "write_html", "RulaConfig", "RulaResult", "rula_scores", "TaskFile", "load_task",
+    "task_from_dict",
+]

@@ -1,10 +1,7 @@
-"""The assessment of one recording and its self-contained HTML report.
+"""The self-contained HTML report of an :class:`~ergocap.ergonomics.assessment.Assessment`.
 
-:func:`assess` runs the stages on a kinematics result (and joint torques when given)
-against a task file: OCRA posture exposure per limb, the force multiplier from torques
-over limits (thesis Eq. 11) when torques are given, cycle detection to check the task's
-cycle time, OCRA index and checklist, RULA and REBA per frame. :func:`write_html` renders
-it as one HTML file with the figures inlined as base64 PNG (no external asset).
+:func:`write_html` renders it as one HTML file with the figures inlined as base64 PNG (no
+external asset); :func:`summary_json` is its JSON summary (``assess --json``).
 """
 
 from __future__ import annotations
@@ -15,218 +12,21 @@ import html
 import io
 import json
 import math
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
-from .ocra import (ForceExposure, PostureConfig, PostureExposure, compute_ocra, detect_cycles,
-                   mvc_from_torques, ocra_checklist)
+from ..io.jsonable import jsonable
+from .assessment import Assessment
 from .ocra_tables import get_tables
-from .reba import REBA_LEVELS, RebaConfig, reba_scores
-from .rula import RULA_LEVELS, RulaConfig, rula_scores
-from .task import TaskFile
+from .reba import REBA_LEVELS
+from .rula import RULA_LEVELS
 
-__all__ = ["Assessment", "assess", "write_html", "MAX_GAP_SHARE"]
+__all__ = ["write_html", "summary_json"]
 
-#: Above this share of frames with gaps in a limb's angles, the posture share would rest
-#: on too little of the recording: :func:`assess` refuses (the report states smaller gaps).
-MAX_GAP_SHARE = 0.2
-
-_BAND_ORDER = {"green": 0, "yellow": 1, "light_red": 2, "red": 3, "purple": 4}
 _BAND_COLOUR = {"green": "#2e9d4a", "yellow": "#e8b90c", "light_red": "#f08060", "red": "#d33a2c",
                 "purple": "#7b3fa0"}
-
-
-@dataclass
-class Assessment:
-    """Everything the report shows; :meth:`summary` is its JSON form.
-
-    Attributes
-    ----------
-    trial : str
-    time_s : numpy.ndarray, shape (N,)
-    angle_names : tuple of str
-    angles_rad : numpy.ndarray, shape (N, D)
-    ocra : dict
-        Limb → :class:`~ergocap.ergonomics.ocra.LimbOcra`.
-    posture : dict
-        Limb → :class:`~ergocap.ergonomics.ocra.PostureResult` (limbs with angles).
-    checklist : dict
-    rula, reba : dict
-        Side → per-frame result.
-    cycles : dict
-    torques : dict or None
-        ``{"time_s", "names", "torques_Nm", "limits_Nm", "mvc_pct": {limb: (N,)}}``.
-    notes : list of str
-    """
-
-    trial: str
-    task_source: str
-    table_version: str
-    time_s: NDArray[np.float64]
-    angle_names: tuple[str, ...]
-    angles_rad: NDArray[np.float64]
-    ocra: dict[str, Any]
-    posture: dict[str, Any]
-    checklist: dict[str, Any]
-    rula: dict[str, Any]
-    reba: dict[str, Any]
-    cycles: dict[str, Any]
-    torques: dict[str, Any] | None
-    notes: list[str] = field(default_factory=list)
-
-    def verdict(self) -> tuple[str, list[str]]:
-        """Traffic light (the worst OCRA 3-band class of the limbs) and what drives it."""
-        worst, drivers = "green", []
-        for limb, r in self.ocra.items():
-            if _BAND_ORDER[r.risk_band] > _BAND_ORDER[worst]:
-                worst = r.risk_band
-        for limb, r in self.ocra.items():
-            m = r.multipliers
-            # The lowest multipliers cut RTA most: name them, and the frequency against kf.
-            mults = sorted(((m[k], k) for k in ("force_multiplier", "posture_multiplier", "repetitiveness_multiplier",
-                                                "additional_multiplier", "recovery_multiplier", "duration_multiplier")),
-                           key=lambda x: x[0])
-            low = [f"{k.replace('_multiplier', '')} {v:.2f}" for v, k in mults if v < 1.0][:3]
-            txt = (f"{limb}: OCRA {r.ocra_index:.2f} ({r.risk_band}); {m['frequency_per_min']:.1f} actions/min "
-                   f"against {m['kf']:.0f} reference")
-            if low:
-                txt += "; lowest multipliers: " + ", ".join(low)
-            pr = self.posture.get(limb)
-            if pr is not None and pr.multiplier < 1.0:
-                txt += f"; posture driven by {pr.driver}"
-            drivers.append(txt)
-        return worst, drivers
-
-    def summary(self) -> dict[str, Any]:
-        """JSON-ready summary (``ergocap assess --json``)."""
-        worst, drivers = self.verdict()
-        out: dict[str, Any] = {
-            "trial": self.trial, "task": self.task_source, "table_version": self.table_version,
-            "frames": int(self.time_s.size),
-            "duration_s": float(self.time_s[-1] - self.time_s[0]) if self.time_s.size else 0.0,
-            "verdict": worst, "drivers": drivers,
-            "ocra": {k: v.to_dict() for k, v in self.ocra.items()},
-            "posture": {k: {"multiplier": v.multiplier, "driver": v.driver, "joint_multipliers": v.joint_multipliers,
-                            "shares": v.shares, "gap_share": v.gap_share, "not_measured": v.missing}
-                        for k, v in self.posture.items()},
-            "ocra_checklist": self.checklist,
-            "rula": {k: v.summary() for k, v in self.rula.items()},
-            "reba": {k: v.summary() for k, v in self.reba.items()},
-            "cycles": self.cycles, "notes": self.notes,
-        }
-        if self.torques is not None:
-            out["torques"] = {"limits_Nm": self.torques["limits_Nm"],
-                              "mean_mvc_pct": {k: float(np.nanmean(v)) for k, v in self.torques["mvc_pct"].items()}}
-        return out
-
-
-def assess(time_s: NDArray[np.float64], angle_names: Sequence[str], angles_rad: NDArray[np.float64], task: TaskFile,
-           trial: str = "", torques: Mapping[str, Any] | None = None,
-           rula_config: Mapping[str, Any] | None = None, reba_config: Mapping[str, Any] | None = None,
-           max_gap_share: float = MAX_GAP_SHARE) -> Assessment:
-    """Assess one recording against a task file.
-
-    Parameters
-    ----------
-    time_s : array, shape (N,)
-    angle_names : sequence of str
-    angles_rad : array, shape (N, D)
-    task : TaskFile
-        The recording is taken to show its first task.
-    trial : str
-        Label for the report.
-    torques : mapping, optional
-        ``{"time_s": (N,), "names": [...], "torques_Nm": (N, J), "limits_Nm": {name: limit}}``
-        on the same clock as the angles; gives the force multiplier (Eq. 11) of limbs whose
-        task entry has no force_multiplier.
-    rula_config, reba_config : mapping, optional
-        Fields of :class:`RulaConfig` / :class:`RebaConfig` (side excluded).
-    max_gap_share : float
-
-    Raises
-    ------
-    ValueError
-        Too many gaps in a limb's angles, torques on another clock, or a multiplier with
-        neither a value in the task file nor a measurement.
-    """
-    t = np.asarray(time_s, float)
-    a = np.asarray(angles_rad, float)
-    names = tuple(angle_names)
-    tb = get_tables(task.table_version)
-    notes: list[str] = []
-    measured = task.tasks[0]
-    posture: dict[str, Any] = {}
-    limb_notes: dict[str, list[str]] = {}
-    for limb in ("right", "left"):
-        if not any(n.startswith(limb + "_") and n.split("_")[1] in ("shoulder", "elbow", "wrist") for n in names):
-            continue
-        pe = PostureExposure(PostureConfig(limb, names, tb))
-        pe.update(a)
-        grips = measured.limbs[limb].grips if limb in measured.limbs else {}
-        pr = pe.result(grips)
-        bad = {k: v for k, v in pr.gap_share.items() if v > 0}
-        if any(v > max_gap_share for v in bad.values()):
-            raise ValueError(f"{trial}: {limb} limb angles have gaps over {100 * max_gap_share:.0f} % of the frames "
-                             f"({', '.join(f'{k} {100 * v:.1f} %' for k, v in bad.items())}): posture shares would not "
-                             "represent the cycle")
-        if bad:
-            limb_notes.setdefault(limb, []).append(
-                f"{limb}: frames with gaps left out of the posture shares: "
-                + ", ".join(f"{k} {100 * v:.1f} %" for k, v in bad.items()))
-        posture[limb] = pr
-    force: dict[str, tuple[float, str]] = {}
-    tq = None
-    if torques is not None:
-        tt = np.asarray(torques["time_s"], float)
-        if tt.shape != t.shape or np.nanmax(np.abs(tt - t)) > 0.5 * float(np.median(np.diff(t))):
-            raise ValueError(f"{trial}: the torques are not on the angles' clock "
-                             f"({tt.size} vs {t.size} samples); resample them first")
-        mvc = {}
-        for limb in ("right", "left"):
-            try:
-                m, used = mvc_from_torques(torques["torques_Nm"], torques["names"], torques["limits_Nm"], limb)
-            except ValueError:
-                continue
-            fe = ForceExposure(tb, task.force_interpolation)
-            fe.update(m)
-            if fe.frames == 0:
-                raise ValueError(f"{trial}: {limb} torques are all gaps")
-            force[limb] = fe.multiplier()
-            if fe.gap_frames:
-                limb_notes.setdefault(limb, []).append(
-                    f"{limb}: {100 * fe.gap_frames / (fe.frames + fe.gap_frames):.1f} % torque frames with gaps left out of %MVC")
-            mvc[limb] = m
-        tq = dict(torques)
-        tq["mvc_pct"] = mvc
-    cols = [i for i, n in enumerate(names) if n.split("_")[1] in ("shoulder", "elbow", "wrist")]
-    cyc = detect_cycles(t, a[:, cols] if cols else a)
-    cyc["task_cycle_time_s"] = measured.cycle_time_s
-    if cyc["period_s"] is None:
-        notes.append(f"no repeating cycle found in the recording; the task's cycle time {measured.cycle_time_s:g} s is "
-                     "used unchecked")
-    else:
-        rel = abs(cyc["period_s"] - measured.cycle_time_s) / measured.cycle_time_s
-        cyc["agrees"] = bool(rel <= 0.25)
-        msg = (f"recording repeats every {cyc['period_s']:.2f} s ({cyc['n_cycles']} cycles, autocorrelation "
-               f"{cyc['strength']:.2f}); task cycle time {measured.cycle_time_s:g} s")
-        notes.append(msg + (": consistent" if rel <= 0.25 else f": differs by {100 * rel:.0f} %, check the task file "
-                            f"(proposed cycle_time_s = {cyc['period_s']:.1f})"))
-    ocra = compute_ocra(task, posture, force, measured.name, limb_notes)
-    checklist = ocra_checklist(task, posture)
-    rula, reba = {}, {}
-    for side in ("right", "left"):
-        if f"{side}_shoulder_flexion" not in names:
-            continue
-        rula[side] = rula_scores(a, names, RulaConfig(side=side, **dict(rula_config or {})))
-        reba[side] = reba_scores(a, names, RebaConfig(side=side, **dict(reba_config or {})))
-        assumed = sorted(set(rula[side].assumed) | set(reba[side].assumed))
-        if assumed:
-            notes.append(f"RULA/REBA {side}: not measured, scored as neutral (0°): {', '.join(assumed)}")
-    return Assessment(trial, task.source, tb.version, t, names, a, ocra, posture, checklist, rula, reba, cyc, tq, notes)
 
 
 # --------------------------------------------------------------------------- HTML
@@ -452,15 +252,4 @@ def write_html(ass: Assessment, path: str | Path) -> None:
 
 def summary_json(ass: Assessment) -> str:
     """:meth:`Assessment.summary` as JSON (infinities written as null)."""
-    def clean(o: Any) -> Any:
-        if isinstance(o, float) and not math.isfinite(o):
-            return None
-        if isinstance(o, dict):
-            return {str(k): clean(v) for k, v in o.items()}
-        if isinstance(o, (list, tuple)):
-            return [clean(v) for v in o]
-        if isinstance(o, np.generic):
-            return clean(o.item())
-        return o
-
-    return json.dumps(clean(ass.summary()), indent=2)
+    return json.dumps(jsonable(ass.summary()), indent=2)

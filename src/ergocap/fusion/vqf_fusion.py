@@ -24,6 +24,8 @@ from numpy.typing import NDArray
 
 from ..imu_calibration.artifact import recording_unit
 from ..io.recording import InputError, Recording
+from ..frames import EarthFrame
+from .stream import prepare_block
 
 __all__ = ["FusionResult", "fuse", "MODES"]
 
@@ -94,13 +96,6 @@ def _saturated(a: np.ndarray, full_scale: float | None, run: int = 3, min_ratio:
     return out
 
 
-def _bad_rows(a: np.ndarray) -> np.ndarray:
-    """Rows with a non-finite value; the sum is a fast exit for the usual all-finite case."""
-    if np.isfinite(np.sum(a)):
-        return np.zeros(len(a), bool)
-    return ~np.isfinite(a).all(axis=1)
-
-
 def _check_units(rec: Recording, mode: str, where: str) -> None:
     acc_u, gyr_u = recording_unit(rec, "acc"), recording_unit(rec, "gyr")
     if acc_u != "m/s^2":
@@ -155,32 +150,21 @@ def fuse(rec: Recording, mode: str = "9d", offline: bool = False, params: dict[s
     # VQF's arrays into preallocated (N, S, ...) buffers costs more than the checks.
     cols: dict[str, list[np.ndarray]] = {k: [] for k in ("quat", "mag_dist", "rest", "bias", "invalid", "saturated")}
     for j in range(s):
-        gyr = np.ascontiguousarray(rec.gyr[:, j], dtype=float)
-        acc = np.ascontiguousarray(rec.acc[:, j], dtype=float)
-        mag = np.ascontiguousarray(rec.mag[:, j], dtype=float) if use_mag else None
-        gbad = _bad_rows(gyr)
-        abad = _bad_rows(acc)
-        mbad = _bad_rows(mag) if use_mag else np.zeros(n, bool)
+        gyr, acc, mag, gbad, abad, mbad = prepare_block(rec.gyr[:, j], rec.acc[:, j], rec.mag[:, j] if use_mag else None)
         if gbad.all():
             raise InputError(f"{where}: sensor {rec.sensor_ids[j]!r}: no finite gyroscope sample")
         # A unit slip (g or LSB for m/s²) would give a confident wrong inclination.
         # (Subsample before selecting: a boolean index copies the whole array.)
-        sub = acc[:: max(1, n // 2000)]
-        sub = sub[np.isfinite(sub).all(axis=1)]
+        step = max(1, n // 2000)
+        sub = acc[::step][~abad[::step]]  # gap rows are zeros now: leave them out
         g_med = float(np.median(np.linalg.norm(sub, axis=1))) if len(sub) else np.nan
         if not 7.0 < g_med < 12.5:
             raise InputError(
                 f"{where}: sensor {rec.sensor_ids[j]!r}: median |acc| is {g_med:.3g}, not gravity (9.81 m/s^2): wrong unit "
                 "or uncalibrated data"
             )
-        if gbad.any() or abad.any() or mbad.any():
-            gyr = gyr.copy()
-            acc = acc.copy()
-            gyr[gbad] = 0.0  # hold the orientation through the gap
-            acc[abad] = 0.0  # VQF skips all-zero accelerometer / magnetometer samples
-            if use_mag:
-                mag = mag.copy()
-                mag[mbad] = 0.0
+        # Gaps were zeroed by prepare_block: a zero rate holds the orientation, and VQF
+        # skips all-zero accelerometer / magnetometer samples.
         if offline:
             out = offlineVQF(gyr, acc, mag, Ts, params)
         else:
@@ -198,7 +182,10 @@ def fuse(rec: Recording, mode: str = "9d", offline: bool = False, params: dict[s
     quat, mag_dist, rest, bias, invalid, saturated = (st[k] for k in cols)
     source = dict(rec.source)
     source["ecs"] = "ENU" if use_mag else "VQF6D"  # 6D: z up, heading of the first samples
+    # 9D: every sensor fused against gravity and magnetic north, the frame the vqf9d
+    # heading methods make; 6D: each sensor's own gyroscope heading (not shared).
+    earth = EarthFrame("vqf9d_offline" if offline else "vqf9d", "ENU") if use_mag else EarthFrame("sensor", "ENU")
     source["fusion"] = {"filter": "vqf", "mode": mode, "offline": offline, "params": params,
                         "n_invalid": int(invalid.sum()), "n_saturated": int(saturated.sum()),
                         "mag_disturbed_fraction": float(mag_dist.mean()) if use_mag else None}
-    return FusionResult(replace(rec, quat=quat, source=source), mag_dist, rest, bias, invalid, saturated)
+    return FusionResult(replace(rec, quat=quat, source=source, earth=earth), mag_dist, rest, bias, invalid, saturated)

@@ -20,7 +20,8 @@ loses only the damaged records. Payload kinds (first byte):
 ``P`` packet: ``<B I d d q H B`` = kind, stream id, arrival time (s, monotonic), sample
     time (s), counter (``INT64_MIN`` for none), number of rows S, flags (1 acc, 2 gyr,
     4 raw bytes, 8 float64 — else float32, used when the values are exactly float32 as
-    on every wire format); then quat S×4, acc S×3, gyr S×3, ``u32 n`` + raw bytes.
+    on every wire format, 16 mag); then quat S×4, acc S×3, gyr S×3, mag S×3, ``u32 n`` +
+    raw bytes. Files without flag 16 (written before it existed) read as before.
 ``W`` warning, ``C`` calibration event, ``E`` other event: JSON objects with ``t``
     (monotonic seconds) and ``wall`` (Unix time) added by the recorder.
 
@@ -40,6 +41,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
+from .packets import SensorPacket
 from .recording import UNIT_NORM_TOLERANCE, InputError, Recording
 
 __all__ = [
@@ -58,7 +60,7 @@ _PKT = struct.Struct("<BIddqHB")
 _NO_COUNTER = -(2**63)
 #: A record longer than this is taken as corruption of the length field, not data.
 MAX_RECORD_BYTES = 16 * 1024 * 1024
-F_ACC, F_GYR, F_RAW, F_F64 = 1, 2, 4, 8
+F_ACC, F_GYR, F_RAW, F_F64, F_MAG = 1, 2, 4, 8, 16
 
 
 def part_name(index: int) -> str:
@@ -79,7 +81,8 @@ def _exact_f32(*arrays: np.ndarray | None) -> bool:
 
 
 def encode_packet(stream_id: int, arrival_s: float, sample_time_s: float, counter: int | None,
-                  quat: np.ndarray, acc: np.ndarray | None, gyr: np.ndarray | None, raw: bytes | None) -> bytes:
+                  quat: np.ndarray, acc: np.ndarray | None, gyr: np.ndarray | None, raw: bytes | None,
+                  mag: np.ndarray | None = None) -> bytes:
     """Payload of a ``P`` record (see the module docstring).
 
     Parameters
@@ -92,6 +95,8 @@ def encode_packet(stream_id: int, arrival_s: float, sample_time_s: float, counte
     acc, gyr : numpy.ndarray, shape (S, 3), optional
         Written only when their row count is S (anything else is not a sample).
     raw : bytes, optional
+    mag : numpy.ndarray, shape (S, 3), optional
+        Like ``acc``.
 
     Returns
     -------
@@ -103,15 +108,18 @@ def encode_packet(stream_id: int, arrival_s: float, sample_time_s: float, counte
     g = None if gyr is None else np.asarray(gyr, dtype=np.float64)
     a = a if a is not None and a.shape == (s, 3) else None
     g = g if g is not None and g.shape == (s, 3) else None
+    m = None if mag is None else np.asarray(mag, dtype=np.float64)
+    m = m if m is not None and m.shape == (s, 3) else None
     flags = (F_ACC if a is not None else 0) | (F_GYR if g is not None else 0) | (F_RAW if raw is not None else 0)
-    dt = np.float32 if _exact_f32(q, a, g) else np.float64
+    flags |= F_MAG if m is not None else 0
+    dt = np.float32 if _exact_f32(q, a, g, m) else np.float64
     if dt is np.float64:
         flags |= F_F64
     c = _NO_COUNTER if counter is None else int(counter)
     if not (-(2**63) < c < 2**63):
         c = _NO_COUNTER
     parts = [_PKT.pack(ord("P"), stream_id, float(arrival_s), float(sample_time_s), c, s, flags), q.astype("<" + np.dtype(dt).str[1:]).tobytes()]
-    for x in (a, g):
+    for x in (a, g, m):
         if x is not None:
             parts.append(x.astype("<" + np.dtype(dt).str[1:]).tobytes())
     if raw is not None:
@@ -238,8 +246,6 @@ def iter_part(path: Path, skipped: dict[str, int] | None = None) -> Iterator[byt
 
 
 def _decode_packet(payload: bytes, schemas: dict[int, dict[str, Any]], where: str):
-    from ..live.types import SensorPacket  # local: io does not need live unless a recording is read
-
     _, sid, arr, st, c, s, flags = _PKT.unpack_from(payload, 0)
     sch = schemas.get(sid)
     if sch is None:
@@ -259,6 +265,7 @@ def _decode_packet(payload: bytes, schemas: dict[int, dict[str, Any]], where: st
     q = take(s, 4)
     a = take(s, 3) if flags & F_ACC else None
     g = take(s, 3) if flags & F_GYR else None
+    m = take(s, 3) if flags & F_MAG else None
     raw = None
     if flags & F_RAW:
         (nr,) = struct.unpack_from("<I", payload, pos)
@@ -269,7 +276,7 @@ def _decode_packet(payload: bytes, schemas: dict[int, dict[str, Any]], where: st
     return SensorPacket(
         worker=sch["worker"], sample_time_s=st, arrival_time_s=arr, sensors=sensors, quat=q,
         counter=None if c == _NO_COUNTER else c, acc=a, gyr=g,
-        segment_level=bool(sch.get("segment_level", False)), raw=raw,
+        segment_level=bool(sch.get("segment_level", False)), raw=raw, mag=m,
     )
 
 
@@ -405,8 +412,10 @@ def read_live_recording_trial(path: str | Path, worker: str | None = None, rate_
     quat = np.full((n, s, 4), np.nan)
     has_acc = any(x.acc is not None for x in pk)
     has_gyr = any(x.gyr is not None for x in pk)
+    has_mag = any(x.mag is not None for x in pk)
     acc = np.full((n, s, 3), np.nan) if has_acc else None
     gyr = np.full((n, s, 3), np.nan) if has_gyr else None
+    mag = np.full((n, s, 3), np.nan) if has_mag else None
     arrival = np.full(n, np.nan)
     sample_t = np.full(n, np.nan)
     seen = np.zeros((n, s), dtype=bool)
@@ -424,6 +433,8 @@ def read_live_recording_trial(path: str | Path, worker: str | None = None, rate_
             acc[i, cj] = x.acc[fresh]
         if x.gyr is not None and gyr is not None:
             gyr[i, cj] = x.gyr[fresh]
+        if x.mag is not None and mag is not None:
+            mag[i, cj] = x.mag[fresh]
         seen[i, cj] = True
         if np.isnan(arrival[i]):
             arrival[i], sample_t[i] = x.arrival_time_s, x.sample_time_s
@@ -435,7 +446,7 @@ def read_live_recording_trial(path: str | Path, worker: str | None = None, rate_
         quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
     time_s = (rows - k0) / rate_hz
     return Recording(
-        time_s=time_s, sensor_ids=tuple(sensors), quat=quat, rate_hz=rate_hz, acc=acc, gyr=gyr,
+        time_s=time_s, sensor_ids=tuple(sensors), quat=quat, rate_hz=rate_hz, acc=acc, gyr=gyr, mag=mag,
         packet_counter=rows.astype(np.int64) if use_counter else None,
         source={
             "format": "live_recording", "path": str(path), "worker": worker, "workers": workers,

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import InputError
+from ..frames import EarthFrame
 
 __all__ = ["Recording", "MarkerRecording", "Gap", "InputError", "check_quaternions"]
 
@@ -92,8 +93,12 @@ class Recording:
     packet_counter : numpy.ndarray, shape (N,), optional
         Common packet counter after alignment.
     source : dict
-        Free metadata: ``format``, ``files`` (one per sensor), ``ecs`` (fusion frame
-        convention), original time stamps, anything a reader knows.
+        Free metadata: ``format``, ``files`` (one per sensor), original time stamps,
+        anything a reader knows.
+    earth : EarthFrame or None
+        The earth frame ECS of ``quat`` (:mod:`ergocap.frames`): None as read from a
+        sensor export (each sensor's own fusion frame, vertical as the suit's ``ecs``
+        says); set by a heading method or a fusion that makes one frame shared.
     """
 
     time_s: Array
@@ -105,6 +110,7 @@ class Recording:
     mag: Array | None = None
     packet_counter: NDArray[np.int64] | None = None
     source: dict[str, Any] = field(default_factory=dict)
+    earth: EarthFrame | None = None
 
     def __post_init__(self) -> None:
         self.time_s = np.asarray(self.time_s, dtype=float)
@@ -184,9 +190,13 @@ class Recording:
                 f"{self.time_s[0]:.3f}-{self.time_s[-1]:.3f} s"
             )
         cut = lambda a: None if a is None else a[m]  # noqa: E731
+        # A window knows it is one: a causal stage (a heading re-fusion) must run over the
+        # whole take before it is cut, not start afresh at the window.
+        source = dict(self.source)
+        source["window_s"] = [float(self.time_s[m][0]), float(self.time_s[m][-1])]
         return replace(
             self, time_s=self.time_s[m], quat=self.quat[m], acc=cut(self.acc), gyr=cut(self.gyr),
-            mag=cut(self.mag), packet_counter=cut(self.packet_counter),
+            mag=cut(self.mag), packet_counter=cut(self.packet_counter), source=source,
         )
 
 

@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from ..segments import SEGMENTS
 from .files import read_toml_file
 from .recording import InputError, Recording
 
@@ -174,8 +175,6 @@ def load_suit(path: str | Path) -> Suit:
     InputError
         Naming the file and the field that is missing or malformed.
     """
-    from ..body.model import SEGMENTS  # local import: body depends on nothing in io
-
     path = Path(path)
     data = read_toml_file(path, "suit file")
     segs = data.get("segments")

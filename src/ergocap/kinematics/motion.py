@@ -1,8 +1,12 @@
 """Motion algorithm (thesis 2.2.3): segment orientations, joint angles, segment positions.
 
 One kernel, :func:`solve`, works on ``(N, K, 4)`` orientation arrays; the batch path
-calls it once on a whole take, the live path (:class:`LiveKinematics`) calls it on one
-frame at a time. There is no second implementation to drift apart.
+calls it once on a whole take, the live path (:class:`LiveKinematics`, the live
+pipeline) calls it on the frames as they come. There is no second implementation to
+drift apart. Orientations reach the kernel in the calibration's earth frame: the batch
+path gives every take the calibration's heading treatment first
+(:func:`ergocap.calibration.domain.prepare`), the live path runs the same method's
+stream form (:func:`ergocap.calibration.domain.heading_stream`).
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from numpy.typing import NDArray
 
 from ..body.model import SEGMENTS, BodyModel
 from ..calibration.artifact import BodyCalibration
+from ..calibration.domain import check_domain, heading_stream, prepare
 from ..io.recording import InputError, Recording
 from ..io.suit import Suit
 from ..rotations import as_euler, conjugate, multiply, rotate
@@ -256,8 +261,16 @@ def compute_kinematics(
     Returns
     -------
     KinematicsResult
+
+    Raises
+    ------
+    CalibrationError
+        The take is in another earth frame than the calibration's and its heading
+        method cannot bring it there.
     """
     model = model if model is not None else build_model(body, calibration)
+    recording, _ = prepare(recording, calibration.domain.heading, suit.ecs)
+    check_domain(recording, calibration.domain, suit.ecs)
     q = _ordered_quats(recording, suit, model.segments)
     n = q.shape[0]
     qv = np.empty_like(q)
@@ -280,12 +293,17 @@ def compute_kinematics(
 
 
 class LiveKinematics:
-    """Per-frame kinematics for streams: the batch kernel applied to one frame.
+    """Per-frame kinematics of one suit: the calibration's heading stream and the batch kernel.
+
+    A frame-at-a-time API for embedding ergocap in another loop; the live service runs
+    the same two stages over many workers in :class:`ergocap.live.LivePipeline`.
 
     Parameters
     ----------
     body : BodyModel
     calibration : BodyCalibration
+    rate_hz : float, optional
+        Frame rate: needed when the calibration's heading method re-fuses raw data.
 
     Examples
     --------
@@ -293,8 +311,9 @@ class LiveKinematics:
     >>> q_vcs, angles, positions = live.step(q_ECS_TRF_frame)  # (K, 4) in live.segments order
     """
 
-    def __init__(self, body: BodyModel, calibration: BodyCalibration) -> None:
+    def __init__(self, body: BodyModel, calibration: BodyCalibration, rate_hz: float | None = None) -> None:
         self.model = build_model(body, calibration)
+        self.heading = heading_stream(calibration.domain.heading, self.model.segments, rate_hz, "LiveKinematics")
         self.frames = 0
 
     @property
@@ -313,12 +332,16 @@ class LiveKinematics:
             raise InputError(f"no IMU for segments {missing} in {recording.source.get('path', 'the recording')}")
         return [cols[s] for s in self.model.segments]
 
-    def step(self, q_ECS_TRF: Array) -> tuple[Array, Array, Array]:
+    def step(self, q_ECS_TRF: Array, acc: Array | None = None, gyr: Array | None = None,
+             mag: Array | None = None) -> tuple[Array, Array, Array]:
         """Process one frame.
 
         Parameters
         ----------
         q_ECS_TRF : numpy.ndarray, shape (K, 4)
+            As recorded (each sensor's own fusion frame).
+        acc, gyr, mag : numpy.ndarray, shape (K, 3), optional
+            Raw samples, needed when the calibration's heading method re-fuses them.
 
         Returns
         -------
@@ -327,6 +350,11 @@ class LiveKinematics:
         q = np.asarray(q_ECS_TRF, dtype=float)
         if q.shape != (len(self.model.segments), 4):
             raise InputError(f"live frame must have shape ({len(self.model.segments)}, 4), got {q.shape}")
+        if self.heading.needs_raw and (acc is None or gyr is None or mag is None):
+            raise InputError("LiveKinematics.step: the calibration's heading method re-fuses the raw data; "
+                             "pass acc, gyr and mag with every frame")
+        raw = lambda x: None if x is None else np.asarray(x, dtype=float)[None]  # noqa: E731
+        q = self.heading.update(q[None], raw(acc), raw(gyr), raw(mag))[0]
         qv, a, p = solve(self.model, q[None])
         self.frames += 1
         return qv[0], a[0], p[0]

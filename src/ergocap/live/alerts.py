@@ -56,8 +56,10 @@ from typing import Any, Callable, Iterable, Mapping, Protocol, Sequence
 
 
 from ..io.files import read_json_file
-from ..io.recording import InputError
-from .pipeline import FrameResult, WorkerState, _load_mapping
+from ..errors import ConfigError
+from ..io.files import read_mapping_file
+from .frames import FrameResult
+from .worker import WorkerState
 
 __all__ = ["Rule", "Alert", "AlertEngine", "AlertSink", "MqttSink", "LslMarkerSink", "load_rules", "rules_from_dicts",
            "DEFAULT_RULES"]
@@ -132,10 +134,10 @@ def rules_from_dicts(items: Iterable[Mapping[str, Any]], where: str = "rules") -
     for i, r in enumerate(items):
         w = f"{where}: rule[{i}]" + (f" ({r.get('id')})" if isinstance(r, Mapping) and r.get("id") else "")
         if not isinstance(r, Mapping):
-            raise InputError(f"{w}: expected a table")
+            raise ConfigError(f"{w}: expected a table")
         kind = r.get("kind")
         if kind not in KINDS:
-            raise InputError(f"{w}: kind = {kind!r}: expected one of {KINDS}")
+            raise ConfigError(f"{w}: kind = {kind!r}: expected one of {KINDS}")
         try:
             if kind == "posture":
                 target, thr = str(r["angle"]), float(r["above_deg"])
@@ -146,7 +148,7 @@ def rules_from_dicts(items: Iterable[Mapping[str, Any]], where: str = "rules") -
             else:
                 target = str(r["score"])
                 if "below" in r and "above" in r:
-                    raise InputError(f"{w}: give above or below, not both")
+                    raise ConfigError(f"{w}: give above or below, not both")
                 thr = float(r["below"]) if "below" in r else float(r["above"])
             rule = Rule(
                 id=str(r.get("id", f"{kind}_{target}_{i}")),
@@ -165,15 +167,15 @@ def rules_from_dicts(items: Iterable[Mapping[str, Any]], where: str = "rules") -
         except KeyError as e:
             need = {"posture": "angle, above_deg", "torque": "joint, share", "exposure": "angle, beyond_deg, max_share",
                     "score": "score, above (or below)"}[kind]
-            raise InputError(f"{w}: missing {e.args[0]!r}; a {kind} rule needs {need}") from None
+            raise ConfigError(f"{w}: missing {e.args[0]!r}; a {kind} rule needs {need}") from None
         except (TypeError, ValueError) as e:
-            raise InputError(f"{w}: {e}") from None
+            raise ConfigError(f"{w}: {e}") from None
         if kind == "exposure" and "beyond_deg" not in r:
-            raise InputError(f"{w}: an exposure rule needs beyond_deg (the posture threshold in degrees)")
+            raise ConfigError(f"{w}: an exposure rule needs beyond_deg (the posture threshold in degrees)")
         if rule.id in seen:
-            raise InputError(f"{w}: duplicate rule id {rule.id!r}")
+            raise ConfigError(f"{w}: duplicate rule id {rule.id!r}")
         if rule.severity not in ("info", "warning", "danger"):
-            raise InputError(f"{w}: severity = {rule.severity!r}: expected info, warning or danger")
+            raise ConfigError(f"{w}: severity = {rule.severity!r}: expected info, warning or danger")
         seen.add(rule.id)
         out.append(rule)
     return out
@@ -185,7 +187,7 @@ def load_rules(path: str | Path) -> list[Rule]:
     if p.suffix.lower() == ".json":
         data = read_json_file(p, "rules file")
     else:
-        data = _load_mapping(p)
+        data = read_mapping_file(p, "config file")
     items = data if isinstance(data, list) else (data.get("rule") or data.get("rules") or [])
     return rules_from_dicts(items, where=str(p))
 

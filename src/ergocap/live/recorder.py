@@ -155,7 +155,8 @@ class Recorder:
             batch: list[bytes] = []
             sid = self._stream_id(key, batch)
             batch.append(frame_record(encode_packet(sid, packet.arrival_time_s, packet.sample_time_s, packet.counter,
-                                                    packet.quat, packet.acc, packet.gyr, packet.raw)))
+                                                    packet.quat, packet.acc, packet.gyr, packet.raw,
+                                                    packet.mag)))
             self._queue.extend(batch)
             self.packets += 1
 

@@ -13,49 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import AsyncIterator, Protocol
 
-import numpy as np
-from numpy.typing import NDArray
+from ..io.packets import SensorPacket
 
 __all__ = ["SensorPacket", "Source", "SourceStats"]
-
-
-@dataclass
-class SensorPacket:
-    """Samples of one worker's suit at one sample instant, as received.
-
-    Attributes
-    ----------
-    worker : str
-        Worker (suit / avatar) id; several workers may share one source.
-    sample_time_s : float
-        Time stamp of the sample on the sender's clock (seconds).
-    arrival_time_s : float
-        ``time.monotonic()`` when the bytes were received.
-    sensors : tuple of str
-        Sensor ids (or segment names for segment-level streams such as MVN).
-    quat : numpy.ndarray, shape (S, 4)
-        ``q_ECS_TRF`` (or ``q_ECS_BCS`` when ``segment_level``) per sensor; may contain
-        NaN or non-unit rows exactly as received — the pipeline validates them.
-    counter : int or None
-        Sender's sample counter, for loss / reorder / duplicate detection.
-    acc, gyr : numpy.ndarray, shape (S, 3), optional
-    segment_level : bool
-        True when orientations are of body segments already calibrated by the sender
-        (MVN): the pipeline skips sensor-to-segment calibration for them.
-    raw : bytes or None
-        The received payload, kept for the append-only recording.
-    """
-
-    worker: str
-    sample_time_s: float
-    arrival_time_s: float
-    sensors: tuple[str, ...]
-    quat: NDArray[np.float64]
-    counter: int | None = None
-    acc: NDArray[np.float64] | None = None
-    gyr: NDArray[np.float64] | None = None
-    segment_level: bool = False
-    raw: bytes | None = None
 
 
 @dataclass

@@ -25,8 +25,9 @@ joint-angle sign conventions of ``docs/conventions.md`` (left joints mirrored, s
 positive ``left_shoulder_flexion_Nm`` is a flexor moment as on the right). See
 :data:`JOINT_AXES`.
 
-One kernel, :func:`solve`, takes ``(N, ...)`` arrays; the batch path calls it once on a
-whole take (in chunks), :class:`LiveLoads` on one frame.
+One kernel, :func:`solve`, takes ``(N, ...)`` arrays; :class:`~ergocap.loads.stream.LoadsStream`
+feeds it the derivatives of the kinematics block by block, and the batch path
+(:func:`compute_loads`) is that stream over the whole take.
 """
 
 from __future__ import annotations
@@ -36,16 +37,17 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.signal import savgol_coeffs
 
 from ..body.inertia import SegmentInertia, segment_inertia
 from ..body.model import SEGMENTS, BodyModel
+from ..errors import ConfigError
 from ..io.recording import InputError, Recording
-from ..rotations import as_matrix, conjugate, multiply, rotate
+from ..rotations import as_matrix, conjugate, rotate
+from .stream import LoadsStream, savgol_window
 from .wrench import FtPose, HandMount, Resampled, WrenchSeries, resample_wrench
 
 __all__ = ["JOINT_AXES", "GRAVITY_M_S2", "LoadsConfig", "LoadsModel", "LoadsResult", "build_loads_model", "solve",
-           "compute_loads", "loads_for_trial", "derivatives", "LiveLoads", "savgol_window"]
+           "compute_loads", "loads_for_trial", "default_ft_pose", "com_positions"]
 
 Array = NDArray[np.float64]
 
@@ -67,10 +69,6 @@ JOINT_AXES: dict[str, tuple[tuple[str, tuple[float, float, float]], ...]] = {
 _JOINT_OF_KIND = {"hand": "wrist", "forearm": "elbow", "upper_arm": "shoulder", "shoulder": "sternoclavicular"}
 _CHAIN = ("hand", "forearm", "upper_arm", "shoulder")  # distal → proximal
 _MIRROR_AXIAL = np.array([-1.0, 1.0, -1.0])  # an axial vector reflected through the sagittal plane
-# Quintic, not cubic: a cubic fit's second derivative is only second-order accurate (a
-# 0.5 Hz swing at 120 Hz lost 1.2 % of its angular acceleration); a quintic keeps it to
-# < 0.1 % with the window still set by the -3 dB frequency.
-_POLY = 5
 
 
 @dataclass(frozen=True)
@@ -266,89 +264,6 @@ def solve(model: LoadsModel, q_VCS_BCS: Array, omega_BCS: Array, alpha_BCS: Arra
     return np.concatenate(tq, axis=1), np.concatenate(fq, axis=1)
 
 
-def savgol_window(rate_hz: float, cutoff_hz: float, polyorder: int = _POLY) -> int:
-    """Odd window length of a Savitzky-Golay filter with a given -3 dB frequency.
-
-    Uses Schafer's (2011, IEEE Signal Proc. Mag. 28:111) approximation
-    ``f_c / f_nyquist ≈ (p + 1) / (3.2 M - 4.6)`` for window ``2M + 1``: 6 Hz at 120 Hz
-    gives 41 samples (0.34 s) for the quintic used here.
-    """
-    m = ((polyorder + 1) * (0.5 * rate_hz) / cutoff_hz + 4.6) / 3.2
-    return int(2 * max(int(round(m)), (polyorder + 2) // 2) + 1)
-
-
-def _savgol(x: Array, window: int, order: int, deriv: int, dt: float) -> Array:
-    """Savitzky-Golay along axis 0, NaN-safe (a NaN spreads over its window, never an error).
-
-    Interior samples use the centred fit; the first and last half-windows the same
-    polynomial evaluated off-centre (as scipy's ``mode="interp"``).
-    """
-    n = x.shape[0]
-    if n < order + 2:
-        return np.full_like(x, np.nan)
-    window = min(window, n if n % 2 else n - 1)
-    if window <= order:
-        return np.full_like(x, np.nan)
-    half = window // 2
-    flat = x.reshape(n, -1)
-    out = np.empty_like(flat)
-    c = savgol_coeffs(window, order, deriv=deriv, delta=dt, use="dot")
-    if n > 2 * half:
-        win = np.lib.stride_tricks.sliding_window_view(flat, window, axis=0)  # (n-w+1, C, w)
-        out[half:n - half] = win @ c
-    for i in range(half):
-        ce = savgol_coeffs(window, order, deriv=deriv, delta=dt, pos=i, use="dot")
-        out[i] = ce @ flat[:window]
-        ce = savgol_coeffs(window, order, deriv=deriv, delta=dt, pos=window - 1 - i, use="dot")
-        out[n - 1 - i] = ce @ flat[n - window:]
-    return out.reshape(x.shape)
-
-
-def _continuous(q: Array) -> Array:
-    """Flip signs so consecutive quaternions are in the same hemisphere (q and -q are one rotation)."""
-    q = q.copy()
-    d = np.sum(q[1:] * q[:-1], axis=-1)
-    flip = np.cumsum(np.where(np.isfinite(d), d < 0, False), axis=0) % 2 == 1
-    q[1:][flip] *= -1.0
-    return q
-
-
-def derivatives(time_s: Array, q_VCS_BCS: Array, com_VCS: Array, cutoff_hz: float,
-                omega_BCS: Array | None = None) -> tuple[Array, Array, Array]:
-    """Angular velocity and acceleration of each segment, and CoM accelerations.
-
-    Parameters
-    ----------
-    time_s : numpy.ndarray, shape (N,)
-    q_VCS_BCS : numpy.ndarray, shape (N, K, 4)
-    com_VCS : numpy.ndarray, shape (N, K, 3)
-        CoM positions from the kinematics.
-    cutoff_hz : float
-    omega_BCS : numpy.ndarray, shape (N, K, 3), optional
-        Gyroscope angular velocity rotated into the BCS. When given it is smoothed and
-        differentiated for α; otherwise ω and α come from the orientations:
-        ``ω = 2 Im(q* ⊗ q̇)``, ``α = 2 Im(q* ⊗ q̈)`` (exact for unit quaternions).
-
-    Returns
-    -------
-    omega_BCS, alpha_BCS, acc_com_VCS : numpy.ndarray, shape (N, K, 3)
-    """
-    dt = float(np.median(np.diff(time_s)))
-    win = savgol_window(1.0 / dt, cutoff_hz)
-    if omega_BCS is None:
-        qc = _continuous(q_VCS_BCS)
-        qd = _savgol(qc, win, _POLY, 1, dt)
-        qdd = _savgol(qc, win, _POLY, 2, dt)
-        qs = conjugate(qc)
-        omega = 2.0 * multiply(qs, qd)[..., 1:]
-        alpha = 2.0 * multiply(qs, qdd)[..., 1:]
-    else:
-        omega = _savgol(omega_BCS, win, _POLY, 0, dt)
-        alpha = _savgol(omega_BCS, win, _POLY, 1, dt)
-    acc = _savgol(com_VCS, win, _POLY, 2, dt)
-    return omega, alpha, acc
-
-
 @dataclass
 class LoadsResult:
     """Joint loads of one take.
@@ -391,13 +306,38 @@ class LoadsResult:
         return {"time_s": self.time_s, **{n: self.forces_N[:, i] for i, n in enumerate(self.force_names)}}
 
 
-def _com_positions(model: LoadsModel, kin) -> Array:
-    """CoM of every segment in VCS from the kinematics' joint positions and orientations."""
-    out = np.zeros(kin.q_VCS_BCS.shape[:2] + (3,))
+def com_positions(model: LoadsModel, q_VCS_BCS: Array, positions_m: Array, point_names) -> Array:
+    """CoM of every segment in VCS ``(N, K, 3)`` from the kinematics' joint positions and orientations."""
+    names = list(point_names)
+    out = np.zeros(q_VCS_BCS.shape[:2] + (3,))
     for k, s in enumerate(model.segments):
-        p = kin.point_names.index(SEGMENTS[s].origin_joint)
-        out[:, k] = kin.positions_m[:, p] + rotate(kin.q_VCS_BCS[:, k], model.inertia[s].com_m)
+        p = names.index(SEGMENTS[s].origin_joint)
+        out[:, k] = positions_m[:, p] + rotate(q_VCS_BCS[:, k], model.inertia[s].com_m)
     return out
+
+
+def default_ft_pose(body: BodyModel, config: LoadsConfig) -> tuple[FtPose, str]:
+    """The sensor pose assumed when none is given: sensor frame = hand BCS at the hand's CoM,
+    whole load on the body's only arm.
+
+    Returns the pose and a note saying so. The batch and live paths both use it, so a
+    missing pose means the same everywhere.
+
+    Raises
+    ------
+    ConfigError
+        The body has two arms: which hand holds the sensor is not a guess to make.
+    """
+    model0 = build_loads_model(body, config, None)
+    sides = [lb.side for lb in model0.limbs]
+    if len(sides) != 1:
+        raise ConfigError("a wrench with two arms in the body needs a sensor pose (--ft-pose, or ft_pose in [loads]) "
+                          "saying which hand(s) hold the sensor and their shares")
+    hand = f"{sides[0]}_hand"
+    com = model0.inertia[hand].com_m
+    pose = FtPose((HandMount(sides[0], com, np.array([1.0, 0, 0, 0]), 1.0),), 1.0, "default")
+    return pose, (f"no sensor pose given: sensor frame = {hand} BCS, origin at the hand CoM "
+                  f"{np.round(com, 3).tolist()} m from the wrist, whole load on the {sides[0]} hand")
 
 
 def compute_loads(kinematics, body: BodyModel, config: LoadsConfig, wrench: WrenchSeries | None = None,
@@ -435,22 +375,14 @@ def compute_loads(kinematics, body: BodyModel, config: LoadsConfig, wrench: Wren
     """
     notes: list[str] = []
     if wrench is not None and ft_pose is None:
-        model0 = build_loads_model(body, config, None)
-        sides = [lb.side for lb in model0.limbs]
-        if len(sides) != 1:
-            raise InputError("a wrench with two arms in the body needs a sensor pose (--ft-pose) saying which hand(s) "
-                             "hold the sensor and their shares")
-        hand = f"{sides[0]}_hand"
-        com = model0.inertia[hand].com_m
-        ft_pose = FtPose((HandMount(sides[0], com, np.array([1.0, 0, 0, 0]), 1.0),), 1.0, "default")
-        notes.append(f"no sensor pose given: sensor frame = {hand} BCS, origin at the hand CoM "
-                     f"{np.round(com, 3).tolist()} m from the wrist, whole load on the {sides[0]} hand")
+        ft_pose, note = default_ft_pose(body, config)
+        notes.append(note)
     model = build_loads_model(body, config, ft_pose)
     t = np.asarray(kinematics.time_s, float)
     if list(kinematics.segments) != list(model.segments):
         raise InputError(f"kinematics segments {list(kinematics.segments)} differ from the body's {list(model.segments)}")
     qv = kinematics.q_VCS_BCS
-    com = _com_positions(model, kinematics)
+    com = com_positions(model, qv, kinematics.positions_m, kinematics.point_names)
     gyr = None
     use_gyr = config.angular_velocity != "orientation" and recording is not None and recording.gyr is not None
     if config.angular_velocity == "gyroscope" and not use_gyr:
@@ -463,12 +395,11 @@ def compute_loads(kinematics, body: BodyModel, config: LoadsConfig, wrench: Wren
         gyr = rotate(conjugate(q_TRF_BCS), recording.gyr[:, [cols[s] for s in model.segments]])
         if gyr.shape[0] != t.size:
             raise InputError(f"recording has {gyr.shape[0]} samples, the kinematics {t.size}")
-    win = savgol_window(1.0 / float(np.median(np.diff(t))), config.cutoff_hz)
+    rate = 1.0 / float(np.median(np.diff(t))) if t.size > 1 else float(kinematics.source.get("rate_hz", 100.0))
     notes.append(("angular velocity from the gyroscopes (rotated into each BCS), angular acceleration their derivative"
                   if gyr is not None else "angular velocity and acceleration from the differentiated orientations")
-                 + f"; CoM accelerations from the kinematics positions; quintic Savitzky-Golay, {win} frames "
-                 f"(≈{config.cutoff_hz:g} Hz)")
-    w, al, acc = derivatives(t, qv, com, config.cutoff_hz, gyr)
+                 + f"; CoM accelerations from the kinematics positions; quintic Savitzky-Golay, "
+                 f"{savgol_window(rate, config.cutoff_hz)} frames (≈{config.cutoff_hz:g} Hz)")
     ws = None
     if wrench is not None:
         rs: Resampled = resample_wrench(wrench, t)
@@ -476,89 +407,19 @@ def compute_loads(kinematics, body: BodyModel, config: LoadsConfig, wrench: Wren
         notes.append(rs.note)
     else:
         notes.append("no wrench: moments of the arms' own weight and motion only")
+    # The batch path is the stream over the whole take: the same filter as live.
+    stream = LoadsStream(model, rate, config.cutoff_hz, use_gyr=gyr is not None, with_wrench=ws is not None)
     n = t.size
     tq = np.empty((n, len(model.names)))
     fq = np.empty((n, len(model.force_names)))
     for a in range(0, n, chunk_frames):
         b = min(n, a + chunk_frames)
-        tq[a:b], fq[a:b] = solve(model, qv[a:b], w[a:b], al[a:b], acc[a:b], None if ws is None else ws[a:b])
+        r = stream.update(qv[a:b], com[a:b], None if gyr is None else gyr[a:b], None if ws is None else ws[a:b])
+        tq[r.start:r.start + len(r)], fq[r.start:r.start + len(r)] = r.torques_Nm, r.forces_N
+    r = stream.finish()
+    tq[r.start:r.start + len(r)], fq[r.start:r.start + len(r)] = r.torques_Nm, r.forces_N
     return LoadsResult(t.copy(), model.names, tq, model.force_names, fq, notes,
                        {"inertia_model": config.inertia_model, "mass_kg": config.mass_kg, **dict(kinematics.source)})
-
-
-class LiveLoads:
-    """Per-frame joint loads for streams: the batch kernel on one frame.
-
-    Derivatives come from a causal Savitzky-Golay fit over the last frames (the same
-    polynomial and window as the batch path, evaluated at the newest sample instead of
-    the centre: no delay, somewhat more noise). The first ``window - 1`` frames return NaN.
-
-    Parameters
-    ----------
-    body : BodyModel
-    config : LoadsConfig
-    rate_hz : float
-        Frame rate of the stream.
-    ft_pose : FtPose, optional
-    """
-
-    def __init__(self, body: BodyModel, config: LoadsConfig, rate_hz: float, ft_pose: FtPose | None = None) -> None:
-        self.model = build_loads_model(body, config, ft_pose)
-        self.dt = 1.0 / rate_hz
-        self.window = savgol_window(rate_hz, config.cutoff_hz)
-        w = self.window
-        self._c1 = savgol_coeffs(w, _POLY, deriv=1, delta=self.dt, pos=w - 1, use="dot")
-        self._c2 = savgol_coeffs(w, _POLY, deriv=2, delta=self.dt, pos=w - 1, use="dot")
-        self._c0 = savgol_coeffs(w, _POLY, deriv=0, pos=w - 1, use="dot")
-        k = len(self.model.segments)
-        self._q = np.full((w, k, 4), np.nan)
-        self._c = np.full((w, k, 3), np.nan)
-        self._g = np.full((w, k, 3), np.nan)
-        self._com = np.stack([self.model.inertia[s].com_m for s in self.model.segments])
-        self.frames = 0
-
-    def step(self, q_VCS_BCS: Array, origins_VCS: Array, wrench_S: Array | None = None,
-             omega_BCS: Array | None = None) -> Array:
-        """Process one frame.
-
-        Parameters
-        ----------
-        q_VCS_BCS : numpy.ndarray, shape (K, 4)
-            Segment orientations (``model.segments`` order), e.g. from ``LiveKinematics``.
-        origins_VCS : numpy.ndarray, shape (K, 3)
-            Each segment's origin (proximal joint) in VCS.
-        wrench_S : numpy.ndarray, shape (6,), optional
-        omega_BCS : numpy.ndarray, shape (K, 3), optional
-            Gyroscope angular velocity in each BCS.
-
-        Returns
-        -------
-        numpy.ndarray, shape (J,)
-            Joint moments in ``model.names`` order.
-        """
-        q = np.asarray(q_VCS_BCS, float)
-        if self.frames and np.sum(q * self._q[-1], axis=-1).min() < 0:
-            q = q * np.where(np.sum(q * self._q[-1], axis=-1) < 0, -1.0, 1.0)[:, None]
-        self._q = np.roll(self._q, -1, axis=0)
-        self._q[-1] = q
-        self._c = np.roll(self._c, -1, axis=0)
-        self._c[-1] = np.asarray(origins_VCS, float) + rotate(q, self._com)
-        if omega_BCS is not None:
-            self._g = np.roll(self._g, -1, axis=0)
-            self._g[-1] = omega_BCS
-        self.frames += 1
-        dot = lambda c, x: np.tensordot(c, x, axes=(0, 0))  # noqa: E731
-        qs = conjugate(q)
-        if omega_BCS is None:
-            w = 2.0 * multiply(qs, dot(self._c1, self._q))[..., 1:]
-            al = 2.0 * multiply(qs, dot(self._c2, self._q))[..., 1:]
-        else:
-            w = dot(self._c0, self._g)
-            al = dot(self._c1, self._g)
-        acc = dot(self._c2, self._c)
-        ws = None if wrench_S is None else np.asarray(wrench_S, float)[None]
-        tq, _ = solve(self.model, q[None], w[None], al[None], acc[None], ws)
-        return tq[0]
 
 
 def loads_for_trial(recording: Recording, suit, calibration, body: BodyModel, kinematics, wrench_path=None,

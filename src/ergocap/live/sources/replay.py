@@ -24,7 +24,8 @@ import numpy as np
 
 from ...io.live_recording import is_live_recording, read_live_recording
 from ...io.recording import InputError, Recording
-from ..types import SensorPacket, SourceStats
+from ...io.packets import SensorPacket, recording_packets
+from ..types import SourceStats
 
 __all__ = ["ReplaySource", "packets_from_recording"]
 
@@ -42,17 +43,7 @@ def packets_from_recording(rec: Recording, worker: str = "replay") -> list[tuple
     list of (float, SensorPacket)
     """
     t = rec.time_s - rec.time_s[0]
-    counters = rec.packet_counter if rec.packet_counter is not None else np.arange(rec.n_samples)
-    seg = bool(rec.source.get("segment_level", False))
-    out = []
-    for i in range(rec.n_samples):
-        out.append((float(t[i]), SensorPacket(
-            worker=worker, sample_time_s=float(rec.time_s[i]), arrival_time_s=0.0, sensors=rec.sensor_ids,
-            quat=rec.quat[i], counter=int(counters[i]),
-            acc=None if rec.acc is None else rec.acc[i], gyr=None if rec.gyr is None else rec.gyr[i],
-            segment_level=seg,
-        )))
-    return out
+    return [(float(dt), p) for dt, p in zip(t, recording_packets(rec, worker))]
 
 
 class ReplaySource:

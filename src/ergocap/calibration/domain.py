@@ -1,0 +1,337 @@
+"""What a body calibration applies to, and the heading treatment that travels with it.
+
+A sensor-to-segment calibration is only valid for orientations in the earth frame it
+was made in (:mod:`ergocap.frames`). :class:`CalibrationDomain` records that frame and
+how it was obtained — the heading method and its parameters, the sensors and the rate —
+and every consumer calls :func:`prepare` (batch) or :func:`heading_stream` (live) to give
+new data the same treatment, or gets a one-line :class:`~ergocap.errors.CalibrationError`.
+
+Heading methods (:data:`HEADING_METHODS`) make the sensors of a take share one earth
+frame. Each has a batch form over a whole recording and, when it is causal, a stream
+form (:class:`HeadingStream`: one update over a block of frames with explicit state)
+that the live pipeline runs frame by frame; for a causal method the batch form **is**
+the stream over the whole recording, so live equals batch by construction:
+
+========================  =====  ===========================================================
+method                    live   what it does
+========================  =====  ===========================================================
+``none``                  yes    keep the recorded orientations (each sensor's own fusion)
+``vqf9d``                 yes    re-fuse raw acc/gyr/mag with online VQF 9D: one
+                                 magnetic-north ENU frame for every sensor
+``vqf9d_offline``         no     the same with VQF's acausal (forward-backward) filter
+========================  =====  ===========================================================
+
+(``vqf9d_online`` is read as ``vqf9d``. Calibrations of format version 1 said ``vqf9d``
+for the offline filter; they are read as ``vqf9d_offline``.)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable, Mapping, Protocol, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import CalibrationError, ConfigError, InputError
+from ..frames import SENSOR_FUSION, EarthFrame
+from ..io.recording import Recording
+
+__all__ = [
+    "HeadingSpec", "CalibrationDomain", "HeadingMethod", "HeadingStream", "HEADING_METHODS", "heading_method",
+    "register_heading_method", "recording_earth", "prepare", "heading_stream", "check_domain", "suit_heading",
+]
+
+Array = NDArray[np.float64]
+
+#: Old names of heading methods, read as their current name.
+_ALIASES = {"vqf9d_online": "vqf9d"}
+
+
+@dataclass(frozen=True)
+class HeadingSpec:
+    """A heading method and its parameters, as a suit file or a calibration names it."""
+
+    method: str = "none"
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "method", _ALIASES.get(self.method, self.method))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form."""
+        return {"method": self.method, "params": dict(self.params)}
+
+
+class HeadingStream(Protocol):
+    """The online form of a heading method for one worker's suit (explicit state).
+
+    ``update`` takes the next block of frames in order (``q_ECS_TRF`` ``(B, S, 4)`` as
+    recorded, and the raw ``acc``, ``gyr``, ``mag`` ``(B, S, 3)`` or None) and returns the
+    block's orientations in the method's shared earth frame ``(B, S, 4)``.
+    """
+
+    needs_raw: bool
+
+    def update(self, q: Array, acc: Array | None, gyr: Array | None, mag: Array | None) -> Array:
+        ...
+
+
+@dataclass(frozen=True)
+class HeadingMethod:
+    """One heading method: its batch form, its stream form (None: batch only), its frame.
+
+    Attributes
+    ----------
+    name : str
+    batch : callable
+        ``batch(recording, params) -> (recording, quality dict)``: the whole take in the
+        method's frame (``recording.earth`` set).
+    stream : callable or None
+        ``stream(sensor_ids, rate_hz, params) -> HeadingStream``; None for acausal methods.
+    needs_raw : tuple of str
+        Raw instruments the method reads (``"acc"``, ``"gyr"``, ``"mag"``).
+    """
+
+    name: str
+    batch: Callable[[Recording, Mapping[str, Any]], tuple[Recording, dict[str, Any]]]
+    stream: Callable[[Sequence[str], float, Mapping[str, Any]], HeadingStream] | None
+    needs_raw: tuple[str, ...] = ()
+
+    def earth(self, up: str) -> EarthFrame:
+        """The frame this method's output is in (``none`` keeps the sensors' own)."""
+        return EarthFrame("sensor", up) if self.name == "none" else EarthFrame(self.name, "ENU")
+
+
+# -- the built-in methods -------------------------------------------------------------------
+
+
+def _none_batch(rec: Recording, params: Mapping[str, Any]) -> tuple[Recording, dict[str, Any]]:
+    return rec, {"method": "none"}
+
+
+class _Identity:
+    needs_raw = False
+
+    def update(self, q: Array, acc: Array | None, gyr: Array | None, mag: Array | None) -> Array:
+        return q
+
+
+class _VqfStream:
+    """Online VQF 9D re-fusion (:class:`ergocap.fusion.FusionStream`) as a heading stream."""
+
+    needs_raw = True
+
+    def __init__(self, sensor_ids: Sequence[str], rate_hz: float, params: Mapping[str, Any]) -> None:
+        from ..fusion.stream import FusionStream
+
+        self.fusion = FusionStream(sensor_ids, rate_hz, "9d", dict(params))
+
+    def update(self, q: Array, acc: Array | None, gyr: Array | None, mag: Array | None) -> Array:
+        if acc is None or gyr is None or mag is None:
+            # A frame without raw data cannot be re-fused: a gap, never the un-aligned value.
+            n, s = q.shape[:2]
+            nan = np.full((n, s, 3), np.nan)
+            acc = nan if acc is None else acc
+            gyr = nan if gyr is None else gyr
+            mag = nan if mag is None else mag
+        return self.fusion.update(gyr, acc, mag)
+
+
+def _vqf_batch(offline: bool) -> Callable[[Recording, Mapping[str, Any]], tuple[Recording, dict[str, Any]]]:
+    def run(rec: Recording, params: Mapping[str, Any]) -> tuple[Recording, dict[str, Any]]:
+        from .heading import align_headings
+
+        out, quality = align_headings(rec, "vqf9d" if offline else "vqf9d_online", params=dict(params) or None)
+        return out, quality.to_dict()
+
+    return run
+
+
+HEADING_METHODS: dict[str, HeadingMethod] = {}
+
+
+def register_heading_method(method: HeadingMethod) -> None:
+    """Add (or replace) a heading method; its name becomes valid in suits and calibrations."""
+    HEADING_METHODS[method.name] = method
+
+
+register_heading_method(HeadingMethod("none", _none_batch, lambda ids, rate, p: _Identity()))
+register_heading_method(HeadingMethod("vqf9d", _vqf_batch(False), lambda ids, rate, p: _VqfStream(ids, rate, p),
+                                      ("acc", "gyr", "mag")))
+register_heading_method(HeadingMethod("vqf9d_offline", _vqf_batch(True), None, ("acc", "gyr", "mag")))
+
+
+def heading_method(name: str, where: str = "heading method") -> HeadingMethod:
+    """The registered method called ``name`` (aliases accepted); ConfigError naming the known ones."""
+    m = HEADING_METHODS.get(_ALIASES.get(name, name))
+    if m is None:
+        raise ConfigError(f"{where}: {name!r} is not a heading method; expected one of {sorted(HEADING_METHODS)}")
+    return m
+
+
+# -- the domain --------------------------------------------------------------------------------
+
+
+@dataclass
+class CalibrationDomain:
+    """The data a body calibration was made from, hence the data it applies to.
+
+    Attributes
+    ----------
+    earth : EarthFrame
+        Frame of the orientations the calibration was computed in.
+    heading : HeadingSpec
+        How they were brought into it; applied again to every take it is used on.
+    body_frame : str
+        ``"TRF"`` (IMU orientations) or ``"BCS"`` (segment-level streams, identity calibration).
+    sensor_ids : dict of str to str
+        Segment → sensor id in the calibration trials (informative: a suit's globs may
+        match other ids in other takes).
+    rate_hz : float or None
+        Sample rate of the calibration trials.
+    format : str or None
+        Reader of the calibration trials.
+    """
+
+    earth: EarthFrame = SENSOR_FUSION
+    heading: HeadingSpec = field(default_factory=HeadingSpec)
+    body_frame: str = "TRF"
+    sensor_ids: dict[str, str] = field(default_factory=dict)
+    rate_hz: float | None = None
+    format: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form (the artifact's ``domain`` field)."""
+        return {"earth": self.earth.to_dict(), "heading": self.heading.to_dict(), "body_frame": self.body_frame,
+                "sensor_ids": dict(self.sensor_ids), "rate_hz": self.rate_hz, "format": self.format}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], where: str = "calibration") -> "CalibrationDomain":
+        """Parse :meth:`to_dict`'s form; unknown heading methods are refused."""
+        if not isinstance(d, Mapping):
+            raise InputError(f"{where}: field 'domain' must be an object")
+        h = d.get("heading", {})
+        if not isinstance(h, Mapping) or not isinstance(h.get("method", "none"), str):
+            raise InputError(f"{where}: field 'domain.heading' must be {{'method': str, 'params': {{}}}}")
+        params = h.get("params", {})
+        if not isinstance(params, Mapping):
+            raise InputError(f"{where}: field 'domain.heading.params' must be an object")
+        spec = HeadingSpec(str(h.get("method", "none")), dict(params))
+        heading_method(spec.method, f"{where}: field 'domain.heading.method'")
+        bf = d.get("body_frame", "TRF")
+        if bf not in ("TRF", "BCS"):
+            raise InputError(f"{where}: field 'domain.body_frame' is {bf!r}, expected 'TRF' or 'BCS'")
+        ids = d.get("sensor_ids", {})
+        rate = d.get("rate_hz")
+        if not isinstance(ids, Mapping) or (rate is not None and not isinstance(rate, (int, float))):
+            raise InputError(f"{where}: field 'domain': sensor_ids must be an object and rate_hz a number")
+        return cls(EarthFrame.from_dict(d.get("earth", {}), f"{where}: field 'domain.earth'"), spec, bf,
+                   {str(k): str(v) for k, v in ids.items()}, None if rate is None else float(rate),
+                   None if d.get("format") is None else str(d.get("format")))
+
+    def describe(self) -> str:
+        """One line: the frame and the heading method."""
+        p = ", ".join(f"{k}={v}" for k, v in self.heading.params.items())
+        return f"{self.earth.describe()}; heading method {self.heading.method!r}" + (f" ({p})" if p else "")
+
+
+def suit_heading(suit: Any, override: "HeadingSpec | str | None" = None) -> HeadingSpec:
+    """The heading method a suit file asks for (``heading_alignment``), unless overridden."""
+    if isinstance(override, HeadingSpec):
+        spec = override
+    elif override is not None:
+        spec = HeadingSpec(str(override))
+    else:
+        spec = HeadingSpec(str(getattr(suit, "heading_alignment", "none") or "none"),
+                           dict(getattr(suit, "heading_params", {}) or {}))
+    heading_method(spec.method, f"suit {getattr(suit, 'path', None) or getattr(suit, 'name', '')}: heading method")
+    return spec
+
+
+def recording_earth(rec: Recording, up: str = "ENU") -> EarthFrame:
+    """The earth frame of a recording: its own tag, else each sensor's fusion frame (``up`` from the suit)."""
+    return rec.earth if rec.earth is not None else EarthFrame("sensor", up)
+
+
+def check_domain(rec: Recording, domain: CalibrationDomain, up: str = "ENU") -> None:
+    """Raise :class:`CalibrationError` unless ``rec`` is in the calibration's frame."""
+    e = recording_earth(rec, up)
+    if e.heading != domain.earth.heading:
+        where = rec.source.get("path", "recording")
+        raise CalibrationError(
+            f"{where}: the orientations are in {e.describe()}, the calibration was made in {domain.earth.describe()}; "
+            f"read the take as the calibration says (heading method {domain.heading.method!r}) or recalibrate"
+        )
+
+
+def prepare(rec: Recording, heading: HeadingSpec, up: str = "ENU", strict: bool = False) -> tuple[Recording, dict[str, Any]]:
+    """A take in the frame a heading method makes (batch form).
+
+    Parameters
+    ----------
+    rec : Recording
+        As read (each sensor's own fusion), or already in the method's frame (returned
+        unchanged: preparing twice is harmless).
+    heading : HeadingSpec
+    up : str
+        The suit's ``ecs`` (the vertical of the recorded frames).
+    strict : bool
+        Raise instead of flagging when the method reports that its evidence fails.
+
+    Returns
+    -------
+    recording : Recording
+        With ``earth`` set.
+    quality : dict
+        The method's own figures (``{}`` when nothing was done).
+
+    Raises
+    ------
+    CalibrationError
+        The take is in another shared frame than the method's.
+    InputError
+        The method needs raw data the take lacks (names the instruments).
+    """
+    m = heading_method(heading.method)
+    have = recording_earth(rec, up)
+    target = m.earth(up)
+    if m.name == "none" or have == target:  # "none" keeps whatever frame the take is in
+        return (rec if rec.earth is not None else replace(rec, earth=have)), {}
+    if have.shared:
+        raise CalibrationError(
+            f"{rec.source.get('path', 'recording')}: the orientations are already in {have.describe()}; heading method "
+            f"{m.name!r} starts from each sensor's own fusion frame"
+        )
+    missing = [k for k in m.needs_raw if getattr(rec, k) is None]
+    if missing:
+        raise InputError(
+            f"{rec.source.get('path', 'recording')}: heading method {m.name!r} needs the raw {', '.join(missing)} "
+            "(export the raw accelerometer, gyroscope and magnetometer with the orientation)"
+        )
+    out, quality = m.batch(rec, heading.params)
+    if strict and quality.get("consistent") is False:
+        raise CalibrationError(f"{rec.source.get('path', 'recording')}: heading method {m.name!r}: "
+                               + "; ".join(quality.get("problems", [])))
+    return replace(out, earth=target), quality
+
+
+def heading_stream(heading: HeadingSpec, sensor_ids: Sequence[str], rate_hz: float | None,
+                   where: str = "live pipeline") -> HeadingStream:
+    """The stream form of a calibration's heading method, for one worker's suit.
+
+    Raises
+    ------
+    CalibrationError
+        The method is acausal (batch only) or the stream's rate is unknown.
+    """
+    m = heading_method(heading.method)
+    if m.stream is None:
+        live = sorted(k for k, v in HEADING_METHODS.items() if v.stream is not None)
+        raise CalibrationError(
+            f"{where}: the calibration's heading method {m.name!r} is acausal (batch only) and cannot run live; "
+            f"recalibrate with one of {live}"
+        )
+    if m.name != "none" and not rate_hz:
+        raise CalibrationError(f"{where}: heading method {m.name!r} needs the stream's sample rate (set rate_hz)")
+    return m.stream(tuple(sensor_ids), float(rate_hz or 0.0), heading.params)

@@ -1,0 +1,121 @@
+"""What every command shares: consoles, the one error path, the pipeline from options, outputs.
+
+Errors: every :class:`~ergocap.errors.ErgocapError` (and an unreadable or unwritable
+path, ``OSError``) ends as one line on stderr with the class's exit code
+(``docs/cli.md``); :func:`errors` is the context every command body runs in. Any other
+exception reaching the user is a bug.
+
+Streams: results (tables, JSON) go to stdout (:data:`out`), diagnostics — progress,
+notes, warnings, errors — to stderr (:data:`console`), so ``ergocap … > file`` and
+``ergocap … | jq`` keep the result and nothing else. Neither console truncates when the
+output is not a terminal.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import re
+from pathlib import Path
+from typing import Any, Iterator, NoReturn, Optional
+
+import typer
+from rich.console import Console
+
+from ..errors import ErgocapError, UsageError
+
+__all__ = ["console", "out", "fail", "errors", "note", "warn", "pipeline", "parse_trial_spec", "write_angles",
+           "EXIT_CODES"]
+
+# soft_wrap: an error message is one line whatever the terminal width (paths stay greppable).
+console = Console(stderr=True, soft_wrap=True)
+out = Console(soft_wrap=True)
+
+#: Exit status of each error class (documented in docs/cli.md).
+EXIT_CODES = {"InputError": 2, "ConfigError": 3, "CalibrationError": 4, "UsageError": 5, "OSError": 2}
+
+_SPEC = re.compile(r"^(?P<name>[a-z_]+)=(?P<path>.+?)(?::(?P<t0>[0-9.]+)-(?P<t1>[0-9.]+))?$")
+
+
+def fail(msg: str, code: int = 2) -> NoReturn:
+    """Print a one-line error and exit with ``code``."""
+    console.print(f"[bold red]error:[/] {msg}", markup=True, highlight=False)
+    raise typer.Exit(code)
+
+
+@contextlib.contextmanager
+def errors() -> Iterator[None]:
+    """Turn every expected failure into one line and its exit code (see the module docstring)."""
+    try:
+        yield
+    except ErgocapError as e:
+        fail(str(e), e.exit_code)
+    except OSError as e:  # an unreadable input or an unwritable output: name the path
+        where = f"{e.filename}: " if getattr(e, "filename", None) else ""
+        fail(f"{where}{e.strerror or e}", EXIT_CODES["OSError"])
+
+
+def note(msg: str) -> None:
+    """A diagnostic line on stderr (markup off: paths and brackets print as they are)."""
+    console.print(msg, markup=False, highlight=False)
+
+
+def warn(msg: str) -> None:
+    """A warning line on stderr."""
+    console.print(f"[yellow]warning:[/] {_escape(msg)}", highlight=False)
+
+
+def _escape(s: str) -> str:
+    from rich.markup import escape
+
+    return escape(s)
+
+
+def pipeline(suit: Path, calibration: Optional[Path] = None, **kw: Any) -> Any:
+    """The :class:`~ergocap.pipeline.Pipeline` of a command's options; its defaults are printed as warnings."""
+    from ..pipeline import Pipeline
+
+    p = Pipeline.from_files(suit, calibration, **{k: v for k, v in kw.items() if v is not None})
+    for n in p.notes:
+        warn(n)
+    return p
+
+
+def parse_trial_spec(spec: str, allowed: tuple[str, ...], option: str) -> tuple[str, Path, Optional[tuple[float, float]]]:
+    """``NAME=TRIAL`` or ``NAME=TRIAL:T0-T1`` (seconds) → (name, path, window or None)."""
+    m = _SPEC.match(spec)
+    if not m:
+        raise UsageError(f"{option} {spec!r}: expected NAME=TRIAL or NAME=TRIAL:T0-T1 (seconds)")
+    name = m["name"]
+    if name not in allowed:
+        raise UsageError(f"{option} {spec!r}: {name!r} is not one of {', '.join(allowed)}")
+    win = (float(m["t0"]), float(m["t1"])) if m["t0"] is not None else None
+    if win is not None and not win[1] > win[0]:
+        raise UsageError(f"{option} {spec!r}: the window end must be after its start")
+    return name, Path(m["path"]), win
+
+
+def write_angles(kin: Any, body: Any, output: Path, positions: Optional[Path] = None, bvh: Optional[Path] = None,
+                 mot: Optional[Path] = None, plot: Optional[Path] = None, title: str = "") -> None:
+    """Write a kinematics result as the ``kinematics`` command does (CSV/Parquet angles and extras)."""
+    import numpy as np
+
+    from ..io import write_bvh, write_mot, write_table_parquet
+    from ..io.table import write_table_csv
+
+    table = kin.angles_table_deg()
+    output.parent.mkdir(parents=True, exist_ok=True)
+    if output.suffix == ".parquet":
+        write_table_parquet(output, table)
+    else:
+        write_table_csv(output, table)
+    if positions is not None:
+        write_table_csv(positions, kin.positions_table())
+    if mot is not None:
+        write_mot(mot, kin.time_s, {k[:-4]: v for k, v in table.items() if k != "time_s"})
+    if bvh is not None:
+        write_bvh(bvh, kin.time_s, kin.segments, [body.parents[s] for s in kin.segments],
+                  np.stack([body.origin_offset_m[s] for s in kin.segments]), kin.q_VCS_BCS)
+    if plot is not None:
+        from .plots import plot_angles
+
+        plot_angles(plot, kin, title=title)

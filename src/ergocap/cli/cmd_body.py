@@ -1,0 +1,99 @@
+"""``ergocap calibrate-body`` and ``ergocap kinematics`` (thesis 2.2.2-2.3.1, 2.2.3)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.table import Table
+
+from ._common import console, errors, note, parse_trial_spec, pipeline, warn, write_angles
+from .main import app
+
+_HEADING_HELP = ("Heading method for every trial: none, vqf9d (re-fuse raw acc/gyr/mag online, all IMUs in one "
+                 "magnetic-north frame), vqf9d_offline (acausal, batch only). Default: the suit's. The calibration "
+                 "records it and kinematics, assess and serve apply it.")
+_LIVE_HELP = "Run the take frame by frame through the live service's path (ergocap serve, sources aside)."
+
+
+@app.command("calibrate-body")
+def calibrate_body(
+    suit_path: Path = typer.Argument(..., metavar="SUIT.toml", help="Suit file."),
+    static: list[str] = typer.Option(..., "--static", help="POSE=TRIAL[:T0-T1], POSE in tpose|npose|cpose; window defaults to the first second."),
+    functional: list[str] = typer.Option([], "--functional", help="MOVEMENT=TRIAL[:T0-T1] (elbow_flexion, elbow_pronation, wrist_flexion, wrist_deviation, knee_flexion, ankle_flexion, ankle_inversion)."),
+    height_m: Optional[float] = typer.Option(None, "--height-m", help="Stature in metres (for segment lengths and the C-pose)."),
+    model: Optional[str] = typer.Option(None, "--model", help="drillis_contini (default), deleva_male, deleva_female."),
+    accelerometer: bool = typer.Option(False, "--accelerometer-up", help="Take the vertical from the accelerometer instead of the fusion frame."),
+    heading: Optional[str] = typer.Option(None, "--heading-alignment", help=_HEADING_HELP),
+    output: Path = typer.Option(..., "-o", "--output", help="Calibration JSON to write."),
+) -> None:
+    """Sensor-to-segment calibration from static poses and functional movements."""
+    from ..calibration import MOVEMENTS, POSES
+
+    with errors():
+        p = pipeline(suit_path, height_m=height_m, body_model=model)
+        statics, funcs = {}, {}
+        for spec in static:
+            pose, path, win = parse_trial_spec(spec, POSES, "--static")
+            statics[pose] = (path, win or (0.0, 1.0))
+        for spec in functional:
+            mv, path, win = parse_trial_spec(spec, tuple(MOVEMENTS), "--functional")
+            funcs[mv] = (path, win)
+        before = len(p.notes)
+        cal = p.calibrate(statics, funcs, heading=heading, use_accelerometer=accelerometer)
+        for n in p.notes[before:]:  # what the heading method found in the trials
+            warn(n)
+        output.parent.mkdir(parents=True, exist_ok=True)
+        cal.save(output)
+    t = Table(title=f"body calibration → {output} ({cal.domain.describe()})")
+    for c in ("segment", "method", "static spread °", "planarity", "change °"):
+        t.add_column(c)
+    for seg, sc in cal.segments.items():
+        q = sc.quality
+        st = q.get("static", q)
+        plan = [f"{v['planarity']:.3f}" for k, v in q.items() if isinstance(v, dict) and "planarity" in v]
+        t.add_row(seg, sc.method, f"{st.get('spread_deg', float('nan')):.2f}", " ".join(plan) or "-",
+                  f"{q['change_deg']:.1f}" if "change_deg" in q else "-")
+    console.print(t)
+
+
+@app.command("kinematics")
+def kinematics(
+    trial: Path = typer.Argument(..., metavar="TRIAL", help="Trial file or folder of per-sensor files."),
+    suit_path: Path = typer.Option(..., "--suit", help="Suit file."),
+    calibration: Path = typer.Option(..., "--calibration", help="Body calibration JSON."),
+    output: Path = typer.Option(..., "-o", "--output", help="Joint angles, .csv or .parquet."),
+    positions: Optional[Path] = typer.Option(None, "--positions", help="Segment positions CSV (m, in VCS)."),
+    bvh: Optional[Path] = typer.Option(None, "--bvh", help="BVH animation."),
+    mot: Optional[Path] = typer.Option(None, "--mot", help="OpenSim .mot of the joint angles."),
+    plot: Optional[Path] = typer.Option(None, "--plot", help="PNG plot of the joint angles."),
+    height_m: Optional[float] = typer.Option(None, "--height-m", help="Override the stature of the calibration."),
+    live: bool = typer.Option(False, "--live", help=_LIVE_HELP),
+) -> None:
+    """Joint angles and segment positions of a trial (in the calibration's heading frame)."""
+    with errors():
+        p = pipeline(suit_path, calibration, height_m=height_m)
+        rec = p.read(trial)
+        if live:
+            from ..service.offline import run_offline
+
+            run = run_offline(p, rec)
+            res = run.kinematics()
+            _report_live(run)
+        else:
+            res = p.kinematics(rec)
+        write_angles(res, p.body, output, positions, bvh, mot, plot, title=trial.name)
+    gaps = int((~res.valid).sum())
+    console.print(
+        f"{res.time_s.size} frames, {len(res.angle_names)} angles → {output}"
+        + (f" ([yellow]{gaps} sensor-samples missing, written as empty cells[/])" if gaps else "")
+    )
+
+
+def _report_live(run) -> None:
+    """One line on what the live path did (frames, drops, warnings raised)."""
+    st = run.service.pipeline.stats
+    raised = run.service.alerts.counts.get("raised", 0)
+    note(f"live path: {st.frames} frames through ergocap serve's engine ({st.frames_dropped} dropped, "
+         f"{st.heading_gaps} without a heading), {raised} warnings raised")

@@ -1,0 +1,208 @@
+"""The live OCRA stage: running posture and force exposure per limb with the batch stages.
+
+:class:`OcraStage` keeps, per worker and limb, the ergonomics package's own stateful
+stages: :class:`~ergocap.ergonomics.ocra.PostureExposure` (time in the awkward postures
+of Table 8, the elbow's movements, the posture multiplier PoM) and
+:class:`~ergocap.ergonomics.ocra.ForceExposure` (time-weighted %MVC, the force multiplier
+FoM). Running scores ``ocra_pom:<side>``, ``ocra_mvc_mean:<side>``, ``ocra_fom:<side>``.
+
+Both are chunk-invariant (``update`` on any split of the frames gives the result of one
+call on all of them), so the stage feeds them in chunks of ``chunk_frames`` per worker,
+in counter order with NaN rows for lost frames: the result is the batch result on the
+same take, which is how ``assess --live`` gets the OCRA index of ``assess``. Workers
+start their chunks at staggered offsets so that fifty workers do not all update in the
+same tick.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..ergonomics.ocra import ForceExposure, PostureConfig, PostureExposure
+from ..ergonomics.ocra_tables import get_tables
+from .loads_stage import LoadsStage
+
+__all__ = ["OcraStage"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass
+class _LimbOcra:
+    posture: Any
+    force: Any
+
+
+@dataclass
+class _WorkerOcra:
+    model_id: int
+    names: tuple[str, ...]
+    limbs: dict[str, _LimbOcra]
+    fed_counter: int | None = None
+    late_skipped: int = 0
+    buf: list[tuple[int, Array, Any]] = field(default_factory=list)
+    next_at: int = 0
+    result: dict[str, Any] = field(default_factory=dict)
+
+
+class OcraStage:
+    """Running OCRA posture and force exposure per limb (see the module docstring).
+
+    Parameters
+    ----------
+    chunk_frames : int
+        Frames buffered per worker between updates of the stateful stages (and of the
+        running figures): 100 is a second at 100 Hz (OCRA exposure is a figure of minutes).
+    tables_version : str, optional
+        OCRA table version (default the package's).
+    interpolation : {"linear", "column"}
+        Table 12 interpolation for FoM.
+    max_lost_rows : int
+        NaN rows inserted at most for one run of lost frames (a longer run ends the
+        movement in progress just the same; the gap share then under-counts it).
+    loads : LoadsStage, optional
+        Where the per-frame %MVC comes from; frames newer than its delay wait.
+    reorder_frames : int
+        The newest frames also wait this many counters, so that a frame arriving out of
+        order by up to that much is still fed in its place (later ones are skipped and
+        counted: their slot was a NaN row).
+    """
+
+    name = "ocra"
+
+    def __init__(self, chunk_frames: int = 100, tables_version: str | None = None, interpolation: str = "linear",
+                 max_lost_rows: int = 6000, loads: LoadsStage | None = None, reorder_frames: int = 5) -> None:
+        self.loads = loads
+        self.reorder_frames = max(0, int(reorder_frames))
+        self.chunk = max(1, int(chunk_frames))
+        self.tables = get_tables(tables_version) if tables_version else get_tables()
+        self.interpolation = interpolation
+        self.max_lost_rows = max_lost_rows
+        self._workers: dict[str, _WorkerOcra] = {}
+        self._due: dict[str, tuple[Any, _WorkerOcra]] = {}
+
+    def _state(self, w: Any, names: tuple[str, ...]) -> _WorkerOcra | None:
+        s = self._workers.get(w.name)
+        if s is None or s.model_id != id(w.model):
+            limbs = {}
+            for side in ("right", "left"):
+                if any(n.startswith(side + "_") and n.split("_")[1] in ("shoulder", "elbow", "wrist") for n in names):
+                    limbs[side] = _LimbOcra(PostureExposure(PostureConfig(side, names, self.tables)),
+                                            ForceExposure(self.tables, self.interpolation))
+            if not limbs:
+                return None
+            s = _WorkerOcra(id(w.model), names, limbs)
+            # Stagger: worker k's first update comes after (k * 7) % chunk + 1 frames.
+            s.next_at = (len(self._workers) * 7) % self.chunk + 1
+            self._workers[w.name] = s
+        return s
+
+    def __call__(self, workers: Sequence[Any], frames: Sequence[Any], angles_rad: Array, names: Sequence[str]) -> None:
+        names = tuple(names)
+        due = self._due
+        for j, (w, f) in enumerate(zip(workers, frames)):
+            s = self._state(w, names)
+            if s is None:
+                continue
+            s.buf.append((f.counter, angles_rad[j], f))
+            if len(s.buf) >= s.next_at:
+                due[w.name] = (w, s)
+
+    def run_due(self) -> None:
+        """Update the stateful stages of the workers whose chunk is full (background work:
+        the pipeline runs it after the tick's scores, the service after their delivery)."""
+        due, self._due = self._due, {}
+        for w, s in due.values():
+            self._feed(s, self.settle_frames(w))
+            s.next_at = self.chunk
+            self._publish(w, s)
+
+    def settle_frames(self, w: Any) -> int:
+        """Newest frames kept back from an update: the loads stage's delay (their %MVC is not known yet)."""
+        if self.loads is None or not w.rate_hz or not self.loads.wants(w.name):
+            return self.reorder_frames
+        return max(self.loads.delay_frames(float(w.rate_hz)) + 1, self.reorder_frames)
+
+    def _feed(self, s: _WorkerOcra, settle: int = 0) -> None:
+        """Hand the buffered frames to the stateful stages, in counter order, lost frames as NaN.
+
+        The newest ``settle`` counters stay buffered (their %MVC comes later)."""
+        if not s.buf:
+            return
+        buf = sorted(s.buf, key=lambda x: x[0])
+        if settle:
+            lim = buf[-1][0] - settle
+            s.buf = [x for x in buf if x[0] > lim]
+            buf = [x for x in buf if x[0] <= lim]
+        else:
+            s.buf = []
+        last = s.fed_counter
+        if last is not None:
+            keep = [x for x in buf if x[0] > last]
+            s.late_skipped += len(buf) - len(keep)  # came after its chunk was fed (it was a NaN row there)
+            buf = keep
+        if not buf:
+            return
+        # One angle block for every limb, NaN rows where counters are missing (lost frames).
+        c = np.array([x[0] for x in buf])
+        a = np.stack([x[1] for x in buf])
+        start = c[0] if last is None else last + 1
+        jumps = np.diff(np.concatenate(([start - 1], c))) - 1
+        if jumps.any():
+            gaps = np.minimum(jumps, self.max_lost_rows)
+            pos = np.repeat(np.arange(len(buf)), gaps)  # NaN rows go before the frame after the gap
+            a = np.insert(a, pos, np.nan, axis=0)
+        else:
+            pos = None
+        s.fed_counter = int(c[-1])
+        for side, lb in s.limbs.items():
+            key = f"mvc_pct:{side}"
+            m = np.array([x[2].scores.get(key, math.nan) for x in buf])
+            if pos is not None:
+                m = np.insert(m, pos, np.nan)
+            lb.posture.update(a)
+            lb.force.update(m)
+
+    def _publish(self, w: Any, s: _WorkerOcra) -> None:
+        r = w.scores_running
+        for side, lb in s.limbs.items():
+            out: dict[str, Any] = {}
+            try:
+                pr = lb.posture.result()
+                r[f"ocra_pom:{side}"] = pr.multiplier
+                out["posture"] = {"multiplier": pr.multiplier, "driver": pr.driver, "shares": pr.shares,
+                                  "joint_multipliers": pr.joint_multipliers, "gap_share": pr.gap_share,
+                                  "missing": pr.missing, "source": pr.source}
+            except ValueError as e:  # nothing measurable yet
+                out["posture"] = {"multiplier": None, "error": str(e)}
+            fe = lb.force
+            if fe.frames:
+                fom, how = fe.multiplier()
+                r[f"ocra_mvc_mean:{side}"] = fe.mean_pct
+                r[f"ocra_fom:{side}"] = fom
+                out["force"] = {"mvc_mean_pct": fe.mean_pct, "peak_share": fe.peak_share, "multiplier": fom,
+                                "how": how, "frames": fe.frames, "gap_frames": fe.gap_frames}
+            else:
+                out["force"] = {"multiplier": None, "frames": 0, "gap_frames": fe.gap_frames}
+            out["late_skipped"] = s.late_skipped
+            s.result[side] = out
+        w.ocra = s.result
+
+    def finish(self, w: Any) -> dict[str, Any]:
+        """Feed a worker's buffered frames now and return its running OCRA figures."""
+        s = self._workers.get(w.name)
+        if s is None:
+            return {}
+        self._feed(s)
+        self._publish(w, s)
+        return s.result
+
+    def limb_stages(self, worker: str) -> dict[str, tuple[Any, Any]]:
+        """``{side: (PostureExposure, ForceExposure)}`` of a worker (after :meth:`finish`)."""
+        s = self._workers.get(worker)
+        return {} if s is None else {k: (v.posture, v.force) for k, v in s.limbs.items()}

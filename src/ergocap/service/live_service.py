@@ -1,0 +1,350 @@
+"""The running live service: a source, the live engine, warnings, recording, dashboard push.
+
+``ergocap serve`` builds :class:`~ergocap.service.settings.ServiceSettings` and calls
+:func:`~ergocap.service.app.create_app`; ``kinematics --live`` and ``assess --live`` run the
+same :class:`LiveService` over a replay without HTTP (:mod:`ergocap.service.offline`).
+The service is a thin shell: its engine is :meth:`ergocap.pipeline.Pipeline.live` (the
+batch stages, frame by frame) and every figure comes from it and from
+:class:`~ergocap.live.alerts.AlertEngine`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+import math
+import time
+from typing import Any, Callable
+
+from ..errors import ConfigError, InputError
+from ..io.jsonable import finite_or_none, jsonable
+from ..live.alerts import DEFAULT_RULES, Alert, AlertEngine, CallbackSink, Rule, load_rules
+from ..live.calibration import CalibrationSession
+from ..live.frames import FrameResult
+from ..live.loads_stage import LoadsSettings
+from ..live.types import Source
+from ..pipeline import Pipeline
+from .metrics import LatencyHistogram, metrics_text
+from .settings import ServiceSettings
+
+__all__ = ["LiveService", "open_source"]
+
+log = logging.getLogger(__name__)
+
+
+def open_source(spec: str, suit_format: str | None = None) -> Source:
+    """A source from its ``--source`` string (the sources package's parser).
+
+    Raises
+    ------
+    InputError
+        If the string names no known source.
+    """
+    from ..live.sources import SourceSpecError, parse_source
+
+    try:
+        return parse_source(spec, suit_format)
+    except SourceSpecError as e:
+        raise InputError(str(e)) from None
+
+
+class LiveService:
+    """The running service: owns the pipeline, the alert engine, sinks, recorder and clients.
+
+    Parameters
+    ----------
+    settings : ServiceSettings
+    source : Source, optional
+        Injected source (tests, offline replays); default from ``settings.source``.
+    pipeline : Pipeline, optional
+        The pipeline to run (default built from the settings' suit, calibration, stature
+        and live config).
+    """
+
+    def __init__(self, settings: ServiceSettings, source: Source | None = None, pipeline: Pipeline | None = None) -> None:
+        self.settings = settings
+        self.token = settings.resolved_token()
+        #: The pipeline the service runs live: built from the settings' files unless given.
+        self.spec = pipeline if pipeline is not None else Pipeline.from_files(
+            settings.suit, settings.calibration, height_m=settings.height_m, live_config=settings.pipeline_config)
+        self.suit = self.spec.suit
+        self.body = self.spec.body
+        config = self.spec.live_config
+        self.source = source if source is not None else open_source(settings.source, self.suit.format)
+        if config.rate_hz is None and getattr(self.source, "rate_hz", None):
+            config.rate_hz = float(self.source.rate_hz)
+        rec = getattr(self.source, "recording", None)
+        if config.rate_hz is None and rec is not None:
+            config.rate_hz = float(rec.rate_hz)
+        where = str(settings.pipeline_config or "live config")
+        loads = None
+        if settings.ft or config.loads is not None:
+            loads = LoadsSettings.from_dict(dict(config.loads or {}, **({"ft": settings.ft} if settings.ft else {})),
+                                            where=f"{where}: [loads]")
+        self.ft_source = None
+        if loads is not None and loads.ft:
+            from ..live.sources.ft import parse_ft_source
+
+            try:
+                self.ft_source = parse_ft_source(loads.ft)
+            except (ValueError, OSError) as e:
+                raise ConfigError(f"{where}: [loads] ft: {e}") from None
+        self.pipeline = self.spec.live(sensor_segments=self.spec.sensor_map(rec) if rec is not None else None,
+                                       loads=loads, collect=settings.collect)
+        self.loads_stage = self.pipeline.loads_stage
+        self.ocra_stage = self.pipeline.ocra_stage
+        self.ft_unassigned = 0
+        # Running OCRA updates after the tick's scores and warnings, not before them.
+        self.pipeline.defer_background = True
+        self._background_scheduled = False
+        rules: list[Rule] = load_rules(settings.rules) if settings.rules else list(DEFAULT_RULES)
+        self.sinks: list[Any] = []
+        self.clients: set[Any] = set()
+        self._alert_queue: list[dict[str, Any]] = []
+        self.alerts = AlertEngine(rules, [CallbackSink(self._on_alert)])
+        self.recorder = None
+        if settings.record is not None:
+            from ..live.recorder import Recorder
+
+            self.recorder = Recorder(settings.record, meta={"suit": str(settings.suit), "source": settings.source,
+                                                             "rate_hz": config.rate_hz, "ecs": self.suit.ecs})
+            self.alerts.sinks.append(CallbackSink(lambda a: self.recorder.write_warning(a.to_dict())))
+        if settings.mqtt:
+            from ..live.alerts import MqttSink
+
+            host, _, port = settings.mqtt.rpartition(":")
+            self.sinks.append(MqttSink(host or "127.0.0.1", int(port or 1883), settings.mqtt_prefix))
+        if settings.lsl_markers:
+            from ..live.alerts import LslMarkerSink
+
+            self.sinks.append(LslMarkerSink(settings.lsl_markers))
+        self.alerts.sinks.extend(self.sinks)
+        self.latency = LatencyHistogram()
+        self.calibrations: dict[str, CalibrationSession] = {}
+        self.started = time.monotonic()
+        self.source_done = False
+        self.source_error: str | None = None
+        self._flush_scheduled = False
+        self._gather_timer: asyncio.TimerHandle | None = None
+        self._tasks: list[asyncio.Task] = []
+        self.on_frames: list[Callable[[list[FrameResult]], None]] = []
+
+    # -- the packet loop -----------------------------------------------------------------
+    async def run_source(self) -> None:
+        """Feed every packet of the source to the pipeline; never stops on bad data."""
+        loop = asyncio.get_running_loop()
+        rec = self.recorder
+        try:
+            if hasattr(self.source, "batches"):
+                await self._run_batches()
+                return
+            async for pkt in self.source.packets():
+                try:
+                    if rec is not None:
+                        rec.write_packet(pkt)  # everything received, before any judgement of it
+                    self.pipeline.ingest(pkt)
+                except Exception:  # one bad packet is counted and dropped; the stream goes on
+                    self.pipeline.stats.dropped_malformed += 1
+                    log.debug("packet dropped", exc_info=True)
+                if not self._flush_scheduled:
+                    # Every packet that arrives before the loop comes round again joins this
+                    # batch: one kernel call per tick for all workers.
+                    self._flush_scheduled = True
+                    loop.call_soon(self.flush)
+        except asyncio.CancelledError:
+            raise
+        except Exception as e:  # a source that dies is reported, the service stays up
+            self.source_error = f"{type(e).__name__}: {e}"
+            log.exception("source failed")
+        finally:
+            self.pipeline.drain()
+            self.flush()
+            self.pipeline.finish_stages()
+            self.source_done = True
+
+    async def run_ft(self) -> None:
+        """Feed the F/T stream to the loads stage (and the recording); never stops on bad data."""
+        src, stage, rec = self.ft_source, self.loads_stage, self.recorder
+        if src is None or stage is None:
+            return
+        try:
+            async for fp in src.packets():
+                if rec is not None:
+                    rec.write_event("ft", {"sensor": fp.sensor, "arrival_time_s": fp.arrival_time_s,
+                                           "sample_time_s": fp.sample_time_s, "counter": fp.counter,
+                                           "force_N": [float(x) for x in fp.force_N],
+                                           "torque_Nm": [float(x) for x in fp.torque_Nm]})
+                worker = stage.settings.worker or next(iter(self.pipeline.workers), None)
+                if worker is None:
+                    self.ft_unassigned += 1  # no worker yet to give it to
+                    continue
+                stage.push_wrench(worker, fp.force_N, fp.torque_Nm, fp.arrival_time_s)
+        except asyncio.CancelledError:
+            raise
+        except Exception:  # an F/T stream that dies is logged; kinematics and scores go on
+            log.exception("F/T source failed")
+
+    async def _run_batches(self) -> None:
+        """Bursts from a source that hands them over whole: ingest each in one pass, then
+        process it at once (no extra trip round the event loop between arrival and scores)."""
+        rec = self.recorder
+        pl = self.pipeline
+        loop = asyncio.get_running_loop()
+        gather = max(0.0, float(self.settings.gather_ms)) / 1000.0
+        async for pkts, quat in self.source.batches():
+            if rec is not None:
+                for pkt in pkts:
+                    rec.write_packet(pkt)  # everything received, before any judgement of it
+            try:
+                pl.ingest_many(pkts, quat)
+            except Exception:  # not expected (ingest counts bad data itself); counted, the stream goes on
+                pl.stats.dropped_malformed += 1
+                log.debug("burst ingest failed", exc_info=True)
+            self._flush_when_ready(loop, gather)
+
+    def _flush_when_ready(self, loop: asyncio.AbstractEventLoop, gather_s: float) -> None:
+        """Flush now if the tick is complete (or waited long enough), else by a deadline."""
+        pl = self.pipeline
+        now = time.monotonic()
+        if pl.ready_to_flush(now, gather_s):
+            if self._gather_timer is not None:
+                self._gather_timer.cancel()
+                self._gather_timer = None
+            self.flush()
+        elif self._gather_timer is None and pl.pending:
+            wait = gather_s - (now - (pl.oldest_pending_arrival_s or now))
+            self._gather_timer = loop.call_later(max(wait, 0.0), self._gather_deadline)
+
+    def _gather_deadline(self) -> None:
+        self._gather_timer = None
+        self.flush()
+
+    def flush(self) -> list[FrameResult]:
+        """Process the queued frames; warnings; latency."""
+        self._flush_scheduled = False
+        frames = self.pipeline.flush()
+        if not frames:
+            return frames
+        by_worker: dict[str, list[FrameResult]] = {}
+        for f in frames:
+            by_worker.setdefault(f.worker, []).append(f)
+        for name, fs in by_worker.items():
+            self.alerts.evaluate(self.pipeline.workers[name], fs)
+        now = time.monotonic()
+        obs = self.latency.observe
+        for f in frames:
+            obs(now - f.arrival_time_s)
+        for cb in self.on_frames:
+            cb(frames)
+        if not self._background_scheduled:
+            self._background_scheduled = True
+            try:
+                asyncio.get_running_loop().call_soon(self._run_background)
+            except RuntimeError:  # no loop (a direct call): run it now
+                self._run_background()
+        return frames
+
+    def _run_background(self) -> None:
+        self._background_scheduled = False
+        self.pipeline.run_background()
+
+    def _on_alert(self, a: Alert) -> None:
+        self._alert_queue.append({"type": "alert", "alert": a.to_dict()})
+
+    # -- dashboard push ------------------------------------------------------------------------
+    def model_info(self) -> dict[str, Any]:
+        """Static description for the dashboard."""
+        p = self.pipeline
+        return {
+            "suit": self.suit.name,
+            "segments": list(p.segments),
+            "angle_names": list(p.angle_names),
+            "point_names": list(p.point_names),
+            "bones": [list(b) for b in p.bones],
+            "zones": [{"angle": z.angle, "bounds_deg": list(z.bounds_deg), "absolute": z.absolute, "labels": z.labels(),
+                       "source": z.source}
+                      for z in p.config.zones if z.angle in p.angle_names],
+            "rules": [{"id": r.id, "kind": r.kind, "target": r.target, "threshold": r.threshold, "for_s": r.for_s,
+                       "severity": r.severity, "message": r.describe()} for r in self.alerts.rules],
+            "display_hz": self.settings.display_hz,
+        }
+
+    def display_frame(self) -> dict[str, Any]:
+        """Compact state of every worker for one dashboard update."""
+        out = {}
+        for name, w in self.pipeline.workers.items():
+            f = w.last
+            d: dict[str, Any] = {"calibrated": w.model is not None, "frames": w.frames,
+                                 "lost": w.frames_lost, "late": w.frames_late}
+            if f is not None:
+                d["t"] = f.sample_time_s
+                d["valid"] = [bool(x) for x in f.valid]
+                if f.angles_rad is not None:
+                    d["angles_deg"] = [finite_or_none(math.degrees(a)) if a == a else None for a in f.angles_rad]
+                    d["positions"] = [[finite_or_none(x) for x in p] for p in f.positions_m]
+                d["scores"] = {k: finite_or_none(v) for k, v in {**w.scores_running, **f.scores}.items()}
+            exp = w.exposure()
+            if exp is not None:
+                d["exposure"] = exp.to_dict()
+            d["active_alerts"] = [a["rule"] for a in self.alerts.active(name)]
+            d["coverage"] = w.frames / (w.frames + w.frames_lost) if w.frames + w.frames_lost else None
+            out[name] = d
+        return jsonable({"type": "frame", "time": time.time(), "workers": out, "source_done": self.source_done})
+
+    async def broadcast_loop(self) -> None:
+        """Push warnings at once and worker frames at the display rate to every dashboard."""
+        period = 1.0 / max(self.settings.display_hz, 0.5)
+        next_frame = 0.0
+        while True:
+            await asyncio.sleep(min(period, 0.05))
+            msgs = []
+            if self._alert_queue:
+                msgs, self._alert_queue = self._alert_queue, []
+            now = time.monotonic()
+            if self.clients and now >= next_frame:
+                next_frame = now + period
+                msgs.append(self.display_frame())
+            if not self.clients or not msgs:
+                continue
+            texts = [json.dumps(m) for m in msgs]
+            for ws in list(self.clients):
+                try:
+                    for t in texts:
+                        await ws.send_text(t)
+                except Exception:
+                    self.clients.discard(ws)
+
+    async def start(self) -> None:
+        """Start the source and broadcast tasks."""
+        self._tasks = [asyncio.create_task(self.run_source(), name="ergocap-source"),
+                       asyncio.create_task(self.broadcast_loop(), name="ergocap-broadcast")]
+        if self.ft_source is not None:
+            self._tasks.append(asyncio.create_task(self.run_ft(), name="ergocap-ft"))
+
+    async def stop(self) -> None:
+        """Stop the source, flush the recorder, close the sinks."""
+        if self._gather_timer is not None:
+            self._gather_timer.cancel()
+            self._gather_timer = None
+        with contextlib.suppress(Exception):
+            await self.source.close()
+        if self.ft_source is not None:
+            with contextlib.suppress(Exception):
+                await self.ft_source.close()
+        for t in self._tasks:
+            t.cancel()
+        for t in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await t
+        for s in self.sinks:
+            with contextlib.suppress(Exception):
+                s.close()
+        if self.recorder is not None:
+            self.recorder.close()
+
+    # -- metrics ------------------------------------------------------------------------------
+    def metrics_text(self) -> str:
+        """Prometheus text exposition (:func:`ergocap.service.metrics.metrics_text`)."""
+        return metrics_text(self)

@@ -1,0 +1,102 @@
+"""``/metrics``: frame latency histogram and the service's counters as Prometheus text."""
+
+from __future__ import annotations
+
+import bisect
+from typing import Any
+
+__all__ = ["LatencyHistogram", "metrics_text"]
+
+
+class LatencyHistogram:
+    """A Prometheus histogram of frame latencies (seconds), plus exact recent quantiles.
+
+    Parameters
+    ----------
+    buckets : sequence of float
+        Upper bounds (s).
+    keep : int
+        Recent samples kept for :meth:`quantile` (the benchmark's p50/p99).
+    """
+
+    def __init__(self, buckets=(0.0002, 0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.5, 1.0),
+                 keep: int = 100_000) -> None:
+        self.buckets = tuple(buckets)
+        self.counts = [0] * (len(self.buckets) + 1)
+        self.sum = 0.0
+        self.n = 0
+        self.keep = keep
+        self.recent: list[float] = []
+
+    def observe(self, x: float) -> None:
+        """Add one latency."""
+        self.counts[bisect.bisect_left(self.buckets, x)] += 1
+        self.sum += x
+        self.n += 1
+        if len(self.recent) >= self.keep:
+            del self.recent[: self.keep // 2]
+        self.recent.append(x)
+
+    def quantile(self, p: float) -> float:
+        """Quantile ``p`` in [0, 1] of the recent samples (NaN when empty)."""
+        if not self.recent:
+            return float("nan")
+        s = sorted(self.recent)
+        return s[min(len(s) - 1, int(round(p * (len(s) - 1))))]
+
+    def prometheus(self, name: str, help_: str) -> list[str]:
+        """Text exposition lines."""
+        out = [f"# HELP {name} {help_}", f"# TYPE {name} histogram"]
+        acc = 0
+        for b, c in zip(self.buckets, self.counts):
+            acc += c
+            out.append(f'{name}_bucket{{le="{b:g}"}} {acc}')
+        out.append(f'{name}_bucket{{le="+Inf"}} {self.n}')
+        out.append(f"{name}_sum {self.sum:.9f}")
+        out.append(f"{name}_count {self.n}")
+        return out
+
+
+def metrics_text(svc: Any) -> str:
+    """Prometheus text exposition of a :class:`~ergocap.service.live_service.LiveService`."""
+    st = svc.pipeline.stats
+    ss = getattr(svc.source, "stats", None)
+    lines: list[str] = []
+
+    def counter(name: str, help_: str, value: float | dict[str, float], label: str = "reason") -> None:
+        lines.append(f"# HELP {name} {help_}")
+        lines.append(f"# TYPE {name} counter")
+        if isinstance(value, dict):
+            for k, v in value.items():
+                lines.append(f'{name}{{{label}="{k}"}} {v}')
+        else:
+            lines.append(f"{name} {value}")
+
+    src_drop = {"oversize": 0, "malformed": 0, "unknown_sensor": 0}
+    if ss is not None:
+        src_drop = {"oversize": ss.dropped_oversize, "malformed": ss.dropped_malformed,
+                    "unknown_sensor": ss.dropped_unknown_sensor}
+    counter("ergocap_frames_total", "Frames processed (kinematics, exposure, scores).", st.frames)
+    counter("ergocap_frames_dropped_total",
+            "Frames received but not processed: duplicates, too late, malformed (pipeline and source).",
+            st.frames_dropped + src_drop["oversize"] + src_drop["malformed"])
+    counter("ergocap_packets_dropped_total", "Packets or sensor samples dropped, by reason.", {
+        "duplicate": st.dropped_duplicate, "late": st.dropped_late, "malformed": st.dropped_malformed,
+        "unknown_sensor": st.dropped_unknown_sensor, "source_oversize": src_drop["oversize"],
+        "source_malformed": src_drop["malformed"], "source_unknown_sensor": src_drop["unknown_sensor"]})
+    counter("ergocap_packets_total", "Packets handed to the pipeline.", st.packets)
+    counter("ergocap_source_received_total", "Messages the source received.", ss.received if ss is not None else 0)
+    counter("ergocap_frames_lost_total", "Frames never received (counter gaps), as of now.", st.frames_lost)
+    counter("ergocap_frames_late_total", "Frames received out of order and still processed.", st.frames_late)
+    counter("ergocap_quaternions_invalid_total", "Sensor samples flagged as gaps, by reason.",
+            {"nan": st.quat_nan, "non_unit": st.quat_nonunit})
+    counter("ergocap_alerts_total", "Warnings raised and cleared.", dict(svc.alerts.counts), label="state")
+    if svc.ft_source is not None:
+        fs = svc.ft_source.stats
+        counter("ergocap_ft_samples_total", "F/T samples received.", fs.received)
+        counter("ergocap_ft_dropped_total", "F/T datagrams dropped, by reason.",
+                {"oversize": fs.dropped_oversize, "malformed": fs.dropped_malformed, "unassigned": svc.ft_unassigned})
+    lines += ["# HELP ergocap_workers Workers seen.", "# TYPE ergocap_workers gauge",
+              f"ergocap_workers {len(svc.pipeline.workers)}"]
+    lines += svc.latency.prometheus("ergocap_frame_latency_seconds", "Packet arrival to scores computed.")
+    return "\n".join(lines) + "\n"
