@@ -4,7 +4,7 @@ A sender process (on its own core) streams N suits as Xsens MVN MXTP02 datagrams
 avatar per suit, the simulated suit's motion) to 127.0.0.1; the service process, pinned
 to ONE core, receives them with :class:`~ergocap.live.sources.mvn.MvnUdpSource` (read on
 the event loop) and runs the live service's packet loop
-(:class:`~ergocap.live.service.LiveService`: validation, ordering, kinematics of every
+(:class:`~ergocap.service.LiveService`: validation, ordering, kinematics of every
 worker of a tick in one ``solve`` call, posture exposure, RULA and REBA (both sides in
 one call each), running OCRA posture exposure, warning rules). Latency is the service's
 own ``ergocap_frame_latency_seconds``: from the datagram's arrival — the kernel's receive
@@ -72,7 +72,7 @@ def _suit_file(tmp: Path) -> Path:
 
 
 async def _serve(n: int, seconds: float, port: int, suit: Path) -> dict:
-    from ergocap.live.service import LiveService, ServiceSettings
+    from ergocap.service import LiveService, ServiceSettings
     from ergocap.live.sources.mvn import MvnUdpSource
 
     src = MvnUdpSource(port)

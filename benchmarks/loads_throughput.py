@@ -10,7 +10,8 @@ forearms, hands) swinging smoothly, with a bimanual handle load on both hands:
   orientations and CoM positions, then the Newton-Euler kernel in 4096-frame chunks);
 - kernel: ``solve`` alone on the whole take (derivatives given);
 - naive: the same kernel called once per frame (what a per-frame loop of the batch
-  function costs), and ``LiveLoads.step`` per frame (causal derivatives + kernel).
+  function costs), and ``LoadsStream.update`` per frame (what the live stage runs: the
+  batch filter and kernel, one frame at a time).
 
 CPU time (process time), median of repeats. Prints ONE JSON line; ``--update-doc``
 writes/replaces the ``## Joint loads`` section of the given markdown file.
@@ -33,9 +34,10 @@ from _common import REPO, cpu_time, emit, machine  # noqa: E402
 from ergocap.body import build_body_model  # noqa: E402
 from ergocap.body.model import SEGMENTS  # noqa: E402
 from ergocap.kinematics.motion import KinematicsResult  # noqa: E402
-from ergocap.loads import FtPose, HandMount, LiveLoads, LoadsConfig, WrenchSeries, compute_loads, derivatives, solve  # noqa: E402
-from ergocap.loads.newton_euler import _com_positions, build_loads_model  # noqa: E402
-from ergocap.rotations import from_rotvec, rotate  # noqa: E402
+from ergocap.loads import (  # noqa: E402
+    FtPose, HandMount, LoadsConfig, LoadsStream, WrenchSeries, build_loads_model, com_positions, compute_loads, solve,
+)
+from ergocap.rotations import conjugate, from_rotvec, multiply, rotate  # noqa: E402
 
 SEGS = ["chest", "right_shoulder", "right_upper_arm", "right_forearm", "right_hand",
         "left_shoulder", "left_upper_arm", "left_forearm", "left_hand"]
@@ -67,28 +69,44 @@ def synthetic(n: int, seed: int = 0):
     return body, kin, WrenchSeries(t, w, {"path": "synthetic"}), pose
 
 
+def _sg(stream: LoadsStream, x: np.ndarray, w: int, deriv: int) -> np.ndarray:
+    """Centred Savitzky-Golay derivative of a whole array (the interior rows; edges left 0)."""
+    out = np.zeros_like(x)
+    h = w // 2
+    out[h:x.shape[0] - h] = stream._fit(x, w, deriv, None)
+    return out
+
+
 def run(frames: int, naive_frames: int, repeat: int = 3) -> dict:
     body, kin, ws, pose = synthetic(frames)
     cfg = LoadsConfig(mass_kg=75)
     batch_s, _, res = cpu_time(lambda: compute_loads(kin, body, cfg, ws, pose), repeat=repeat)
     model = build_loads_model(body, cfg, pose)
-    om, al, acc = derivatives(kin.time_s, kin.q_VCS_BCS, _com_positions(model, kin), cfg.cutoff_hz)
+    com = com_positions(model, kin.q_VCS_BCS, kin.positions_m, kin.point_names)
     W = ws.wrench
-    kernel_s, _, _ = cpu_time(lambda: [solve(model, kin.q_VCS_BCS[a:a + 4096], om[a:a + 4096], al[a:a + 4096],
+    # The kernel's inputs as the stream computes them: centred derivatives of the whole take.
+    probe = LoadsStream(model, RATE, cfg.cutoff_hz)
+    qs = probe._continuous(kin.q_VCS_BCS)
+    w = probe.window
+    om = 2.0 * multiply(conjugate(qs), _sg(probe, qs, w, 1))[..., 1:]
+    al = 2.0 * multiply(conjugate(qs), _sg(probe, qs, w, 2))[..., 1:]
+    acc = _sg(probe, com, w, 2)
+    kernel_s, _, _ = cpu_time(lambda: [solve(model, qs[a:a + 4096], om[a:a + 4096], al[a:a + 4096],
                                              acc[a:a + 4096], W[a:a + 4096]) for a in range(0, frames, 4096)], repeat=repeat)
     m = min(naive_frames, frames)
 
     def naive():
-        return np.array([solve(model, kin.q_VCS_BCS[i:i + 1], om[i:i + 1], al[i:i + 1], acc[i:i + 1], W[i:i + 1])[0][0]
+        return np.array([solve(model, qs[i:i + 1], om[i:i + 1], al[i:i + 1], acc[i:i + 1], W[i:i + 1])[0][0]
                          for i in range(m)])
 
     naive_s, _, nv = cpu_time(naive, repeat=1)
-    live = LiveLoads(body, cfg, RATE, pose)
+    live = LoadsStream(model, RATE, cfg.cutoff_hz)
     t0 = time.process_time()
     for i in range(m):
-        live.step(kin.q_VCS_BCS[i], kin.positions_m[i], W[i])
+        live.update(kin.q_VCS_BCS[i:i + 1], com[i:i + 1], None, W[i:i + 1])
     live_s = time.process_time() - t0
-    agree = float(np.max(np.abs(nv - res.torques_Nm[:m])))  # the per-frame kernel = the batch path
+    h = w // 2  # compare where the centred fit applies (the edges use off-centre fits)
+    agree = float(np.max(np.abs(nv[h:m - h] - res.torques_Nm[h:m - h])))  # the per-frame kernel = the batch path
     return {
         "benchmark": "loads_throughput", "frames": frames, "joints": len(model.names) // 3, "moments": len(model.names),
         "batch_cpu_s": batch_s, "batch_frames_per_s": frames / batch_s,
@@ -112,7 +130,7 @@ both arms with shoulder girdles (4 joints × 3 axes per arm = {r['moments']} mom
 | `compute_loads` batch (derivatives + kernel) | {r['batch_frames_per_s']:,.0f} |
 | `solve` kernel alone, 4096-frame chunks | {r['kernel_frames_per_s']:,.0f} |
 | naive loop: `solve` once per frame | {r['naive_frames_per_s']:,.0f} |
-| `LiveLoads.step` per frame (causal derivatives + kernel) | {r['live_step_frames_per_s']:,.0f} ({r['live_step_us']:.0f} µs/frame) |
+| `LoadsStream.update` per frame (the live stage: batch filter + kernel) | {r['live_step_frames_per_s']:,.0f} ({r['live_step_us']:.0f} µs/frame) |
 
 Batch vs naive per-frame loop: **{r['speedup_batch_vs_naive']:.0f}×**. The per-frame loop and the batch
 path give the same moments (max difference {r['max_abs_diff_naive_vs_batch_Nm']:.1e} N·m: one kernel).

@@ -91,18 +91,30 @@ def test_bad_inputs_give_named_errors(tmp_path, calibrated):
 
 
 def test_heading_alignment_is_recorded_and_reused(tmp_path):
-    """--heading-alignment vqf9d re-fuses every take; kinematics reuses the calibration's choice."""
+    """--heading-alignment vqf9d re-fuses every take; kinematics applies the calibration's choice itself."""
+    from ergocap.fusion import fuse
+    from ergocap.io import load_suit, read_trial
+    from ergocap.kinematics import compute_kinematics
+    from ergocap.body import build_body_model
+
     cal = tmp_path / "cal.json"
     r = runner.invoke(app, ["calibrate-body", str(EX / "suit.toml"), "--static", f"npose={T / '01_N_cali'}:0-1",
                             "--functional", f"wrist_deviation={T / '05_wDevCali'}", "--heading-alignment", "vqf9d",
                             "-o", str(cal)])
     assert r.exit_code == 0, r.output
-    assert BodyCalibration.load(cal).vcs["heading_alignment"] == "vqf9d"
+    c = BodyCalibration.load(cal)
+    assert c.domain.heading.method == "vqf9d" and c.domain.earth.shared
     out = tmp_path / "a.csv"
     r = runner.invoke(app, ["kinematics", str(T / "18_drinking"), "--suit", str(EX / "suit.toml"),
                             "--calibration", str(cal), "-o", str(out)])
     assert r.exit_code == 0, r.output
-    assert np.isfinite(read_table_csv(out)["right_wrist_flexion_deg"]).mean() > 0.99
+    # Oracle: the take fused online with VQF 9D directly (fusion stage), then kinematics.
+    suit = load_suit(EX / "suit.toml")
+    fused = fuse(read_trial(T / "18_drinking", format=suit.format), "9d").recording
+    ref = compute_kinematics(fused, suit, c, build_body_model(list(suit.segments), 1.75))
+    got = read_table_csv(out)
+    for i, n in enumerate(ref.angle_names):
+        np.testing.assert_allclose(got[f"{n}_deg"], np.degrees(ref.angles_rad[:, i]), atol=1e-5, equal_nan=True)
     r = runner.invoke(app, ["calibrate-body", str(EX / "suit.toml"), "--static", f"npose={T / '01_N_cali'}",
                             "--heading-alignment", "magic", "-o", str(cal)])
-    assert r.exit_code == 2 and "magic" in r.output
+    assert r.exit_code == 3 and "magic" in r.output  # ConfigError: an unknown heading method

@@ -13,7 +13,7 @@ from ergocap.body.model import SEGMENTS
 from ergocap.io.recording import InputError
 from ergocap.kinematics.motion import KinematicsResult
 from ergocap.loads import (
-    FtPose, HandMount, LiveLoads, LoadsConfig, WrenchSeries, build_loads_model, compute_loads, read_ft_pose,
+    FtPose, HandMount, LoadsConfig, WrenchSeries, build_loads_model, compute_loads, read_ft_pose,
     read_wrench_csv, resample_wrench, solve, write_wrench_csv,
 )
 from ergocap.rotations import as_matrix, from_axis_angle, from_matrix, identity, multiply, rotate
@@ -193,22 +193,6 @@ def test_compound_pendulum_through_the_batch_path():
     assert np.max(np.abs(got[inner] - exp[inner])) < 2e-3 * np.max(np.abs(exp))
     assert np.max(np.abs(res.torque("right_shoulder_abduction_Nm"))) < 1e-5  # round-off through the filter
     assert any("orientations" in n for n in res.notes)
-
-
-def test_live_step_matches_batch_on_a_slow_motion():
-    body = build_body_model(ARM, 1.75)
-    cfg = LoadsConfig(mass_kg=75)
-    rate = 100.0
-    t = np.arange(0, 3, 1 / rate)
-    q = identity((t.size, 4))
-    q[:, 1:] = from_axis_angle(np.array([0, -1, 0]), 0.8 * np.sin(2 * np.pi * 0.3 * t))[:, None]
-    kin = _kinematics(body, t, q)
-    batch = compute_loads(kin, body, cfg).torques_Nm
-    live = LiveLoads(body, cfg, rate)
-    out = np.array([live.step(q[i], kin.positions_m[i]) for i in range(t.size)])
-    assert np.all(np.isnan(out[: live.window - 1]))
-    sl = slice(live.window, -live.window)
-    assert np.nanmax(np.abs(out[sl] - batch[sl])) < 0.02  # causal vs centred fit of the same cubic
 
 
 # ---------------------------------------------------------------- pinocchio RNEA

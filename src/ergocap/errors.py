@@ -11,7 +11,8 @@ class                  exit  meaning
 :class:`InputError`      2   a file or data stream is unreadable, malformed or implausible
 :class:`ConfigError`     3   a suit, task, rules or pipeline configuration is invalid
 :class:`CalibrationError` 4  a calibration cannot be made, or does not apply to this data
-:class:`UsageError`      5   the API or a command was called wrongly (bad combination)
+:class:`UsageError`      2   the API or a command was called wrongly (a bad option value or
+                             combination; 2 is also what the command-line parser returns)
 =====================  ====  ==========================================================
 
 All subclass :class:`ValueError` as well, so existing ``except ValueError`` keeps working.
@@ -47,6 +48,6 @@ class CalibrationError(ErgocapError):
 
 
 class UsageError(ErgocapError):
-    """A wrong call: options or arguments that do not go together."""
+    """A wrong call: an option value or arguments that do not go together."""
 
-    exit_code = 5
+    exit_code = 2

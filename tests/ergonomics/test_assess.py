@@ -10,7 +10,7 @@ import pytest
 from typer.testing import CliRunner
 
 from ergocap.cli.main import app
-from ergocap.ergonomics.report import assess, write_html
+from ergocap.ergonomics import assess, write_html
 from ergocap.ergonomics.task import task_from_dict, load_task
 
 EX = Path(__file__).resolve().parents[2] / "examples" / "upperlimb_imu_optical"

@@ -43,7 +43,7 @@ def server(tmp_path):
     from ergocap.body.model import build_body_model
     from ergocap.calibration import calibrate
     from ergocap.io import load_suit, read_trial
-    from ergocap.live.service import ServiceSettings, create_app
+    from ergocap.service import ServiceSettings, create_app
 
     suit = load_suit(EX / "suit.toml")
     rd = lambda n: read_trial(EX / "trials" / n, format="movella_dot")  # noqa: E731
@@ -89,6 +89,8 @@ def test_dashboard_in_headless_chromium(server, tmp_path):
     assert res["workers"] == ["18_drinking"]
     assert res["skeleton_moved_m"] > 0.01 and res["canvas_changed"] and res["updates"] >= 5
     assert "reach_forward" in res["alert_text"] and "lower the arm" in res["alert_text"]
-    assert res["gauges"] == 5
+    # One gauge per zoned angle the suit computes: the OCRA postures of the right arm
+    # (shoulder flexion, abduction; forearm pronation; wrist flexion, deviation) and the elbow's REBA classes.
+    assert res["gauges"] == 6
     assert (shots / "dashboard_1.png").stat().st_size > 10_000
     assert (shots / "dashboard_alert.png").stat().st_size > 10_000

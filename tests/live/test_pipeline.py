@@ -18,14 +18,14 @@ from ergocap.body.model import build_body_model
 from ergocap.calibration import calibrate
 from ergocap.io import load_suit, read_trial
 from ergocap.kinematics import compute_kinematics
-from ergocap.live.pipeline import (
+from ergocap.io.packets import recording_packets
+from ergocap.live import (
     CalibrationSession,
     LivePipeline,
-    PipelineConfig,
+    LiveConfig,
     ZoneSpec,
     default_score_stages,
     exposure_batch,
-    recording_packets,
 )
 from ergocap.live.types import SensorPacket
 
@@ -52,7 +52,7 @@ def setup():
 
 def _pipeline(setup, **kw):
     suit, body, cal, rec, smap, _ = setup
-    cfg = kw.pop("config", None) or PipelineConfig(rate_hz=rec.rate_hz)
+    cfg = kw.pop("config", None) or LiveConfig(rate_hz=rec.rate_hz)
     return LivePipeline(suit, body, kw.pop("calibration", cal), cfg, sensor_segments=smap, **kw)
 
 
@@ -74,7 +74,7 @@ def test_parity_with_batch_kinematics_and_scores(setup):
     w = pl.workers["w1"]
     assert w.model.angle_names == batch.angle_names
     # Posture exposure: the same frame counts per zone as the batch twin.
-    live, ref = w.exposure(), exposure_batch(batch.angles_rad, batch.angle_names, pl.config, rec.rate_hz)
+    live, ref = w.exposure(), exposure_batch(batch.angles_rad, batch.angle_names, pl.config.zones, rec.rate_hz)
     np.testing.assert_array_equal(live.zone_frames, ref.zone_frames)
     np.testing.assert_array_equal(live.covered_frames, ref.covered_frames)
     assert live.to_dict() == ref.to_dict()
@@ -175,7 +175,7 @@ def test_faults_are_flagged_never_numbers(setup):
     hand = [g for g in cov["sensor_gaps"] if g["segment"] == "right_hand" and g["from_counter"] <= 600 < g["to_counter"]]
     assert hand and hand[0]["to_counter"] >= 660
     ex = w.exposure()
-    ref_ex = exposure_batch(ref.angles_rad[idx], ref.angle_names, pl.config, rec.rate_hz)
+    ref_ex = exposure_batch(ref.angles_rad[idx], ref.angle_names, pl.config.zones, rec.rate_hz)
     np.testing.assert_array_equal(ex.zone_frames, ref_ex.zone_frames)
     np.testing.assert_array_equal(ex.uncovered_frames, ref_ex.uncovered_frames + int(lost.sum()))
     d = ex.to_dict()["right_wrist_flexion"]
@@ -234,14 +234,14 @@ def test_bad_packets_are_counted_and_dropped(setup):
 def test_zone_config_from_toml(tmp_path):
     p = tmp_path / "live.toml"
     p.write_text('rate_hz = 60\n[[zones]]\nangle = "right_elbow_flexion"\nbounds_deg = [30, 90]\n')
-    cfg = PipelineConfig.load(p)
+    cfg = LiveConfig.load(p)
     assert cfg.rate_hz == 60 and cfg.zones == (ZoneSpec("right_elbow_flexion", (30.0, 90.0)),)
     p.write_text('[[zones]]\nangle = "x"\nbounds_deg = [30, 10]\n')
     with pytest.raises(ValueError, match="must increase"):
-        PipelineConfig.load(p)
+        LiveConfig.load(p)
     p.write_text('speed = 3\n')
     with pytest.raises(ValueError, match="unknown keys"):
-        PipelineConfig.load(p)
+        LiveConfig.load(p)
 
 
 def test_live_calibration_equals_batch_calibration(setup):
@@ -250,7 +250,7 @@ def test_live_calibration_equals_batch_calibration(setup):
     npose = _read("01_N_cali").window(0, 1)
     flex = _read("02_eFlexCali")
     m1, m2 = suit.match(npose), suit.match(flex)
-    pl = LivePipeline(suit, body, None, PipelineConfig(rate_hz=120.0),
+    pl = LivePipeline(suit, body, None, LiveConfig(rate_hz=120.0),
                       sensor_segments={**{npose.sensor_ids[c]: s for s, c in m1.items()},
                                        **{flex.sensor_ids[c]: s for s, c in m2.items()}})
     sess = CalibrationSession(pl, "w1")
@@ -298,7 +298,7 @@ def test_parity_loads_and_ocra_with_a_synthetic_wrench(setup):
     moments, %MVC (force share), Table 12 force multiplier and Table 8 posture multiplier."""
     from ergocap.ergonomics.ocra import ForceExposure, PostureConfig, PostureExposure, mvc_from_torques
     from ergocap.live.alerts import AlertEngine, rules_from_dicts
-    from ergocap.live.stages import LoadsSettings, LoadsStage, OcraStage
+    from ergocap.live import LoadsSettings, LoadsStage, OcraStage
     from ergocap.loads import LoadsConfig, compute_loads, read_ft_pose, read_wrench_csv
     from ergocap.loads.wrench import WrenchSeries
 
@@ -348,7 +348,7 @@ def test_parity_loads_and_ocra_with_a_synthetic_wrench(setup):
 def test_ocra_posture_with_lost_and_late_frames_equals_batch_with_gaps(setup):
     """Faults: lost frames are NaN rows for the posture stage, late ones inside a chunk are sorted in."""
     from ergocap.ergonomics.ocra import PostureConfig, PostureExposure
-    from ergocap.live.stages import OcraStage
+    from ergocap.live import OcraStage
 
     suit, body, cal, rec, smap, batch = setup
     stream, lost, nan_rows, nonunit_rows, stop = _faulty_stream(rec)

@@ -15,7 +15,7 @@ import pytest
 from ergocap.body.model import build_body_model
 from ergocap.io import Suit
 from ergocap.live.alerts import Alert, AlertEngine, CallbackSink, load_rules, rules_from_dicts
-from ergocap.live.pipeline import LivePipeline, PipelineConfig, identity_calibration
+from ergocap.live import LivePipeline, LiveConfig, identity_calibration
 from ergocap.live.types import SensorPacket
 from ergocap.rotations import from_axis_angle, identity
 
@@ -25,7 +25,7 @@ SEGS = ("chest", "right_upper_arm", "right_forearm")
 def _pipeline():
     suit = Suit(name="t", segments={s: s for s in SEGS}, vcs_segment="chest")
     body = build_body_model(list(SEGS), 1.75)
-    return LivePipeline(suit, body, identity_calibration(SEGS), PipelineConfig(rate_hz=100.0))
+    return LivePipeline(suit, body, identity_calibration(SEGS, "TRF"), LiveConfig(rate_hz=100.0))
 
 
 def _frames(pl, flex_deg, start=0):

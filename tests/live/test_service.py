@@ -16,7 +16,7 @@ import pytest
 pytest.importorskip("fastapi")
 from fastapi.testclient import TestClient  # noqa: E402
 
-from ergocap.live.service import ServiceSettings, create_app  # noqa: E402
+from ergocap.service import ServiceSettings, create_app  # noqa: E402
 from ergocap.live.types import SensorPacket, SourceStats  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -201,8 +201,8 @@ def test_live_calibration_over_http(tmp_path):
     src = ListSource([])
     app = create_app(_settings(tmp_path, None, record=tmp_path / "rec"), source=src)
     svc = app.state.service
-    svc.pipeline._sensor_segments.update(_sensor_map(npose))
-    svc.pipeline._sensor_segments.update(_sensor_map(flex))
+    svc.pipeline.sensor_segments.update(_sensor_map(npose))
+    svc.pipeline.sensor_segments.update(_sensor_map(flex))
     c0 = [0]
 
     def feed(take, t_off):

@@ -31,7 +31,7 @@ console = Console(stderr=True, soft_wrap=True)
 out = Console(soft_wrap=True)
 
 #: Exit status of each error class (documented in docs/cli.md).
-EXIT_CODES = {"InputError": 2, "ConfigError": 3, "CalibrationError": 4, "UsageError": 5, "OSError": 2}
+EXIT_CODES = {"InputError": 2, "ConfigError": 3, "CalibrationError": 4, "UsageError": 2, "OSError": 2}
 
 _SPEC = re.compile(r"^(?P<name>[a-z_]+)=(?P<path>.+?)(?::(?P<t0>[0-9.]+)-(?P<t1>[0-9.]+))?$")
 

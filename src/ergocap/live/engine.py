@@ -59,12 +59,17 @@ ScoreStage = Callable[[Sequence[WorkerState], Sequence[FrameResult], Array, Sequ
 _RAW = ("acc", "gyr", "mag")
 
 
-def identity_calibration(segments: Sequence[str]) -> BodyCalibration:
-    """The calibration of segment-level streams (MVN): orientations are already of the BCS."""
+def identity_calibration(segments: Sequence[str], body_frame: str = "BCS") -> BodyCalibration:
+    """Every ``q_TRF_BCS`` and ``q_ECS_VCS`` the identity.
+
+    ``body_frame="BCS"``: the calibration of segment-level streams (MVN), whose
+    orientations are of the segments already. ``"TRF"``: IMUs mounted with their axes
+    along the segment frames, in an earth frame that is the VCS (simulated suits, tests).
+    """
     ident = np.array([1.0, 0.0, 0.0, 0.0])
     return BodyCalibration(ident.copy(), {s: SegmentCalibration(ident.copy(), "sender") for s in segments},
-                           vcs={"from": "sender (segment-level stream)"},
-                           domain=CalibrationDomain(SENSOR_FUSION, HeadingSpec("none"), "BCS"))
+                           vcs={"from": "sender (segment-level stream)" if body_frame == "BCS" else "identity"},
+                           domain=CalibrationDomain(SENSOR_FUSION, HeadingSpec("none"), body_frame))
 
 
 def skeleton_bones(body: BodyModel, point_names: Sequence[str]) -> list[tuple[int, int]]:

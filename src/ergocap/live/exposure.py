@@ -39,12 +39,23 @@ class ZoneSpec:
         Zone the magnitude ``|angle|`` (wrist flexion/extension, trunk bending both ways).
     source : str
         Where the bounds come from (shown with the zones).
+    levels : tuple of int, optional
+        Risk level of each zone (0 = neutral, higher = more awkward), for colouring and
+        traffic lights; default: how many zones away from the one holding 0°.
     """
 
     angle: str
     bounds_deg: tuple[float, ...]
     absolute: bool = False
-    source: str = ""
+    source: str = field(default="", compare=False)  # metadata: two specs with the same bounds are equal
+    levels: tuple[int, ...] | None = field(default=None, compare=False)
+
+    def zone_levels(self) -> list[int]:
+        """:attr:`levels`, or the default (distance in zones from the zone that holds 0°)."""
+        if self.levels is not None:
+            return list(self.levels)
+        n0 = sum(1 for b in self.bounds_deg if b <= 0.0)
+        return [abs(i - n0) for i in range(len(self.bounds_deg) + 1)]
 
     def labels(self) -> list[str]:
         """Human-readable zone names, e.g. ``["<20", "20-60", ">=60"]``."""
@@ -85,10 +96,12 @@ def default_zones(tables: Any = None) -> tuple[ZoneSpec, ...]:
                 out.append(ZoneSpec(f"{side}_{joint}_{dof}", (th[1],), absolute=True, source=ocra_src))
             else:
                 out.append(ZoneSpec(f"{side}_{joint}_{dof}", tuple(th), source=ocra_src))
-        out.append(ZoneSpec(f"{side}_elbow_flexion", (60.0, 100.0), source="REBA lower arm (60-100° neutral)"))
+        out.append(ZoneSpec(f"{side}_elbow_flexion", (60.0, 100.0), source="REBA lower arm (60-100° neutral)",
+                            levels=(1, 0, 1)))
     reba = "REBA (Hignett & McAtamney 2000) posture classes"
-    out += [ZoneSpec("trunk_flexion", (0.0, 20.0, 60.0), source=reba), ZoneSpec("neck_flexion", (20.0,), source=reba),
-            *(ZoneSpec(f"{s}_knee_flexion", (30.0, 60.0), source=reba) for s in ("right", "left"))]
+    out += [ZoneSpec("trunk_flexion", (0.0, 20.0, 60.0), source=reba, levels=(1, 1, 2, 3)),
+            ZoneSpec("neck_flexion", (20.0,), source=reba, levels=(0, 1)),
+            *(ZoneSpec(f"{s}_knee_flexion", (30.0, 60.0), source=reba, levels=(0, 1, 2)) for s in ("right", "left"))]
     return tuple(out)
 
 
@@ -182,6 +195,7 @@ class Exposure:
                 "bounds_deg": list(z.bounds_deg),
                 "absolute": z.absolute,
                 "zones": z.labels(),
+                "levels": z.zone_levels(),
                 "source": z.source,
                 "time_s": [float(x) * dt for x in self.zone_frames[off : off + n]],
                 "covered_s": cov * dt,

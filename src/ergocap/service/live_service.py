@@ -264,7 +264,7 @@ class LiveService:
             "point_names": list(p.point_names),
             "bones": [list(b) for b in p.bones],
             "zones": [{"angle": z.angle, "bounds_deg": list(z.bounds_deg), "absolute": z.absolute, "labels": z.labels(),
-                       "source": z.source}
+                       "levels": z.zone_levels(), "source": z.source}
                       for z in p.config.zones if z.angle in p.angle_names],
             "rules": [{"id": r.id, "kind": r.kind, "target": r.target, "threshold": r.threshold, "for_s": r.for_s,
                        "severity": r.severity, "message": r.describe()} for r in self.alerts.rules],

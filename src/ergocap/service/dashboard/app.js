@@ -92,6 +92,10 @@
     const hi = Math.max(b[b.length - 1] + 45, 90);
     return [lo, hi];
   }
+  // A zone's colour is its risk level (0 neutral), not its position on the scale: an
+  // extension zone below a neutral one is not "safer" because it is further left.
+  function zoneOf(z, v) { let i = 0; for (const b of z.bounds_deg) if (v >= b) i++; return i; }
+  function zoneColour(z, i) { const lv = z.levels || []; return ZCOL[Math.min(lv[i] !== undefined ? lv[i] : i, 4)]; }
   function buildGauge(z) {
     const [lo, hi] = gaugeRange(z);
     const el = document.createElement("div");
@@ -99,7 +103,7 @@
     const edges = [lo].concat(z.bounds_deg.filter(b => b > lo && b < hi)).concat([hi]);
     let segs = "";
     for (let i = 0; i < edges.length - 1; i++)
-      segs += `<div class="seg" style="width:${(100 * (edges[i + 1] - edges[i]) / (hi - lo)).toFixed(2)}%;background:${ZCOL[Math.min(i, 4)]}"></div>`;
+      segs += `<div class="seg" style="width:${(100 * (edges[i + 1] - edges[i]) / (hi - lo)).toFixed(2)}%;background:${zoneColour(z, zoneOf(z, (edges[i] + edges[i + 1]) / 2))}"></div>`;
     el.innerHTML = `<div class="lbl"><span>${z.angle.replace(/_/g, " ")}${z.absolute ? " |·|" : ""}</span><b class="val">–</b></div>
       <div class="bar" title="thresholds ${z.bounds_deg.join(", ")}°">${segs}<div class="needle" style="left:0"></div></div>
       <div class="zt" title="time in each zone"></div>`;
@@ -119,7 +123,7 @@
       const tot = exp.time_s.reduce((a, b) => a + b, 0) + exp.uncovered_s;
       if (tot > 0) {
         let h = "";
-        exp.time_s.forEach((t, i) => { h += `<div style="width:${(100 * t / tot).toFixed(2)}%;background:${ZCOL[Math.min(i, 4)]}" title="${exp.zones[i]}: ${t.toFixed(1)} s"></div>`; });
+        exp.time_s.forEach((t, i) => { h += `<div style="width:${(100 * t / tot).toFixed(2)}%;background:${zoneColour(z, i)}" title="${exp.zones[i]}: ${t.toFixed(1)} s"></div>`; });
         h += `<div style="width:${(100 * exp.uncovered_s / tot).toFixed(2)}%;background:#555" title="not covered: ${exp.uncovered_s.toFixed(1)} s"></div>`;
         $(".zt", el).innerHTML = h;
         $(".zt", el).title = exp.zones.map((n, i) => `${n}: ${exp.time_s[i].toFixed(1)} s`).join(" · ") + ` · not covered ${exp.uncovered_s.toFixed(1)} s`;
