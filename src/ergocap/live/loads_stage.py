@@ -85,27 +85,44 @@ class LoadsSettings:
 
 
 class WrenchHold:
-    """The newest F/T sample of one worker, held until the next (zero-order hold)."""
+    """The recent F/T samples of one worker: a frame takes the newest one that had arrived
+    when the frame did (a zero-order hold at the frame's arrival, not at the moment the
+    tick is processed — a tick may hold many frames)."""
 
-    __slots__ = ("wrench", "arrival_s", "samples")
+    __slots__ = ("times", "wrenches", "samples")
+
+    #: Samples kept (a second of a 250 Hz sensor: far more than a tick spans).
+    KEEP = 256
 
     def __init__(self) -> None:
-        self.wrench = np.full(6, np.nan)
-        self.arrival_s = -math.inf
+        self.times: deque[float] = deque(maxlen=self.KEEP)
+        self.wrenches: deque[Array] = deque(maxlen=self.KEEP)
         self.samples = 0
+
+    @property
+    def wrench(self) -> Array:
+        """The newest sample (NaN before the first)."""
+        return self.wrenches[-1] if self.wrenches else np.full(6, np.nan)
+
+    @property
+    def arrival_s(self) -> float:
+        """Arrival time of the newest sample (-inf before the first)."""
+        return self.times[-1] if self.times else -math.inf
 
     def push(self, force_N: Array, torque_Nm: Array, arrival_s: float) -> None:
         """Take a new sample (a non-finite one is a gap: it is held as NaN)."""
         w = np.concatenate([np.asarray(force_N, float), np.asarray(torque_Nm, float)])
-        self.wrench = w if w.shape == (6,) else np.full(6, np.nan)
-        self.arrival_s = float(arrival_s)
+        self.times.append(float(arrival_s))
+        self.wrenches.append(w if w.shape == (6,) else np.full(6, np.nan))
         self.samples += 1
 
     def at(self, arrival_s: float, max_age_s: float) -> Array:
-        """The wrench for a frame that arrived at ``arrival_s`` (NaN when stale)."""
-        if arrival_s - self.arrival_s > max_age_s:
-            return np.full(6, np.nan)
-        return self.wrench
+        """The wrench for a frame that arrived at ``arrival_s``: the newest sample that had
+        arrived by then, NaN when it is older than ``max_age_s`` or there is none."""
+        for t, w in zip(reversed(self.times), reversed(self.wrenches)):
+            if t <= arrival_s:
+                return w if arrival_s - t <= max_age_s else np.full(6, np.nan)
+        return np.full(6, np.nan)
 
 
 class _WorkerLoads:
