@@ -163,7 +163,6 @@ def test_missing_marker_gives_nan_only_where_needed():
 def test_kinematics_joint_angles_match_an_independent_reading_of_the_table(joint, side):
     """ergocap.kinematics.angles.joint_angles against conventions.md written out separately here."""
     from ergocap.kinematics.angles import joint_angles
-    from ergocap.validation.optical import _joint_angles_table
 
     rng = np.random.default_rng(11)
     q = random_quats(rng, 200, max_deg=80.0)
@@ -175,3 +174,23 @@ def test_kinematics_joint_angles_match_an_independent_reading_of_the_table(joint
 
 def wrap_pi(x):
     return np.pi - np.mod(np.pi - x, 2 * np.pi)
+
+
+def _joint_angles_table(q_p_c, joint, side):
+    """The joint-angle table of ``docs/conventions.md``, written out independently (matrices, scipy-free)."""
+    from ergocap.rotations import as_euler, as_matrix, from_matrix
+
+    R = as_matrix(q_p_c)
+    if side == "left":
+        M = np.diag([1.0, -1.0, 1.0])
+        R = M @ R @ M
+    isb = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])
+    hand = np.array([[0, 1.0, 0], [0, 0, 1], [1, 0, 0]])
+    if joint == "shoulder":
+        e = as_euler(from_matrix(isb @ R @ isb.T), "ZXY")
+        return {"flexion": e[..., 0], "abduction": -e[..., 1], "rotation": e[..., 2]}
+    if joint == "elbow":
+        e = as_euler(from_matrix(isb @ R @ isb.T), "ZXY")
+        return {"flexion": e[..., 0], "pronation": e[..., 2]}
+    e = as_euler(from_matrix(hand @ R @ hand.T), "ZYX")
+    return {"flexion": e[..., 0], "deviation": e[..., 2]}

@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 
 from ..io.recording import MarkerRecording
 from ..rotations import angle, as_matrix, conjugate, from_matrix, markley_mean, multiply
+from ..kinematics.angles import joint_angles
 
 __all__ = [
     "ISB_TO_BCS",
@@ -202,37 +203,6 @@ def _continuous(q: Array) -> Array:
     return q
 
 
-def _joint_angles(q_p_c: Array, joint: str, side: str) -> dict[str, Array]:
-    """``ergocap.kinematics.angles.joint_angles``, or the documented table if it is absent."""
-    try:
-        from ..kinematics.angles import joint_angles
-    except ImportError:  # pragma: no cover - only before kinematics lands
-        return _joint_angles_table(q_p_c, joint, side)
-    return joint_angles(q_p_c, joint, side)
-
-
-def _joint_angles_table(q_p_c: Array, joint: str, side: str) -> dict[str, Array]:
-    """The joint-angle table of ``docs/conventions.md``, written out independently."""
-    from ..rotations import as_euler
-
-    R = as_matrix(q_p_c)
-    if side == "left":
-        M = np.diag([1.0, -1.0, 1.0])
-        R = M @ R @ M
-    isb = np.array([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])
-    hand = np.array([[0, 1.0, 0], [0, 0, 1], [1, 0, 0]])
-    if joint == "shoulder":
-        e = as_euler(from_matrix(isb @ R @ isb.T), "ZXY")
-        return {"flexion": e[..., 0], "abduction": -e[..., 1], "rotation": e[..., 2]}
-    if joint == "elbow":
-        e = as_euler(from_matrix(isb @ R @ isb.T), "ZXY")
-        return {"flexion": e[..., 0], "pronation": e[..., 2]}
-    if joint == "wrist":
-        e = as_euler(from_matrix(hand @ R @ hand.T), "ZYX")
-        return {"flexion": e[..., 0], "deviation": e[..., 2]}
-    raise ValueError(f"no optical definition for joint {joint!r}")
-
-
 def joint_rotation(segments: OpticalSegments, parent_kind: str, child_kind: str) -> Array:
     """``q_BCSp_BCSc = q_GCS_BCSp* ⊗ q_GCS_BCSc`` (N, 4), NaN where either is missing."""
     return multiply(conjugate(segments.segment(parent_kind)), segments.segment(child_kind))
@@ -259,7 +229,7 @@ def optical_joint_angles(segments: OpticalSegments) -> dict[str, Array]:
         ok = np.all(np.isfinite(q), axis=-1)
         ang = {}
         if ok.any():
-            ang = _joint_angles(q[ok], joint, segments.side)
+            ang = joint_angles(q[ok], joint, segments.side)
         for dof, v in ang.items():
             full = np.full(len(q), np.nan)
             full[ok] = v
