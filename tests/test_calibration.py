@@ -5,6 +5,8 @@ import json
 import numpy as np
 import pytest
 
+from ergocap.errors import CalibrationError, UsageError
+
 from ergocap import rotations as rot
 from ergocap.body import build_body_model
 from ergocap.calibration import BodyCalibration, calibrate, cpose_angle_rad, pose_orientation, refine_functional
@@ -122,9 +124,9 @@ def test_functional_without_motion_is_rejected(setup):
     rng, truth, suit, q_ECS_VCS = setup
     still = recording_from_bcs(_hold(SEGS, posture(SEGS, {}), 300), SEGS, q_ECS_VCS, truth)
     static = calibrate(suit, {"npose": still})
-    with pytest.raises(InputError, match="too little motion"):
+    with pytest.raises(CalibrationError, match="too little motion"):
         refine_functional(static, {"elbow_flexion": still}, suit)
-    with pytest.raises(InputError, match="unknown functional movement"):
+    with pytest.raises(UsageError, match="unknown functional movement"):
         refine_functional(static, {"elbow_wave": still}, suit)
 
 

@@ -83,7 +83,7 @@ def test_bad_inputs_give_named_errors(tmp_path, calibrated):
     # Too little motion in a functional trial.
     r = runner.invoke(app, ["calibrate-body", str(EX / "suit.toml"), "--static", f"npose={T / '01_N_cali'}",
                             "--functional", f"elbow_flexion={T / '01_N_cali'}", "-o", str(tmp_path / "c.json")])
-    assert r.exit_code == 2 and "too little motion" in r.output
+    assert r.exit_code == 4 and "too little motion" in r.output  # CalibrationError
     bad = tmp_path / "bad.json"
     bad.write_text("{not json")
     r = runner.invoke(app, ["kinematics", str(T / "18_drinking"), "--suit", str(EX / "suit.toml"), "--calibration", str(bad), "-o", str(tmp_path / "a.csv")])

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from ergocap.errors import ConfigError
 from typer.testing import CliRunner
 
 from ergocap.cli.main import app
@@ -247,18 +249,18 @@ def test_detect_cycles():
 def test_bad_task_files(tmp_path, edit, match):
     p = tmp_path / "bad.toml"
     p.write_text(ISSUE_TOML.replace(*edit))
-    with pytest.raises(InputError, match=match) as e:
+    with pytest.raises(ConfigError, match=match) as e:
         load_task(p)
     assert str(p) in str(e.value)
     r = CliRunner().invoke(app, ["ocra", str(p), "--json"])
-    assert r.exit_code == 2 and "error" in r.output
+    assert r.exit_code == 3 and "error" in r.output  # ConfigError: a task file is configuration
 
 
 def test_no_force_information_is_an_error(tmp_path):
     p = tmp_path / "t.toml"
     p.write_text(ISSUE_TOML.replace("force_multiplier = 0.65\n", ""))
     r = CliRunner().invoke(app, ["ocra", str(p), "--json"])
-    assert r.exit_code == 2 and "no force information" in r.output
+    assert r.exit_code == 3 and "no force information" in r.output  # ConfigError: the task file lacks it
 
 
 def test_infinite_index_when_no_recovery_at_all():

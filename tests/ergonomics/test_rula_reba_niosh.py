@@ -109,4 +109,4 @@ def test_niosh_cli_and_bad_input(tmp_path):
     assert d["hm"] == pytest.approx(0.625) and d["vm"] == pytest.approx(0.865) and d["fm"] == 0.88
     p.write_text(p.read_text().replace("load_kg = 10", "load_kg = -1"))
     r = CliRunner().invoke(app, ["niosh", str(p)])
-    assert r.exit_code == 2 and "load_kg" in r.output
+    assert r.exit_code == 3 and "load_kg" in r.output  # ConfigError: a lifts file is configuration

@@ -25,7 +25,7 @@ from typing import Iterable, Mapping
 import numpy as np
 
 from ..body.model import SEGMENTS, BodyModel
-from ..errors import CalibrationError
+from ..errors import CalibrationError, ConfigError, UsageError
 from ..io.recording import InputError, Recording
 from ..io.suit import Suit
 from ..rotations import (
@@ -130,7 +130,7 @@ def _window_quats(rec: Recording, col: int, where: str) -> np.ndarray:
     q = rec.quat[:, col]
     ok = np.all(np.isfinite(q), axis=-1)
     if ok.sum() < 3:
-        raise InputError(f"{where}: fewer than 3 valid orientation samples in the window")
+        raise CalibrationError(f"{where}: fewer than 3 valid orientation samples in the window")
     return q[ok]
 
 
@@ -169,7 +169,7 @@ def estimate_vcs(
         a = recording.acc[:, cols[seg]]
         a = a[np.all(np.isfinite(a), axis=-1) & (np.linalg.norm(a, axis=-1) > 1.0)]
         if len(a) < 3:
-            raise InputError(f"{where}: no valid accelerometer samples in the window")
+            raise CalibrationError(f"{where}: no valid accelerometer samples in the window")
         up = rotate(qm, a.mean(axis=0))
         up = up / np.linalg.norm(up)
         source = "accelerometer"
@@ -183,7 +183,7 @@ def estimate_vcs(
     h = fwd - np.dot(fwd, up) * up
     tilt = float(np.degrees(np.arcsin(np.clip(abs(np.dot(fwd, up)), 0, 1))))
     if np.linalg.norm(h) < np.sin(np.radians(20)):
-        raise InputError(
+        raise ConfigError(
             f"{where}: the forward axis {suit.vcs_forward_axis.tolist()} of the IMU is {tilt:.0f}° from horizontal; "
             "expected the axis that points anteriorly (check vcs.forward_axis in the suit file)"
         )
@@ -223,7 +223,7 @@ def pose_orientation(pose: str, segment: str, body: BodyModel | None = None) -> 
     numpy.ndarray, shape (4,)
     """
     if pose not in POSES:
-        raise InputError(f"unknown static pose {pose!r}; expected one of {POSES}")
+        raise UsageError(f"unknown static pose {pose!r}; expected one of {POSES}")
     d = SEGMENTS[segment]
     if pose == "npose" or d.kind not in _ARM_KINDS:
         return identity()
@@ -361,11 +361,11 @@ def functional_axis(
     ok = np.all(np.isfinite(q), axis=-1)
     q = q[ok]
     if len(q) < 10:
-        raise InputError(f"{where}: fewer than 10 valid samples")
+        raise CalibrationError(f"{where}: fewer than 10 valid samples")
     # Range of motion: largest angle from the mean orientation (robust to where the trial starts).
     rom = float(np.degrees(np.percentile(angle(multiply(conjugate(markley_mean(q)), q)), 98) * 2))
     if rom < min_range_deg:
-        raise InputError(
+        raise CalibrationError(
             f"{where}: too little motion ({rom:.1f}° of rotation); expected repeated movements of at least "
             f"{min_range_deg:.0f}° about the joint axis"
         )
@@ -391,7 +391,7 @@ def axis_in_segment(recording: Recording, suit: Suit, segment: str, axis_TRF: np
     q = relative(recording.quat[:, cols[other]], recording.quat[:, cols[segment]])
     q = q[np.all(np.isfinite(q), axis=-1)]
     if len(q) < 3:
-        raise InputError(f"trial {recording.source.get('path', '')}: too few samples with both {segment!r} and {other!r}")
+        raise CalibrationError(f"trial {recording.source.get('path', '')}: too few samples with both {segment!r} and {other!r}")
     return axis_mean(rotate(q, np.broadcast_to(axis_TRF, q.shape[:-1] + (3,))), reference=None).axis
 
 
@@ -436,7 +436,7 @@ def refine_functional(
     by_seg: dict[str, dict[int, tuple[np.ndarray, Movement, dict, Recording, bool]]] = {}
     for name, rec in trials.items():
         if name not in MOVEMENTS:
-            raise InputError(f"unknown functional movement {name!r}; expected one of {list(MOVEMENTS)}")
+            raise UsageError(f"unknown functional movement {name!r}; expected one of {list(MOVEMENTS)}")
         mv = MOVEMENTS[name]
         targets = [s for s in suit.segments if SEGMENTS[s].kind == mv.segment_kind]
         if not targets:
@@ -481,7 +481,7 @@ def refine_functional(
             sec = cols[s]
         sec = sec - np.dot(sec, a_p) * a_p
         if np.linalg.norm(sec) < 1e-3:
-            raise InputError(f"functional calibration of {seg!r}: the two axes are parallel")
+            raise CalibrationError(f"functional calibration of {seg!r}: the two axes are parallel")
         sec = sec / np.linalg.norm(sec)
         t = 3 - p - s
         M = np.zeros((3, 3))
@@ -628,7 +628,7 @@ def _domain(spec: HeadingSpec, suit: Suit, trials: list[Recording]) -> Calibrati
     """What the calibration applies to, from its (prepared) trials; they must share one frame."""
     earths = {recording_earth(r, suit.ecs) for r in trials}
     if len(earths) > 1:
-        raise InputError("calibration trials are in different earth frames: "
+        raise CalibrationError("calibration trials are in different earth frames: "
                          + "; ".join(sorted(e.describe() for e in earths)))
     first = trials[0]
     try:

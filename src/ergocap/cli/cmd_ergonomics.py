@@ -12,7 +12,7 @@ from rich.table import Table
 
 from ..errors import InputError, UsageError
 from ..io.jsonable import jsonable
-from ._common import console, errors, fail, note, pipeline
+from ._common import console, errors, note, pipeline
 from .main import app
 
 
@@ -26,11 +26,9 @@ def ocra_cmd(
     from ..ergonomics.ocra import compute_ocra, ocra_checklist
     from ..ergonomics.task import load_task
 
-    try:
+    with errors():
         task = load_task(task_path)
         res = compute_ocra(task)
-    except (InputError, ValueError) as e:
-        fail(str(e))
     if as_json:
         out = {k: v.to_dict() for k, v in res.items()}
         if checklist:
@@ -61,10 +59,8 @@ def niosh_cmd(
     """Revised NIOSH lifting equation: RWL and lifting index of each lift."""
     from ..ergonomics.niosh import lifting_index, load_lifting_tasks
 
-    try:
+    with errors():
         res = [lifting_index(x) for x in load_lifting_tasks(task_path)]
-    except InputError as e:
-        fail(str(e))
     if as_json:
         typer.echo(json.dumps(jsonable(res), indent=2))
         return

@@ -22,7 +22,8 @@ import numpy as np
 import typer
 from rich.table import Table
 
-from ..io.recording import InputError, Recording
+from ..io.recording import Recording
+from ..errors import ErgocapError
 from ._common import console
 from ._common import fail as _fail
 from .main import app
@@ -77,8 +78,8 @@ def calibrate_static_cmd(
         rec = read_session_csv(session, rate_hz=rate_hz, acc_unit=acc_unit, gyr_unit=gyr_unit, sensor_id=sensor_id)
         sec = read_sections(sections, rec.n_samples) if sections is not None else None
         res = calibrate_static(rec, sec, g=g)
-    except InputError as e:
-        _fail(str(e))
+    except ErgocapError as e:
+        _fail(str(e), e.exit_code)
     output.parent.mkdir(parents=True, exist_ok=True)
     res.calibration.sources[0]["command"] = "ergocap calibrate-imu static"
     res.calibration.save(output)
@@ -113,8 +114,8 @@ def calibrate_magnetometer_cmd(
         cal = res.calibration
         if merge is not None:
             cal = ImuCalibration.load(merge).merged(cal)
-    except InputError as e:
-        _fail(str(e))
+    except ErgocapError as e:
+        _fail(str(e), e.exit_code)
     output.parent.mkdir(parents=True, exist_ok=True)
     cal.save(output)
     t = Table(title=f"magnetometer calibration → {output}")
@@ -142,8 +143,8 @@ def apply_imu_calibration_cmd(
         cal = ImuCalibration.load(imu_calibration)
         rec = read_imu_input(input, rate_hz=rate_hz, acc_unit=acc_unit, gyr_unit=gyr_unit)
         out = cal.apply(rec)
-    except InputError as e:
-        _fail(str(e))
+    except ErgocapError as e:
+        _fail(str(e), e.exit_code)
     output.parent.mkdir(parents=True, exist_ok=True)
     if output.suffix == ".parquet":
         from ..io import write_recording_parquet
@@ -194,8 +195,8 @@ def fuse_cmd(
         if imu_calibration is not None:
             rec = ImuCalibration.load(imu_calibration).apply(rec)
         res = fuse(rec, mode=mode, offline=offline)
-    except InputError as e:
-        _fail(str(e))
+    except ErgocapError as e:
+        _fail(str(e), e.exit_code)
     if len(res.recording.sensor_ids) != 1:
         _fail(f"the CSV output holds one sensor; the input has {len(res.recording.sensor_ids)}")
     output.parent.mkdir(parents=True, exist_ok=True)

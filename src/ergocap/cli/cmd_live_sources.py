@@ -12,6 +12,7 @@ from typing import Optional
 
 import typer
 
+from ..errors import ErgocapError
 from ._common import console
 from ._common import fail as _fail
 from .main import app
@@ -137,13 +138,14 @@ def record(
     rotate_min: float = typer.Option(10.0, "--rotate-min", help="Start a new part file every N minutes."),
 ) -> None:
     """Record a live source to disk (append-only, survives SIGKILL) without the pipeline."""
-    from ..io.recording import InputError
     from ..live.recorder import Recorder
     from ..live.sources import SourceSpecError, parse_source
 
     try:
         src = parse_source(source)
-    except (SourceSpecError, InputError, OSError) as e:
+    except ErgocapError as e:
+        _fail(str(e), e.exit_code)
+    except (SourceSpecError, OSError) as e:
         _fail(str(e))
     rec = Recorder(output, rotate_s=rotate_min * 60.0, meta={"source": source})
     rec.write_event("start", {"source": source})
@@ -188,12 +190,11 @@ def export_recording(
     """Export one worker of a live recording as a Parquet take for the batch commands."""
     from ..io import write_recording_parquet
     from ..io.live_recording import read_live_recording_trial
-    from ..io.recording import InputError
 
     try:
         r = read_live_recording_trial(directory, worker=worker)
-    except InputError as e:
-        _fail(str(e))
+    except ErgocapError as e:
+        _fail(str(e), e.exit_code)
     if output.suffix != ".parquet":
         _fail(f"-o {output}: expected a .parquet file")
     output.parent.mkdir(parents=True, exist_ok=True)

@@ -28,6 +28,7 @@ from ..imu_calibration.pendulum import THESIS_ETA_NMS, THESIS_RHO, THESIS_ZG_M, 
 from ..imu_calibration.pendulum_identify import identify_pendulum, read_angles_csv
 from ..io.recording import InputError
 from .cmd_imu import imu_app
+from ..errors import ErgocapError
 from ._common import console
 from ._common import fail as _fail
 from .main import app
@@ -47,8 +48,8 @@ def model_cmd(
     """Moment of inertia about the pivot and centre of mass of the Table 2 pendulum."""
     try:
         cfg = load_pendulum_config(config)
-    except InputError as e:
-        _fail(str(e))
+    except ErgocapError as e:
+        _fail(str(e), e.exit_code)
     geo = cfg.geometry
     d = {"derived_from_table_2": geo.to_dict() if geo is not None else None, "used": cfg.to_dict()}
     if as_json:
@@ -101,8 +102,8 @@ def simulate_cmd(
         _fail(f"--axis {axis!r}: expected x, y or z")
     try:
         cfg = load_pendulum_config(config)
-    except InputError as e:
-        _fail(str(e))
+    except ErgocapError as e:
+        _fail(str(e), e.exit_code)
     err = np.radians(_vec3(mounting_error_deg, "--mounting-error-deg"))
     truth = cfg.params(rho=rho, eta_Nms=eta_Nms, zg_m=zg_m)
     A = SensorErrorModel(**THESIS_ACCELEROMETER, unit="m/s^2", raw_unit="LSB")
@@ -154,8 +155,8 @@ def identify_cmd(
         cfg = load_pendulum_config(config)
         t, th = read_angles_csv(angles)
         res = identify_pendulum(t, th, cfg, where=str(angles), lines=None)
-    except InputError as e:
-        _fail(str(e))
+    except ErgocapError as e:
+        _fail(str(e), e.exit_code)
     d = res.to_dict() | {"source": str(angles)}
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
@@ -249,8 +250,8 @@ def calibrate_pendulum_cmd(
             guess = f"{initial}"
         out = calibrate_pendulum(trials, params, cfg.imu_distance_m, cfg.initial_angle_rad, ga, gg, window_s,
                                  pendulum_cov=pcov)
-    except InputError as e:
-        _fail(str(e))
+    except ErgocapError as e:
+        _fail(str(e), e.exit_code)
     src = {"trials": [str(x_trial), str(y_trial), str(z_trial)], "pendulum": ident,
            "imu_distance_m": cfg.imu_distance_m, "window_s": window_s, "first_guess": guess}
     cal = out.calibration(sensor_id, src)

@@ -173,7 +173,7 @@ def assess(time_s: NDArray[np.float64], angle_names: Sequence[str], angles_rad: 
         for limb in ("right", "left"):
             try:
                 m, _ = mvc_from_torques(torques["torques_Nm"], torques["names"], torques["limits_Nm"], limb)
-            except ValueError:
+            except ConfigError:  # no torque of this limb has a limit: its force is not measured
                 continue
             fe = ForceExposure(tb, task.force_interpolation)
             fe.update(m)
@@ -261,7 +261,7 @@ def assessment_from_stages(trial: str, task: TaskFile, time_s: NDArray[np.float6
                             f"(proposed cycle_time_s = {cyc['period_s']:.1f})"))
     try:
         ocra = compute_ocra(task, posture_res, force_res, measured.name, limb_notes)
-    except ValueError as e:  # a multiplier the task file neither gives nor the take measures
+    except ConfigError as e:  # a multiplier the task file neither gives nor the take measures
         raise ConfigError(f"{trial}: {e}") from None
     checklist = ocra_checklist(task, posture_res)
     for side in rula:

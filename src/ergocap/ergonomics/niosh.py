@@ -28,7 +28,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..io.files import read_toml_file
-from ..io.recording import InputError
+from ..errors import ConfigError
 
 __all__ = ["LiftingTask", "lifting_index", "load_lifting_tasks", "FM_TABLE", "SOURCE"]
 
@@ -103,34 +103,34 @@ _KEYS = {"name", "load_kg", "horizontal_cm", "vertical_cm", "travel_cm", "asymme
 def _lift(d: Mapping[str, Any], where: str) -> LiftingTask:
     bad = sorted(set(d) - _KEYS)
     if bad:
-        raise InputError(f"{where}: unknown key(s) {', '.join(map(repr, bad))} (allowed: {', '.join(sorted(_KEYS))})")
+        raise ConfigError(f"{where}: unknown key(s) {', '.join(map(repr, bad))} (allowed: {', '.join(sorted(_KEYS))})")
     vals: dict[str, Any] = {}
     for k in ("load_kg", "horizontal_cm", "vertical_cm", "travel_cm", "asymmetry_deg", "frequency_per_min"):
         if k not in d:
-            raise InputError(f"{where}: missing required key {k!r}")
+            raise ConfigError(f"{where}: missing required key {k!r}")
         v = d[k]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
-            raise InputError(f"{where}.{k}: expected a finite number >= 0, got {v!r}")
+            raise ConfigError(f"{where}.{k}: expected a finite number >= 0, got {v!r}")
         vals[k] = float(v)
     if vals["asymmetry_deg"] > 180:
-        raise InputError(f"{where}.asymmetry_deg: must be <= 180, got {vals['asymmetry_deg']:g}")
+        raise ConfigError(f"{where}.asymmetry_deg: must be <= 180, got {vals['asymmetry_deg']:g}")
     dur = d.get("duration", "long")
     if dur not in _DUR:
-        raise InputError(f"{where}.duration: must be one of {', '.join(_DUR)}, got {dur!r}")
+        raise ConfigError(f"{where}.duration: must be one of {', '.join(_DUR)}, got {dur!r}")
     cp = d.get("coupling", "fair")
     if cp not in _CM:
-        raise InputError(f"{where}.coupling: must be one of {', '.join(_CM)}, got {cp!r}")
+        raise ConfigError(f"{where}.coupling: must be one of {', '.join(_CM)}, got {cp!r}")
     return LiftingTask(duration=dur, coupling=cp, name=str(d.get("name", "lift")), **vals)
 
 
 def load_lifting_tasks(path: str | Path) -> list[LiftingTask]:
-    """Read ``[[lifts]]`` tables from a TOML file (unknown keys and bad values raise InputError)."""
+    """Read ``[[lifts]]`` tables from a TOML file (unknown keys and bad values raise ConfigError)."""
     path = Path(path)
     d = read_toml_file(path, "lifting task file")
     bad = sorted(set(d) - {"lifts"})
     if bad:
-        raise InputError(f"{path}: unknown top-level key(s) {', '.join(map(repr, bad))} (expected [[lifts]])")
+        raise ConfigError(f"{path}: unknown top-level key(s) {', '.join(map(repr, bad))} (expected [[lifts]])")
     lifts = d.get("lifts")
     if not isinstance(lifts, list) or not lifts:
-        raise InputError(f"{path}: at least one [[lifts]] table is required")
+        raise ConfigError(f"{path}: at least one [[lifts]] table is required")
     return [_lift(x, f"{path}: [[lifts]] #{i + 1}") for i, x in enumerate(lifts)]

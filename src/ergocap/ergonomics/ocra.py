@@ -26,6 +26,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ..errors import ConfigError, InputError, UsageError
 from .ocra_tables import OcraTables, PostureMovement, get_tables
 
 __all__ = [
@@ -62,20 +63,20 @@ def force_multiplier(mvc_pct: float, tables: OcraTables | None = None, interpola
     t = (tables or get_tables()).force.value
     x, y = np.asarray(t["mvc_pct"]), np.asarray(t["multiplier"])
     if not math.isfinite(mvc_pct) or mvc_pct < 0:
-        raise ValueError(f"%MVC must be a finite number >= 0, got {mvc_pct}")
+        raise UsageError(f"%MVC must be a finite number >= 0, got {mvc_pct}")
     if interpolation == "linear":
         return float(np.interp(mvc_pct, x, y))
     if interpolation == "column":
         i = int(np.searchsorted(x, mvc_pct, side="right")) - 1
         return float(y[max(i, 0)])
-    raise ValueError(f"interpolation must be 'linear' or 'column', got {interpolation!r}")
+    raise ConfigError(f"interpolation must be 'linear' or 'column', got {interpolation!r}")
 
 
 def force_multiplier_from_borg(borg: float, tables: OcraTables | None = None, interpolation: str = "linear") -> float:
     """FoM from a CR-10 Borg rating (the second row of Table 12: Borg b ↔ 10·b %MVC)."""
     t = (tables or get_tables()).force.value
     if not math.isfinite(borg) or not 0 <= borg <= 10:
-        raise ValueError(f"Borg CR-10 rating must be within 0..10, got {borg}")
+        raise ConfigError(f"Borg CR-10 rating must be within 0..10, got {borg}")
     # The two rows are proportional (Borg 0.5..5 ↔ 5..50 %), so one interpolation serves both.
     return force_multiplier(float(np.interp(borg, t["borg"], t["mvc_pct"], left=borg * 10, right=borg * 10)),
                             tables, interpolation)
@@ -100,9 +101,9 @@ def mvc_from_actions(durations_s: ArrayLike, max_activity: ArrayLike, cycle_time
     """
     d, a = np.asarray(durations_s, float), np.asarray(max_activity, float)
     if d.shape != a.shape:
-        raise ValueError(f"durations {d.shape} and activities {a.shape} differ in shape")
+        raise UsageError(f"durations {d.shape} and activities {a.shape} differ in shape")
     if cycle_time_s <= 0:
-        raise ValueError(f"cycle time must be > 0, got {cycle_time_s}")
+        raise ConfigError(f"cycle time must be > 0, got {cycle_time_s}")
     return float(100.0 * np.sum(d * a) / cycle_time_s)
 
 
@@ -159,7 +160,7 @@ def mvc_from_torques(torques_Nm: ArrayLike, names: Sequence[str], limits_Nm: Map
             den.append(lim[key])
             used.append(n)
     if not cols:
-        raise ValueError(f"no {side} torque column has a limit (columns {list(names)}, limits {sorted(lim)})")
+        raise ConfigError(f"no {side} torque column has a limit (columns {list(names)}, limits {sorted(lim)})")
     r = np.abs(tau[:, cols]) / np.asarray(den)
     with np.errstate(all="ignore"):
         out = 100.0 * np.max(np.where(np.isnan(r), -np.inf, r), axis=1)
@@ -215,7 +216,7 @@ class ForceExposure:
     def multiplier(self) -> tuple[float, str]:
         """``(FoM, how it was obtained)``; the peak rule overrides the mean."""
         if not self.frames:
-            raise ValueError("no valid force frame (all gaps)")
+            raise InputError("no valid force frame (all gaps)")
         pk = self.tables.force.value["peak"]
         if self.peak_share >= pk["share"]:
             return pk["multiplier"], (f"peak rule: {100 * self.peak_share:.1f} % of the time above "
@@ -378,7 +379,7 @@ class PostureExposure:
         """Add a chunk of frames ``(n, D)`` in ``config.angle_names`` order."""
         a = np.asarray(angles_rad, float)
         if a.ndim != 2 or a.shape[1] != len(self.config.angle_names):
-            raise ValueError(f"angle chunk must be (n, {len(self.config.angle_names)}), got {a.shape}")
+            raise UsageError(f"angle chunk must be (n, {len(self.config.angle_names)}), got {a.shape}")
         n = a.shape[0]
         deg = {c: np.degrees(a[:, c]) for c in self._cols}
         fin = {c: np.isfinite(deg[c]) for c in self._cols}
@@ -468,7 +469,7 @@ class PostureExposure:
                 best = (mult, f"{m.joint}: {m.name} for {100 * sh:.1f} % of the time")
         measured = [v for v in jm.values() if v is not None]
         if not measured:
-            raise ValueError(f"{self.config.side} limb: no posture could be measured "
+            raise InputError(f"{self.config.side} limb: no posture could be measured "
                              f"(no {self.config.side}_shoulder/elbow/wrist angle and no grip share)")
         pom = min(measured)
         driver = best[1] if pom < 1.0 else "no awkward posture for 25 % of the time or more"
@@ -524,7 +525,7 @@ def recovery_multiplier(tables: OcraTables, hours: float) -> float:
     """RcM from hours without adequate recovery (0-8); fractional hours interpolate linearly."""
     row = tables.recovery.value
     if not 0 <= hours <= len(row) - 1:
-        raise ValueError(f"hours without adequate recovery must be within 0..{len(row) - 1}, got {hours}")
+        raise ConfigError(f"hours without adequate recovery must be within 0..{len(row) - 1}, got {hours}")
     return float(np.interp(hours, np.arange(len(row)), row))
 
 
@@ -663,14 +664,14 @@ def compute_ocra(task: "TaskFile", posture: Mapping[str, PostureResult] | None =
 
     Raises
     ------
-    ValueError
+    ConfigError
         When a multiplier has neither a value nor the inputs to compute it.
     """
     tb = get_tables(task.table_version)
     kf = tb.kf.value
     mname = measured_task or task.tasks[0].name
     if mname not in [t.name for t in task.tasks]:
-        raise ValueError(f"measured task {mname!r} is not in {task.source}")
+        raise ConfigError(f"measured task {mname!r} is not in {task.source}")
     posture, force = posture or {}, force or {}
     total_min = sum(t.net_duration_min for t in task.tasks)
     sh = task.shift
@@ -716,7 +717,7 @@ def compute_ocra(task: "TaskFile", posture: Mapping[str, PostureResult] | None =
                 fom = force_multiplier_from_borg(lt.borg, tb, task.force_interpolation)
                 tsrc["force_multiplier"] = f"Borg CR-10 {lt.borg:g}, Table 12 ({task.force_interpolation}); {tb.force.cite()}"
             else:
-                raise ValueError(f"{where}: no force information: give force_multiplier, mvc_pct or borg, "
+                raise ConfigError(f"{where}: no force information: give force_multiplier, mvc_pct or borg, "
                                  "or a recording with joint torques (--wrench) or muscle activity")
             pk = tb.force.value["peak"]
             if lt.borg_peak_share is not None and lt.borg_peak_share >= pk["share"] and lt.force_multiplier is None:
@@ -732,7 +733,7 @@ def compute_ocra(task: "TaskFile", posture: Mapping[str, PostureResult] | None =
                 if pr.missing:
                     lnotes.append(f"{limb}: not measured, taken as absent: {', '.join(pr.missing)}")
             else:
-                raise ValueError(f"{where}: no posture information: give posture_multiplier or a recording")
+                raise ConfigError(f"{where}: no posture information: give posture_multiplier or a recording")
             if lt.repetitiveness_multiplier is not None:
                 rem, tsrc["repetitiveness_multiplier"] = lt.repetitiveness_multiplier, "task file"
             else:

@@ -1,7 +1,7 @@
 """Task description files (TOML) for the OCRA index and the NIOSH lifting equation.
 
 Every key is checked: an unknown key, a wrong type or an impossible value raises
-:class:`ergocap.io.recording.InputError` naming the file and the key. The OCRA form::
+:class:`ergocap.errors.ConfigError` naming the file and the key. The OCRA form::
 
     table_version = "iso11228-3:2007"        # or "ocra-updated:2008"
     force_interpolation = "linear"           # or "column" (optional)
@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
+from ..errors import ConfigError
 from ..io.files import read_toml_file
-from ..io.recording import InputError
 from .ocra_tables import TABLES
 
 __all__ = ["LimbTask", "OcraTask", "Shift", "TaskFile", "load_task", "task_from_dict", "MIN_ACTION_S"]
@@ -124,8 +124,8 @@ class _Ctx:
     def __init__(self, src: str) -> None:
         self.src = src
 
-    def err(self, where: str, msg: str) -> InputError:
-        return InputError(f"{self.src}: {where}: {msg}")
+    def err(self, where: str, msg: str) -> ConfigError:
+        return ConfigError(f"{self.src}: {where}: {msg}")
 
     def keys(self, d: Any, allowed: set[str], where: str) -> Mapping[str, Any]:
         if not isinstance(d, Mapping):
@@ -188,7 +188,7 @@ def task_from_dict(d: Mapping[str, Any], source: str = "<task>") -> TaskFile:
 
     Raises
     ------
-    InputError
+    ConfigError
         Naming ``source`` and the offending key.
     """
     c = _Ctx(source)
@@ -242,7 +242,7 @@ def load_task(path: str | Path) -> TaskFile:
 
     Raises
     ------
-    InputError
+    InputError, ConfigError
         Unreadable TOML, unknown keys or impossible values, naming the file and key.
     """
     path = Path(path)

@@ -37,6 +37,7 @@ import numpy as np
 
 from ..segments import SEGMENTS
 from .files import read_toml_file
+from ..errors import ConfigError
 from .recording import InputError, Recording
 
 __all__ = ["Suit", "load_suit", "parse_axis", "ECS_UP"]
@@ -72,13 +73,13 @@ def parse_axis(text: str, where: str = "axis") -> np.ndarray:
     if isinstance(text, (list, tuple)):
         v = np.asarray(text, dtype=float)
         if v.shape != (3,) or not np.linalg.norm(v) > 0:
-            raise InputError(f"{where}: expected 3 numbers with non-zero length, got {text!r}")
+            raise ConfigError(f"{where}: expected 3 numbers with non-zero length, got {text!r}")
         return v / np.linalg.norm(v)
     t = str(text).strip().lower()
     sign = -1.0 if t.startswith("-") else 1.0
     t = t.lstrip("+-")
     if t not in _AXES:
-        raise InputError(f"{where}: expected one of x, y, z, -x, -y, -z, got {text!r}")
+        raise ConfigError(f"{where}: expected one of x, y, z, -x, -y, -z, got {text!r}")
     v = np.zeros(3)
     v[_AXES[t]] = sign
     return v
@@ -173,38 +174,40 @@ def load_suit(path: str | Path) -> Suit:
     Raises
     ------
     InputError
+        The file cannot be read or parsed.
+    ConfigError
         Naming the file and the field that is missing or malformed.
     """
     path = Path(path)
     data = read_toml_file(path, "suit file")
     segs = data.get("segments")
     if not isinstance(segs, dict) or not segs:
-        raise InputError(f"suit file {path}: needs a [segments] table mapping segment names to sensor ids or globs")
+        raise ConfigError(f"suit file {path}: needs a [segments] table mapping segment names to sensor ids or globs")
     for seg, pat in segs.items():
         if seg not in SEGMENTS:
-            raise InputError(f"suit file {path}: segments.{seg}: unknown segment; expected one of {list(SEGMENTS)}")
+            raise ConfigError(f"suit file {path}: segments.{seg}: unknown segment; expected one of {list(SEGMENTS)}")
         if not isinstance(pat, str) or not pat:
-            raise InputError(f"suit file {path}: segments.{seg}: expected a sensor id or file glob string")
+            raise ConfigError(f"suit file {path}: segments.{seg}: expected a sensor id or file glob string")
     ecs = str(data.get("ecs", "ENU")).upper()
     if ecs not in ECS_UP:
-        raise InputError(f"suit file {path}: ecs = {ecs!r}: expected one of {list(ECS_UP)}")
+        raise ConfigError(f"suit file {path}: ecs = {ecs!r}: expected one of {list(ECS_UP)}")
     vcs = data.get("vcs", {})
     vseg = vcs.get("segment", "pelvis" if "pelvis" in segs else "chest")
     if vseg not in segs:
-        raise InputError(f"suit file {path}: vcs.segment = {vseg!r} has no sensor in [segments]")
+        raise ConfigError(f"suit file {path}: vcs.segment = {vseg!r} has no sensor in [segments]")
     fwd = parse_axis(vcs.get("forward_axis", "x"), where=f"suit file {path}: vcs.forward_axis")
     heading = vcs.get("heading")
     if heading is not None and heading not in _HEADING_MOVEMENTS:
-        raise InputError(f"suit file {path}: vcs.heading = {heading!r}: expected one of {list(_HEADING_MOVEMENTS)}")
+        raise ConfigError(f"suit file {path}: vcs.heading = {heading!r}: expected one of {list(_HEADING_MOVEMENTS)}")
     alignment = str(data.get("heading_alignment", "none"))
     if alignment not in HEADING_ALIGNMENTS:
-        raise InputError(f"suit file {path}: heading_alignment = {alignment!r}: expected one of {list(HEADING_ALIGNMENTS)}")
+        raise ConfigError(f"suit file {path}: heading_alignment = {alignment!r}: expected one of {list(HEADING_ALIGNMENTS)}")
     subject = data.get("subject", {})
     if not isinstance(subject, dict):
-        raise InputError(f"suit file {path}: [subject] must be a table")
+        raise ConfigError(f"suit file {path}: [subject] must be a table")
     for seg in subject.get("lengths_m", {}):
         if seg not in SEGMENTS:
-            raise InputError(f"suit file {path}: subject.lengths_m.{seg}: unknown segment")
+            raise ConfigError(f"suit file {path}: subject.lengths_m.{seg}: unknown segment")
     return Suit(
         name=str(data.get("name", path.stem)),
         segments=dict(segs),

@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..io.recording import MarkerRecording
-from ..rotations import angle, as_matrix, conjugate, from_matrix, markley_mean, multiply
+from ..rotations import angle, conjugate, from_matrix, markley_mean, multiply
 from ..kinematics.angles import joint_angles
 
 __all__ = [
