@@ -219,11 +219,20 @@ def test_measured_posture_and_force_enter_the_index():
         compute_ocra(t, None, {"right": (0.65, "x")})
 
 
-def test_checklist_runs():
+def test_checklist_scores_of_the_issue_task():
+    """Worked by hand from the §1.9 tables: 20 actions / 30 s = 40/min → frequency item 3
+    (anchors 30/min → 1, 40/min → 3); Borg 2 → no force item; no measured posture, CT 30 s →
+    no stereotypy; 4 h without recovery → ×1.33; 440 min → ×1.0. Score 3 × 1.33 = 3.99, green
+    (≤ 7.5). Borg 3 (moderate force through the cycle) adds 8: (3 + 8) × 1.33 = 14.63, red
+    (14.1-22.5)."""
     c = ocra_checklist(_task(ISSUE_TOML.replace("force_multiplier = 0.65", "borg = 2")))["right"]
     assert c["items"]["frequency"] == pytest.approx(3.0)
+    assert c["items"]["force"] == 0.0 and c["items"]["posture"] == 0.0
     assert c["items"]["recovery_multiplier"] == pytest.approx(1.33)
-    assert c["band"] in ("green", "yellow", "light_red", "red", "purple")
+    assert c["score"] == pytest.approx(3.99) and c["band"] == "green"
+    c3 = ocra_checklist(_task(ISSUE_TOML.replace("force_multiplier = 0.65", "borg = 3")))["right"]
+    assert c3["items"]["force"] == 8.0
+    assert c3["score"] == pytest.approx(14.63) and c3["band"] == "red"
 
 
 def test_detect_cycles():

@@ -10,8 +10,8 @@ from typer.testing import CliRunner
 
 from ergocap.cli.main import app
 from ergocap.ergonomics.niosh import LiftingTask, lifting_index
-from ergocap.ergonomics.reba import RebaConfig, RebaStage, reba_scores
-from ergocap.ergonomics.rula import RulaStage, rula_scores
+from ergocap.ergonomics.reba import RebaConfig, reba_scores
+from ergocap.ergonomics.rula import rula_scores
 from ergocap.ergonomics.rula_reba_tables import REBA_A, REBA_B, REBA_C, RULA_A, RULA_B, RULA_C
 
 REF = Path(__file__).resolve().parents[2] / ".." / "shared" / "reference"
@@ -77,7 +77,7 @@ def test_rula_known_postures():
                                                "trunk_lateral_bending"}
 
 
-def test_gaps_withhold_the_score_and_step_matches_batch():
+def test_gaps_withhold_the_score_and_one_frame_scores_as_in_the_batch():
     names = ["right_shoulder_flexion", "right_elbow_flexion", "right_wrist_flexion"]
     rng = np.random.default_rng(2)
     a = np.radians(rng.uniform(-40, 120, size=(300, 3)))
@@ -85,9 +85,9 @@ def test_gaps_withhold_the_score_and_step_matches_batch():
     r, e = rula_scores(a, names), reba_scores(a, names)
     assert not r.valid[10] and r.score[10] == 0 and e.score[10] == 0
     assert r.summary()["gap_share"] == pytest.approx(1 / 300)
-    rs, es = RulaStage(names), RebaStage(names)
-    assert [rs.step(f) for f in a[:50]] == list(r.score[:50])
-    assert [es.step(f) for f in a[:50]] == list(e.score[:50])
+    # Frame by frame (what a live tick of one frame runs) = the whole take at once.
+    assert [int(rula_scores(f[None], names).score[0]) for f in a[:50]] == list(r.score[:50])
+    assert [int(reba_scores(f[None], names).score[0]) for f in a[:50]] == list(e.score[:50])
 
 
 def test_niosh1():

@@ -1,8 +1,9 @@
-"""Shared helpers of the posture scores: angle look-up by name, action-level summaries."""
+"""What RULA and REBA share: angle look-up by name, the common options, results and summaries."""
 
 from __future__ import annotations
 
-from typing import Sequence
+from dataclasses import dataclass, fields
+from typing import Any, ClassVar, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -88,3 +89,66 @@ def distribution(scores: NDArray, valid: NDArray[np.bool_], top: int) -> dict[in
 def level_shares(dist: dict[int, float], levels: Sequence[tuple[int, int, str]]) -> dict[str, float]:
     """Share of time in each ``(low, high, label)`` action level."""
     return {lab: float(sum(dist.get(k, 0.0) for k in range(lo, hi + 1))) for lo, hi, lab in levels}
+
+
+@dataclass(frozen=True)
+class PostureScoreConfig:
+    """Options RULA and REBA share (one side).
+
+    Attributes
+    ----------
+    side : {"right", "left"}
+    neutral_tol_deg : float
+        A wrist or trunk within this of 0° counts as "neutral"/"upright" and a neck
+        beyond ``-tol`` as extended (5°: about the static accuracy of IMU joint angles;
+        exact zero never occurs in measured data).
+    abducted_deg : float
+        Upper-arm abduction above which the "+1 abducted" adjustment applies.
+    wrist_deviation_deg, twist_end_range_deg : float
+        "+1 deviated" of the wrist and "end of twisting range" (forearm rotation).
+    twist_deg, side_bend_deg : float
+        Neck and trunk "+1 twisted" and "+1 side-bent".
+    shoulder_raised, arm_supported : bool
+    """
+
+    side: str = "right"
+    neutral_tol_deg: float = 5.0
+    abducted_deg: float = 20.0
+    wrist_deviation_deg: float = 10.0
+    twist_end_range_deg: float = 60.0
+    twist_deg: float = 10.0
+    side_bend_deg: float = 10.0
+    shoulder_raised: bool = False
+    arm_supported: bool = False
+
+
+@dataclass
+class PostureScores:
+    """Per-frame scores of one side: int8 arrays (0 where ``valid`` is False), ``valid``,
+    ``assumed`` (angles scored as neutral because the suit does not measure them).
+
+    Subclasses declare their part scores as fields before ``score``, and ``TOP``,
+    ``LEVELS`` and ``SOURCE`` for :meth:`summary`."""
+
+    TOP: ClassVar[int]
+    LEVELS: ClassVar[tuple[tuple[int, int, str], ...]]
+    SOURCE: ClassVar[str]
+
+    def mask_invalid(self) -> None:
+        """Zero every score array of the frames that could not be scored."""
+        bad = ~self.valid
+        if bad.any():
+            for f in fields(self):
+                v = getattr(self, f.name)
+                if isinstance(v, np.ndarray) and v.dtype == np.int8:
+                    v[bad] = 0
+
+    def summary(self) -> dict[str, Any]:
+        """Score distribution, action-level shares, the worst and median score, gaps."""
+        dist = distribution(self.score, self.valid, self.TOP)
+        v = self.score[self.valid]
+        return {"distribution": dist, "levels": level_shares(dist, self.LEVELS),
+                "max": int(v.max()) if v.size else None, "median": float(np.median(v)) if v.size else None,
+                "gap_share": float(1 - self.valid.mean()) if self.valid.size else 0.0,
+                "assumed_neutral": sorted(set(self.assumed)), "source": self.SOURCE}
+

@@ -11,40 +11,32 @@ implementation (rs9000/ergonomics) scores it 2, which ``tests`` pin as a regress
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import ClassVar, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._posture import Angles, clamp, select, distribution, level_shares
+from ._posture import Angles, PostureScoreConfig, PostureScores, clamp, select
 from .rula_reba_tables import REBA_A, REBA_B, REBA_C, SOURCE
 
-__all__ = ["RebaConfig", "RebaResult", "reba_scores", "RebaStage", "REBA_LEVELS"]
+__all__ = ["RebaConfig", "RebaResult", "reba_scores", "REBA_LEVELS"]
 
 #: Action levels (ergonomics_tables.md §3.4, [A]).
 REBA_LEVELS = ((1, 1, "negligible"), (2, 3, "low"), (4, 7, "medium"), (8, 10, "high"), (11, 15, "very high"))
 
 
 @dataclass(frozen=True)
-class RebaConfig:
-    """REBA options for one side.
+class RebaConfig(PostureScoreConfig):
+    """REBA options for one side: the shared ones (:class:`PostureScoreConfig`) and
 
     Attributes
     ----------
-    side : {"right", "left"}
-    neutral_tol_deg : float
-        Trunk within this of 0° is upright; a neck beyond ``-tol`` is extended (see RULA).
-    abducted_deg, rotated_deg : float
-        Upper-arm abduction / |internal-external rotation| for the "+1 abducted or rotated".
-    wrist_deviation_deg, twist_end_range_deg : float
-        "+1 deviated or twisted" of the wrist (forearm rotation for the twist).
-    twist_deg, side_bend_deg : float
-        Neck and trunk "+1 twisted or side-bent".
+    rotated_deg : float
+        |Upper-arm internal-external rotation| for the "+1 abducted or rotated".
     unilateral : bool
         Legs base 2 (one-legged or unstable) instead of 1 (bilateral, walking, sitting).
     sitting : bool
         No knee-flexion adjustment when seated.
-    shoulder_raised, arm_supported : bool
     load : int
         Load/force score 0-3 (added to A).
     coupling : int
@@ -53,26 +45,21 @@ class RebaConfig:
         0-3 (added to C).
     """
 
-    side: str = "right"
-    neutral_tol_deg: float = 5.0
-    abducted_deg: float = 20.0
     rotated_deg: float = 45.0
-    wrist_deviation_deg: float = 10.0
-    twist_end_range_deg: float = 60.0
-    twist_deg: float = 10.0
-    side_bend_deg: float = 10.0
     unilateral: bool = False
     sitting: bool = False
-    shoulder_raised: bool = False
-    arm_supported: bool = False
     load: int = 0
     coupling: int = 0
     activity: int = 0
 
 
 @dataclass
-class RebaResult:
+class RebaResult(PostureScores):
     """Per-frame REBA scores of one side (int8; 0 where ``valid`` is False)."""
+
+    TOP: ClassVar[int] = 15
+    LEVELS: ClassVar[tuple[tuple[int, int, str], ...]] = REBA_LEVELS
+    SOURCE: ClassVar[str] = SOURCE
 
     neck: NDArray[np.int8]
     trunk: NDArray[np.int8]
@@ -89,14 +76,6 @@ class RebaResult:
     valid: NDArray[np.bool_]
     assumed: list[str] = field(default_factory=list)
 
-    def summary(self) -> dict[str, Any]:
-        """Score distribution, action-level shares, the worst and median score, gaps."""
-        dist = distribution(self.score, self.valid, 15)
-        v = self.score[self.valid]
-        return {"distribution": dist, "levels": level_shares(dist, REBA_LEVELS),
-                "max": int(v.max()) if v.size else None, "median": float(np.median(v)) if v.size else None,
-                "gap_share": float(1 - self.valid.mean()) if self.valid.size else 0.0,
-                "assumed_neutral": sorted(set(self.assumed)), "source": SOURCE}
 
 
 def reba_scores(angles_rad: ArrayLike, angle_names: Sequence[str], config: RebaConfig | None = None) -> RebaResult:
@@ -144,19 +123,5 @@ def reba_scores(angles_rad: ArrayLike, angle_names: Sequence[str], config: RebaC
     g = clamp(sc + c.activity, 1, 15)
     valid = ~A.invalid
     res = RebaResult(nk, tk, lg, ua, la, wr, ta.astype(np.int8), tb.astype(np.int8), sa, sb, sc, g, valid, A.assumed)
-    for k in ("neck", "trunk", "legs", "upper_arm", "lower_arm", "wrist", "table_a", "table_b", "score_a", "score_b",
-              "score_c", "score"):
-        getattr(res, k)[~valid] = 0
+    res.mask_invalid()
     return res
-
-
-class RebaStage:
-    """Live REBA: :meth:`step` scores one frame with the batch kernel."""
-
-    def __init__(self, angle_names: Sequence[str], config: RebaConfig | None = None) -> None:
-        self.angle_names = tuple(angle_names)
-        self.config = config or RebaConfig()
-
-    def step(self, angles_rad: ArrayLike) -> int:
-        """Score of one frame ``(D,)`` (0 for a frame with a gap)."""
-        return int(reba_scores(np.asarray(angles_rad, float)[None, :], self.angle_names, self.config).score[0])

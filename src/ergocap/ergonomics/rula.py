@@ -11,15 +11,15 @@ example has no neck or pelvis IMU) is scored from an assumed neutral angle and l
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any, ClassVar, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from ._posture import Angles, clamp, select, distribution, level_shares
+from ._posture import Angles, PostureScoreConfig, PostureScores, clamp, select
 from .rula_reba_tables import RULA_A, RULA_B, RULA_C, SOURCE
 
-__all__ = ["RulaConfig", "RulaResult", "rula_scores", "RulaStage", "RULA_LEVELS"]
+__all__ = ["RulaConfig", "RulaResult", "rula_scores", "RULA_LEVELS"]
 
 #: Action levels of the grand score (ergonomics_tables.md §2.5, [A]).
 RULA_LEVELS = ((1, 2, "acceptable"), (3, 4, "investigate further"), (5, 6, "investigate, change soon"),
@@ -27,37 +27,18 @@ RULA_LEVELS = ((1, 2, "acceptable"), (3, 4, "investigate further"), (5, 6, "inve
 
 
 @dataclass(frozen=True)
-class RulaConfig:
-    """RULA options for one side.
+class RulaConfig(PostureScoreConfig):
+    """RULA options for one side: the shared ones (:class:`PostureScoreConfig`) and
 
     Attributes
     ----------
-    side : {"right", "left"}
-    neutral_tol_deg : float
-        A wrist or trunk within this of 0° counts as "neutral"/"upright" and a neck
-        beyond ``-tol`` as extended (5°: about the static accuracy of IMU joint angles;
-        exact zero never occurs in measured data).
-    abducted_deg : float
-        Upper-arm abduction above which the "+1 abducted" adjustment applies.
-    wrist_deviation_deg, twist_end_range_deg, twist_deg, side_bend_deg : float
-        Thresholds of the "+1 deviated", "end of twisting range" (forearm rotation),
-        "+1 twisted" and "+1 side-bent" adjustments.
-    shoulder_raised, arm_supported, across_midline, legs_supported : bool
+    across_midline, legs_supported : bool
     muscle_use_a, muscle_use_b : int
         +1 when the posture is mainly static (> 1 min) or repeated >= 4 times/min.
     force_a, force_b : int
         Force/load score 0-3.
     """
 
-    side: str = "right"
-    neutral_tol_deg: float = 5.0
-    abducted_deg: float = 20.0
-    wrist_deviation_deg: float = 10.0
-    twist_end_range_deg: float = 60.0
-    twist_deg: float = 10.0
-    side_bend_deg: float = 10.0
-    shoulder_raised: bool = False
-    arm_supported: bool = False
     across_midline: bool = False
     legs_supported: bool = True
     muscle_use_a: int = 0
@@ -67,8 +48,12 @@ class RulaConfig:
 
 
 @dataclass
-class RulaResult:
+class RulaResult(PostureScores):
     """Per-frame RULA scores of one side (int8; 0 where ``valid`` is False)."""
+
+    TOP: ClassVar[int] = 7
+    LEVELS: ClassVar[tuple[tuple[int, int, str], ...]] = RULA_LEVELS
+    SOURCE: ClassVar[str] = SOURCE
 
     upper_arm: NDArray[np.int8]
     lower_arm: NDArray[np.int8]
@@ -82,15 +67,6 @@ class RulaResult:
     score: NDArray[np.int8]
     valid: NDArray[np.bool_]
     assumed: list[str] = field(default_factory=list)
-
-    def summary(self) -> dict[str, Any]:
-        """Score distribution, action-level shares, the worst and median score, gaps."""
-        dist = distribution(self.score, self.valid, 7)
-        v = self.score[self.valid]
-        return {"distribution": dist, "levels": level_shares(dist, RULA_LEVELS),
-                "max": int(v.max()) if v.size else None, "median": float(np.median(v)) if v.size else None,
-                "gap_share": float(1 - self.valid.mean()) if self.valid.size else 0.0,
-                "assumed_neutral": sorted(set(self.assumed)), "source": SOURCE}
 
 
 def _upper_arm(flex: NDArray, abd: NDArray, c: Any) -> NDArray:
@@ -136,24 +112,5 @@ def rula_scores(angles_rad: ArrayLike, angle_names: Sequence[str], config: RulaC
     g = RULA_C[sa - 1, sb - 1].astype(np.int8)
     valid = ~A.invalid
     res = RulaResult(ua, la, wr, tw, nk, tk, lg, sa, sb, g, valid, A.assumed)
-    for k in ("upper_arm", "lower_arm", "wrist", "wrist_twist", "neck", "trunk", "legs", "score_a", "score_b", "score"):
-        getattr(res, k)[~valid] = 0
+    res.mask_invalid()
     return res
-
-
-class RulaStage:
-    """Live RULA: :meth:`step` scores one frame with the batch kernel.
-
-    Parameters
-    ----------
-    angle_names : sequence of str
-    config : RulaConfig, optional
-    """
-
-    def __init__(self, angle_names: Sequence[str], config: RulaConfig | None = None) -> None:
-        self.angle_names = tuple(angle_names)
-        self.config = config or RulaConfig()
-
-    def step(self, angles_rad: ArrayLike) -> int:
-        """Grand score of one frame ``(D,)`` (0 for a frame with a gap)."""
-        return int(rula_scores(np.asarray(angles_rad, float)[None, :], self.angle_names, self.config).score[0])

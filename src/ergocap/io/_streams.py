@@ -16,6 +16,8 @@ Ticks come from
 
 from __future__ import annotations
 
+import re
+
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -247,3 +249,19 @@ def align(streams: list[Stream], fmt: str, ecs: str | None = None, source: dict[
         packet_counter=counter,
         source=src,
     )
+
+
+def header_rate_hz(info: dict[str, str], key: str, where: str) -> float | None:
+    """The sample rate of an export's header field (``"60Hz"``, ``"100.0Hz"``), None when absent.
+
+    Raises
+    ------
+    InputError
+        The field is there but does not start with a number.
+    """
+    if key not in info:
+        return None
+    m = re.match(r"\s*([0-9.]+)", info[key])
+    if not m:
+        raise InputError(f"{where}: header field {key!r}: expected a rate such as '60Hz', got {info[key]!r}")
+    return float(m.group(1))

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from ..rotations import from_euler
-from ._streams import Stream, align, counter_modulus, unwrap
+from ._streams import Stream, align, counter_modulus, header_rate_hz, unwrap
 from ._text import checked_quaternions, parse_numbers, read_lines, split_rows, stem
 from .recording import InputError, Recording
 
@@ -154,12 +154,7 @@ def read_stream(path: str | Path) -> Stream:
     if free is not None:
         extra["free_acc_ecs"] = free
 
-    rate = None
-    if "OutputRate" in info:
-        m = re.match(r"\s*([0-9.]+)", info["OutputRate"])
-        if not m:
-            raise InputError(f"{where}: OutputRate: expected e.g. '60Hz', got {info['OutputRate']!r}")
-        rate = float(m.group(1))
+    rate = header_rate_hz(info, "OutputRate", where)
     s = stem(path)
     mac = _MAC.search(s)
     meta = {v: info[k] for k, v in _HEADER_KEYS.items() if k in info}

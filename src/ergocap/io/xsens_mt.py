@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from ..rotations import from_euler, from_matrix
-from ._streams import Stream, align, unwrap
+from ._streams import Stream, align, header_rate_hz, unwrap
 from ._text import checked_quaternions, parse_numbers, read_lines, split_rows, stem
 from .recording import InputError, Recording
 
@@ -141,13 +141,8 @@ def read_stream(path: str | Path) -> Stream:
         else:
             stamp = unwrap(v.astype(np.int64), 1 << 32) * 1e-4
 
-    rate = None
-    if "Update Rate" in info:
-        mm = re.match(r"\s*([0-9.]+)", info["Update Rate"])
-        if not mm:
-            raise InputError(f"{where}: '// Update Rate:': expected e.g. '100.0Hz', got {info['Update Rate']!r}")
-        rate = float(mm.group(1))
-    elif stamp is None:
+    rate = header_rate_hz(info, "Update Rate", where)
+    if rate is None and stamp is None:
         raise InputError(f"{where}: no '// Update Rate: <rate>Hz' header line and no SampleTimeFine; cannot tell the sample rate")
     s = stem(path)
     dev = _DEVICE.search(s)
