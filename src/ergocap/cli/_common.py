@@ -24,7 +24,7 @@ from rich.console import Console
 from ..errors import ErgocapError, UsageError
 
 __all__ = ["console", "out", "fail", "errors", "note", "warn", "pipeline", "parse_trial_spec", "write_angles",
-           "EXIT_CODES"]
+           "emit_table", "EXIT_CODES"]
 
 # soft_wrap: an error message is one line whatever the terminal width (paths stay greppable).
 console = Console(stderr=True, soft_wrap=True)
@@ -119,3 +119,21 @@ def write_angles(kin: Any, body: Any, output: Path, positions: Optional[Path] = 
         from .plots import plot_angles
 
         plot_angles(plot, kin, title=title)
+
+
+def emit_table(title: str, columns: list[str], rows: list[list[str]]) -> None:
+    """A result table on stdout: drawn on a terminal, tab-separated (header first, every cell
+    in full) when piped or redirected, so that ``| cut`` and ``> file`` get whole numbers."""
+    if out.is_terminal:
+        from rich.table import Table
+
+        t = Table(title=title)
+        for c in columns:
+            t.add_column(c)
+        for r in rows:
+            t.add_row(*r)
+        out.print(t)
+        return
+    typer.echo("\t".join(columns))
+    for r in rows:
+        typer.echo("\t".join(r))

@@ -8,11 +8,10 @@ from typing import Any, Optional
 
 import numpy as np
 import typer
-from rich.table import Table
 
 from ..errors import InputError, UsageError
 from ..io.jsonable import jsonable
-from ._common import console, errors, note, pipeline
+from ._common import console, emit_table, errors, note, pipeline
 from .main import app
 
 
@@ -36,19 +35,18 @@ def ocra_cmd(
                 out[k]["checklist"] = c
         typer.echo(json.dumps(jsonable(out), indent=2))
         return
-    t = Table(title=f"OCRA index — {task_path} ({task.table_version})")
-    for c in ("limb", "OCRA", "band", "5-band", "ATA", "RTA", "F/min", "FoM", "PoM", "ReM", "AdM", "RcM", "DuM"):
-        t.add_column(c)
+    rows = []
     for limb, r in res.items():
         m = r.multipliers
-        t.add_row(limb, f"{r.ocra_index:.2f}", r.risk_band, r.risk_band_5, f"{r.ata:.0f}", f"{r.rta:.0f}",
-                  f"{m['frequency_per_min']:.1f}", *(f"{m[k]:.2f}" for k in (
-                      "force_multiplier", "posture_multiplier", "repetitiveness_multiplier", "additional_multiplier",
-                      "recovery_multiplier", "duration_multiplier")))
-    console.print(t)
+        rows.append([limb, f"{r.ocra_index:.2f}", r.risk_band, r.risk_band_5, f"{r.ata:.0f}", f"{r.rta:.0f}",
+                     f"{m['frequency_per_min']:.1f}", *(f"{m[k]:.2f}" for k in (
+                         "force_multiplier", "posture_multiplier", "repetitiveness_multiplier", "additional_multiplier",
+                         "recovery_multiplier", "duration_multiplier"))])
+    emit_table(f"OCRA index — {task_path} ({task.table_version})",
+               ["limb", "OCRA", "band", "5-band", "ATA", "RTA", "F/min", "FoM", "PoM", "ReM", "AdM", "RcM", "DuM"], rows)
     if checklist:
         for k, c in ocra_checklist(task).items():
-            console.print(f"checklist {k}: {c['score']:.1f} ({c['band']})")
+            typer.echo(f"checklist {k}: {c['score']:.1f} ({c['band']})")
 
 
 @app.command("niosh")
@@ -64,13 +62,9 @@ def niosh_cmd(
     if as_json:
         typer.echo(json.dumps(jsonable(res), indent=2))
         return
-    t = Table(title=f"NIOSH lifting index — {task_path}")
-    for c in ("lift", "RWL kg", "LI", "HM", "VM", "DM", "AM", "FM", "CM", ""):
-        t.add_column(c)
-    for r in res:
-        t.add_row(r["name"], f"{r['rwl_kg']:.2f}", f"{r['lifting_index']:.2f}",
-                  *(f"{r[k]:.3f}" for k in ("hm", "vm", "dm", "am", "fm", "cm")), r["interpretation"])
-    console.print(t)
+    emit_table(f"NIOSH lifting index — {task_path}", ["lift", "RWL kg", "LI", "HM", "VM", "DM", "AM", "FM", "CM", ""],
+               [[r["name"], f"{r['rwl_kg']:.2f}", f"{r['lifting_index']:.2f}",
+                 *(f"{r[k]:.3f}" for k in ("hm", "vm", "dm", "am", "fm", "cm")), r["interpretation"]] for r in res])
 
 
 @app.command("assess")

@@ -10,7 +10,7 @@ import numpy as np
 import typer
 
 from ..io.table import write_table_csv
-from ._common import console, errors, pipeline
+from ._common import console, emit_table, errors, pipeline
 from .main import app
 
 
@@ -73,15 +73,11 @@ def limits_cmd(
     if as_json:
         print(json.dumps(rows, indent=1))
         return
-    from rich.table import Table
-
-    t = Table(title="EN 1005-3 F_B = exp(ln F̄ − 0.5244 ln((F̄+σ)/F̄)) (thesis Eq. 4-7)")
-    for c in ("activity", "mean N", "SD N", "F_B N", "printed"):
-        t.add_column(c)
-    for r in rows:
-        t.add_row(r["activity"], f"{r['mean_N']:.1f}", f"{r['sd_N']:.1f}", f"{r['fb_N']:.1f}", f"{r['fb_table_N']:g}")
-    console.print(t)
+    emit_table("EN 1005-3 F_B = exp(ln F̄ − 0.5244 ln((F̄+σ)/F̄)) (thesis Eq. 4-7)",
+               ["activity", "mean N", "SD N", "F_B N", "printed"],
+               [[r["activity"], f"{r['mean_N']:.1f}", f"{r['sd_N']:.1f}", f"{r['fb_N']:.1f}", f"{r['fb_table_N']:g}"]
+                for r in rows])
     if lim is not None:
-        console.print(f"joint-torque limits at {height_m:g} m (smallest Table 14 magnitude per axis, thesis 3.4.1):")
+        typer.echo(f"joint-torque limits at {height_m:g} m (smallest Table 14 magnitude per axis, thesis 3.4.1):")
         for k, v in lim.items():
-            console.print(f"  {k[len('right_'):]}: {v:.1f} N·m")
+            typer.echo(f"  {k[len('right_'):]}: {v:.1f} N·m")
