@@ -136,7 +136,7 @@ def test_posture_schedules():
     a[:300, 5] = 30.0  # ulnar deviation 30 % → 1.0 (second schedule: from 51 %)
     a[:, 2] = 80.0     # elbow still: no movement
     r = _posture(a).result()
-    assert r.shares["shoulder"]["abduction >= 45°"] == pytest.approx(0.3)
+    assert r.shares["shoulder"]["abduction_ge_45_deg"] == pytest.approx(0.3)
     assert r.joint_multipliers == {"shoulder": 0.7, "elbow": 1.0, "wrist": 1.0, "hand": None}
     assert r.multiplier == 0.7 and "abduction" in r.driver
     a[:600, 5] = 30.0
@@ -154,15 +154,15 @@ def test_elbow_movements_and_step_equals_batch():
     a[:, 2] = 50 + 45 * np.sin(2 * np.pi * t / 4) + rng.normal(0, 1.0, t.size)  # 90° movements with noise
     r = _posture(a).result()
     # the first second starts mid-range (a 45° half-movement): not counted
-    assert r.shares["elbow"]["flexion-extension movement >= 60°"] > 0.88
+    assert r.shares["elbow"]["flexion_extension_movement_ge_60_deg"] > 0.88
     assert r.joint_multipliers["elbow"] == 0.6
     small = a.copy()
     small[:, 2] = 50 + 20 * np.sin(2 * np.pi * t / 4) + rng.normal(0, 1.0, t.size)  # 40° movements
-    assert _posture(small).result().shares["elbow"]["flexion-extension movement >= 60°"] == 0.0
+    assert _posture(small).result().shares["elbow"]["flexion_extension_movement_ge_60_deg"] == 0.0
     # half the time moving widely, half small: about half
     mixed = a.copy()
     mixed[t.size // 2:, 2] = small[t.size // 2:, 2]
-    sh = _posture(mixed).result().shares["elbow"]["flexion-extension movement >= 60°"]
+    sh = _posture(mixed).result().shares["elbow"]["flexion_extension_movement_ge_60_deg"]
     assert 0.4 < sh < 0.6
     # the live step, chunks and the batch agree exactly
     batch = _posture(mixed).result().shares
@@ -179,7 +179,7 @@ def test_posture_gaps_are_excluded_and_reported():
     a[:400, 1] = 60.0
     a[900:, 1] = np.nan  # 10 % gap
     r = _posture(a).result()
-    assert r.shares["shoulder"]["abduction >= 45°"] == pytest.approx(400 / 900)
+    assert r.shares["shoulder"]["abduction_ge_45_deg"] == pytest.approx(400 / 900)
     assert r.gap_share["right_shoulder_abduction"] == pytest.approx(0.1)
 
 
@@ -291,7 +291,7 @@ def test_elbow_movement_share_survives_random_packet_loss():
     pe = PostureExposure(PostureConfig("right", names))
     for a in range(0, len(t), 120):  # in 1 s chunks, as the live service feeds it
         pe.update(lossy[a:a + 120])
-    mv = "flexion-extension movement >= 60°"
+    mv = "flexion_extension_movement_ge_60_deg"
     share_clean = clean.result().shares["elbow"][mv]
     assert share_clean > 0.9
     assert pe.result().shares["elbow"][mv] == pytest.approx(share_clean, abs=0.02)

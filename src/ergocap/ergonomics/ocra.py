@@ -328,7 +328,11 @@ class PostureResult:
     Attributes
     ----------
     shares : dict
-        Movement name per joint → share of valid time (0..1), or None when not measured.
+        Joint → movement key (:attr:`~ergocap.ergonomics.ocra_tables.PostureMovement.key`,
+        e.g. ``"abduction_ge_45_deg"``) → share of valid time (0..1), or None when not
+        measured; :attr:`labels` gives each key's label.
+    labels : dict
+        Movement key → its label (``"abduction >= 45°"``), for reports.
     gap_share : dict
         Joint-angle name → share of frames with a gap (excluded from its shares).
     joint_multipliers : dict
@@ -348,6 +352,7 @@ class PostureResult:
     driver: str
     missing: list[str]
     source: str
+    labels: dict[str, str] = field(default_factory=dict)
 
 
 class PostureExposure:
@@ -442,6 +447,7 @@ class PostureExposure:
         sched = tb.posture_schedules.value
         grips = dict(grip_shares or {})
         shares: dict[str, dict[str, float | None]] = {}
+        labels: dict[str, str] = {}
         jm: dict[str, float | None] = {}
         missing: list[str] = []
         best = (2.0, "")
@@ -457,7 +463,8 @@ class PostureExposure:
                 if m.kind == "excursion":
                     sh += self._open_share(k, m.threshold_deg)
                     sh = min(sh, 1.0)
-            shares.setdefault(m.joint, {})[m.name] = sh
+            shares.setdefault(m.joint, {})[m.key] = sh
+            labels[m.key] = m.name
             if sh is None:
                 if m.kind != "grip":
                     missing.append(f"{m.joint} {m.name}")
@@ -474,7 +481,7 @@ class PostureExposure:
         pom = min(measured)
         driver = best[1] if pom < 1.0 else "no awkward posture for 25 % of the time or more"
         gap = {self.config.angle_names[c]: (self._gaps[c] / self.frames if self.frames else 0.0) for c in self._cols}
-        return PostureResult(shares, gap, jm, pom, driver, missing, tb.posture_schedules.cite())
+        return PostureResult(shares, gap, jm, pom, driver, missing, tb.posture_schedules.cite(), labels)
 
     def _open_share(self, k: int, amp: float) -> float:
         """Frames of a still-open movement at least ``amp`` wide (counted at the end of data)."""

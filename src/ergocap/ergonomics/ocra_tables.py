@@ -81,6 +81,16 @@ class PostureMovement:
     kind: str
     schedule: str
 
+    @property
+    def key(self) -> str:
+        """A stable identifier for results and rules: ``flexion_ge_80_deg``,
+        ``extension_ge_20_deg``, ``flexion_extension_movement_ge_60_deg``, ``pinch``, …
+        (:attr:`name` is the label for people)."""
+        if self.kind == "grip":
+            return self.name.split()[0]
+        words = self.name.split(" >= ")[0].replace("-", "_").replace(" ", "_")
+        return f"{words}_ge_{self.threshold_deg:g}_deg"
+
 
 @dataclass(frozen=True)
 class OcraTables:

@@ -199,9 +199,9 @@ def write_html(ass: Assessment, path: str | Path) -> None:
         for limb, pr in ass.posture.items():
             for joint, mv in pr.shares.items():
                 first = True
-                for name, sh in mv.items():
+                for key, sh in mv.items():
                     jm = pr.joint_multipliers.get(joint)
-                    P(f"<tr><td>{limb}</td><td>{joint}</td><td>{E(name)}</td>"
+                    P(f"<tr><td>{limb}</td><td>{joint}</td><td>{E(pr.labels.get(key, key))}</td>"
                       f"<td class='n'>{'not measured' if sh is None else f'{100 * sh:.1f}'}</td>"
                       f"<td class='n'>{(_fmt(jm) if jm is not None else '—') if first else ''}</td></tr>")
                     first = False
