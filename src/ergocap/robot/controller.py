@@ -27,11 +27,11 @@ from numpy.typing import NDArray
 from ..errors import ConfigError
 from ._jit import HAVE_NUMBA, jit
 from .distance import HUMAN_SEGMENTS, gradient_kernel, least_distance_kernel
-from .failsafe import FailSafeConfig, HumanCheck, Watchdog, WatchdogEvent
+from .failsafe import FAULTS, FailSafeConfig, HumanCheck, Watchdog, WatchdogEvent
 from .human_stream import HumanBuffer, HumanSample
 from .nullspace import NullSpaceParams, NullSpaceProjector, null_vector_kernel, project_dynamic, project_pinv
 from .panda import ROBOT_SEGMENTS, PandaModel
-from .registration import Registration
+from .registration import Registration, register_arm_kernel
 
 __all__ = ["CobotConfig", "CobotController", "NullSpaceCommand", "null_space_command"]
 
@@ -224,6 +224,8 @@ def null_space_command(panda: PandaModel, q: Array, arm_RCS: Array, params: Null
     k = _gain(float(rec[0]), params)
     if params.projector == "dynamic":
         tau, fb = project_dynamic(panda.J_world, panda.mass_matrix_inverse(q), k * grad), False
+    elif params.projector == "none":
+        tau, fb = k * grad, False
     else:
         tau, fb = (projector or NullSpaceProjector()).project(panda.J_world, k * grad)
     i, j = int(rec[1]), int(rec[2])
@@ -273,7 +275,7 @@ class CobotController:
         ns = c.nullspace
         self._par = np.array([ns.h, ns.s, ns.w_mid, 0.0, c.null_damping_Nms, self.projector.min_pivot_ratio,
                               c.friction_smooth_rad_s, 1.0 if c.clip_to_effort else 0.0])
-        self._dynamic = ns.projector == "dynamic"
+        self._slow = ns.projector != "kinematic"  # dynamic or none: projected in numpy
         self._visc = np.array(c.friction_viscous_Nms, dtype=float)
         self._coul = np.array(c.friction_coulomb_Nm, dtype=float)
         self._effort = panda.effort_Nm.copy()
@@ -289,6 +291,7 @@ class CobotController:
         self._arm_prev = np.full((4, 3), np.nan)
         self._arm_new = np.full((4, 3), np.nan)
         self._fault: str | None = "no human data yet"
+        self._fault_code = -1
         self._counter = -1
         self._sample: HumanSample | None = None
         self._prev_sample: HumanSample | None = None
@@ -328,16 +331,13 @@ class CobotController:
     def _register(self, sample: HumanSample) -> None:
         """A new sample: Eq. 1 with the translation synced to the handle now, then its check."""
         reg, p = self.registration, self.panda
-        pts = sample.points_VCS
-        handle = reg.handle_position(p.ee_position, p.ee_rotation)
-        r = reg.translation(pts[4], handle)
         self._arm_prev[...] = self._arm_new
-        np.matmul(pts[:4], reg.R_RCS_VCS.T, out=self._arm_new)
-        self._arm_new += r
-        if not np.isfinite(r).all():
-            self._fault = "the guiding hand has no position: cannot register the arm to the handle"
-        else:
-            self._fault = self.check(self._arm_new, sample.sample_time_s)
+        ok = register_arm_kernel(sample.points_VCS, reg.R_RCS_VCS, p.ee_position, p.ee_rotation, reg.handle_offset_m,
+                                 reg.resync, reg.r_RCS_VCS_m, self._arm_new)
+        code = self.check.code(self._arm_new, sample.sample_time_s) if ok else 5
+        if code != self._fault_code:  # the message is built on a change only (the 100 Hz path stays cheap)
+            self._fault_code = code
+            self._fault = self.check.message(code) if code != 5 else FAULTS[5]
         self.arm_RCS[...] = self._arm_new
         self.samples_used += 1
 
@@ -388,8 +388,8 @@ class CobotController:
         args = (p.J_world, o[2], o[4], o[6], self.arm_RCS, use_human, dq, grav, self._visc, self._coul, self._effort,
                 self._par, self.projector.seed, self.projector.work, self.projector.n, self._R, self.rec, self.grad,
                 self.tau_null, self.tau_damp, self.tau_c)
-        if self._dynamic or cycle_kernel(*args) != 0:
-            if not self._dynamic and self.projector.reseed(p.J_world) and cycle_kernel(*args) == 0:
+        if cycle_kernel(*args) != 0 or self._slow:
+            if not self._slow and self.projector.reseed(p.J_world) and cycle_kernel(*args) == 0:
                 pass  # re-seeded from an SVD: fine again
             else:
                 self._slow_path(q, dq, grav, alpha)
@@ -398,11 +398,13 @@ class CobotController:
         return self.tau_c
 
     def _slow_path(self, q: Array, dq: Array, grav: Array, alpha: float) -> None:
-        """The dynamically consistent projector, or a Jacobian too close to singular (pinv)."""
+        """The dynamically consistent projector, no projector, or a Jacobian too close to singular (pinv)."""
         c, p = self.config, self.panda
         G = np.stack([alpha * self.gain * self.grad, -c.null_damping_Nms * np.asarray(dq, dtype=float)], axis=1)
-        if self._dynamic:
+        if c.nullspace.projector == "dynamic":
             T = project_dynamic(p.J_world, p.mass_matrix_inverse(q), G)
+        elif c.nullspace.projector == "none":
+            T = G
         else:
             T = project_pinv(p.J_world, G)
             self.singular_fallbacks += 1

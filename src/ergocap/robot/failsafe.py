@@ -26,8 +26,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import ConfigError
+from ._jit import jit
 
-__all__ = ["FailSafeConfig", "HumanCheck", "Watchdog", "WatchdogEvent"]
+__all__ = ["FailSafeConfig", "HumanCheck", "Watchdog", "WatchdogEvent", "FAULTS", "check_arm_kernel"]
 
 Array = NDArray[np.float64]
 
@@ -91,45 +92,102 @@ class WatchdogEvent:
         return {"time_s": self.time_s, "kind": self.kind, "reason": self.reason}
 
 
+#: Fault codes of :func:`check_arm_kernel` (0: plausible) and their messages (``value``, limit).
+FAULTS = {
+    1: "human data has NaN (a sensor gap or an uncalibrated segment)",
+    2: "arm segment length off by {value_mm:.0f} mm (limit {limit_mm:.0f} mm)",
+    3: "arm {value:.2f} m from the robot base (limit {limit:g} m): registration lost",
+    4: "arm point jumped at {value:.1f} m/s (limit {limit:g} m/s)",
+    5: "the guiding hand has no position: cannot register the arm to the handle",
+}
+
+
+@jit
+def check_arm_kernel(arm: Array, t: float, state: Array, ref_len: Array, prev: Array, limits: Array,
+                     value: Array) -> int:
+    """Plausibility of one registered arm (4, 3) at sample time ``t``; a code of :data:`FAULTS`.
+
+    ``state`` = ``(reference lengths set, previous sample set, previous time)``, with
+    ``ref_len`` (3,) and ``prev`` (4, 3) kept between calls; ``limits`` =
+    ``(length tolerance m, range m, speed m/s)``; the offending value goes to ``value[0]``.
+    """
+    for i in range(4):
+        for k in range(3):
+            if not np.isfinite(arm[i, k]):
+                state[1] = 0.0
+                return 1
+    dl = 0.0
+    for i in range(3):
+        L = np.sqrt((arm[i + 1, 0] - arm[i, 0]) ** 2 + (arm[i + 1, 1] - arm[i, 1]) ** 2
+                    + (arm[i + 1, 2] - arm[i, 2]) ** 2)
+        if state[0] == 0.0:
+            ref_len[i] = L
+        dl = max(dl, abs(L - ref_len[i]))
+    state[0] = 1.0
+    if dl > limits[0]:
+        value[0] = dl
+        return 2
+    rmax = 0.0
+    for i in range(4):
+        rmax = max(rmax, np.sqrt(arm[i, 0] ** 2 + arm[i, 1] ** 2 + arm[i, 2] ** 2))
+    if rmax > limits[1]:
+        value[0] = rmax
+        return 3
+    code = 0
+    dt = t - state[2]
+    if state[1] != 0.0 and dt > 0.0:
+        vmax = 0.0
+        for i in range(4):
+            vmax = max(vmax, np.sqrt((arm[i, 0] - prev[i, 0]) ** 2 + (arm[i, 1] - prev[i, 1]) ** 2
+                                     + (arm[i, 2] - prev[i, 2]) ** 2) / dt)
+        if vmax > limits[2]:
+            value[0] = vmax
+            code = 4
+    for i in range(4):
+        for k in range(3):
+            prev[i, k] = arm[i, k]
+    state[1] = 1.0
+    state[2] = t
+    return code
+
+
 class HumanCheck:
-    """Plausibility of one human sample (right arm in RCS, shoulder → hand tip rows)."""
+    """Plausibility of each human sample (right arm in RCS, shoulder → hand tip rows).
+
+    Segment lengths are compared with the first good sample's (:attr:`ref_lengths`);
+    speeds with the previous sample.
+    """
 
     def __init__(self, config: FailSafeConfig) -> None:
         self.config = config
-        self.ref_lengths: Array | None = None
-        self._prev: Array | None = None
-        self._prev_t = 0.0
+        self._state = np.zeros(3)
+        self.ref_lengths = np.zeros(3)
+        self._prev = np.zeros((4, 3))
+        self._limits = np.array([config.length_tolerance_m, config.max_range_m, config.max_speed_m_s])
+        self._value = np.zeros(1)
+        self.last_code = 0
 
     def reset(self) -> None:
-        self._prev = None
+        """Forget the previous sample (a jump across a reset is not a jump)."""
+        self._state[1] = 0.0
+
+    def code(self, arm_RCS: Array, sample_time_s: float) -> int:
+        """The fault code of :data:`FAULTS` (0: plausible); the 100 Hz hot path."""
+        self.last_code = check_arm_kernel(arm_RCS, sample_time_s, self._state, self.ref_lengths, self._prev,
+                                          self._limits, self._value)
+        return self.last_code
+
+    def message(self, code: int) -> str | None:
+        """The reason of a fault code, with its value and limit."""
+        if code == 0:
+            return None
+        c, v = self.config, float(self._value[0])
+        lim = {2: c.length_tolerance_m, 3: c.max_range_m, 4: c.max_speed_m_s}.get(code, 0.0)
+        return FAULTS[code].format(value=v, value_mm=v * 1e3, limit=lim, limit_mm=lim * 1e3)
 
     def __call__(self, arm_RCS: Array, sample_time_s: float) -> str | None:
         """None when plausible, else the reason."""
-        c = self.config
-        if not np.isfinite(arm_RCS).all():
-            self._prev = None
-            return "human data has NaN (a sensor gap or an uncalibrated segment)"
-        seg = arm_RCS[1:] - arm_RCS[:-1]
-        lengths = np.sqrt((seg * seg).sum(1))
-        if self.ref_lengths is None:
-            self.ref_lengths = lengths.copy()
-        dl = np.abs(lengths - self.ref_lengths).max()
-        if dl > c.length_tolerance_m:
-            return f"arm segment length off by {dl * 1000:.0f} mm (limit {c.length_tolerance_m * 1000:.0f} mm)"
-        r = float(np.sqrt((arm_RCS * arm_RCS).sum(1)).max())
-        if r > c.max_range_m:
-            return f"arm {r:.2f} m from the robot base (limit {c.max_range_m} m): registration lost"
-        reason = None
-        if self._prev is not None:
-            dt = sample_time_s - self._prev_t
-            if dt > 0:
-                d = arm_RCS - self._prev
-                v = float(np.sqrt((d * d).sum(1)).max()) / dt
-                if v > c.max_speed_m_s:
-                    reason = f"arm point jumped at {v:.1f} m/s (limit {c.max_speed_m_s} m/s)"
-        self._prev = arm_RCS.copy()
-        self._prev_t = sample_time_s
-        return reason
+        return self.message(self.code(arm_RCS, sample_time_s))
 
 
 class Watchdog:

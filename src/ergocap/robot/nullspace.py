@@ -43,7 +43,8 @@ __all__ = ["NullSpaceParams", "sigmoid_gain", "project_pinv", "project_kinematic
            "NullSpaceProjector", "null_vector_kernel"]
 
 Array = NDArray[np.float64]
-PROJECTORS = ("kinematic", "dynamic")
+#: ``"none"`` applies the raw gradient ``k ∂w/∂q`` (a control experiment: what the projector prevents).
+PROJECTORS = ("kinematic", "dynamic", "none")
 
 
 @dataclass(frozen=True)
@@ -59,7 +60,8 @@ class NullSpaceParams:
     w_mid : float
         Distance at which the gain is ``h / 2`` (m, thesis: 0.6).
     projector : str
-        ``"kinematic"`` (Eq. 3) or ``"dynamic"`` (dynamically consistent).
+        ``"kinematic"`` (Eq. 3), ``"dynamic"`` (dynamically consistent) or ``"none"``
+        (unprojected gradient; for comparison only).
     """
 
     h: float = 3.0

@@ -27,12 +27,43 @@ from numpy.typing import NDArray
 from ..errors import CalibrationError, InputError
 from ..io.files import read_json_file
 from ..rotations import as_matrix, from_axis_angle, normalize
+from ._jit import jit
 
-__all__ = ["Registration", "GuidePoint", "fit_registration", "FORMAT", "VERSION"]
+__all__ = ["Registration", "GuidePoint", "fit_registration", "register_arm_kernel", "FORMAT", "VERSION"]
 
 Array = NDArray[np.float64]
 FORMAT = "ergocap.cobot_registration"
 VERSION = 1
+
+
+@jit
+def register_arm_kernel(points_VCS: Array, R_RCS_VCS: Array, ee_position: Array, ee_rotation: Array,
+                        handle_offset: Array, resync: bool, r_fixed: Array, arm_RCS: Array) -> bool:
+    """Eq. 1 for one human sample: the arm rows 0-3 of ``points_VCS`` (5, 3) into ``arm_RCS`` (4, 3).
+
+    With ``resync`` the translation puts row 4 (the guiding-hand grasp point) on the handle
+    ``ee_position + ee_rotation · handle_offset``; else it is ``r_fixed``. False when the
+    translation is not finite (no guiding hand in the sample).
+    """
+    r = np.empty(3)
+    for k in range(3):
+        if resync:
+            h = ee_position[k]
+            g = 0.0
+            for m in range(3):
+                h += ee_rotation[k, m] * handle_offset[m]
+                g += R_RCS_VCS[k, m] * points_VCS[4, m]
+            r[k] = h - g
+        else:
+            r[k] = r_fixed[k]
+    ok = np.isfinite(r[0]) and np.isfinite(r[1]) and np.isfinite(r[2])
+    for i in range(4):
+        for k in range(3):
+            acc = r[k]
+            for m in range(3):
+                acc += R_RCS_VCS[k, m] * points_VCS[i, m]
+            arm_RCS[i, k] = acc
+    return ok
 
 
 @dataclass(frozen=True)
