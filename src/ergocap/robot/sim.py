@@ -31,6 +31,7 @@ from .approach import ApproachScript, SimulatedSuit
 from .controller import CobotConfig, CobotController
 from .distance import least_distance
 from .failsafe import WatchdogEvent
+from .hand import Grip
 from .human_stream import HumanBuffer, HumanPointMap, human_sample_from_frame
 from .nullspace import PROJECTORS, NullSpaceParams
 from .panda import PandaModel
@@ -40,8 +41,9 @@ __all__ = ["SimConfig", "SimResult", "run_sim", "THESIS_Q0"]
 
 Array = NDArray[np.float64]
 
-#: A hand-guiding posture: elbow up and back, TCP forward at waist height of the operator.
-THESIS_Q0 = (-0.96, -0.45, 0.99, -2.1, 0.03, 1.3, 0.785)
+#: A hand-guiding posture: handle at the operator's waist, elbow up and turned towards the operator's
+#: right arm (its self-motion swings the elbow mostly through joints 1-3, as in the thesis's test).
+THESIS_Q0 = (1.07, 0.66, -2.36, -2.24, 0.58, 0.87, 0.785)
 
 
 @dataclass(frozen=True)
@@ -56,7 +58,7 @@ class SimConfig:
         Control and physics step.
     suit_rate_hz, suit_latency_ms : float
         Suit stream rate and its transport delay to the controller.
-    hand_stiffness_N_m, hand_damping_Ns_m, hand_rot_stiffness_Nm_rad, hand_rot_damping_Nms_rad : float
+    grip : Grip
         The left hand's grip on the handle.
     joint_damping_Nms : float
         The plant's joint friction (viscous).
@@ -73,10 +75,7 @@ class SimConfig:
     dt_s: float = 0.001
     suit_rate_hz: float = 100.0
     suit_latency_ms: float = 5.0
-    hand_stiffness_N_m: float = 600.0
-    hand_damping_Ns_m: float = 40.0
-    hand_rot_stiffness_Nm_rad: float = 15.0
-    hand_rot_damping_Nms_rad: float = 1.0
+    grip: Grip = field(default_factory=Grip)
     joint_damping_Nms: float = 0.5
     handle_RCS_m: tuple[float, float, float] = (0.15, 0.0, 0.0)
     script: ApproachScript = field(default_factory=ApproachScript)
@@ -146,14 +145,6 @@ class SimResult:
 
 def _f(x: float) -> float | None:
     return float(x) if np.isfinite(x) else None
-
-
-def _rotvec(R: Array) -> Array:
-    """Rotation vector of a rotation matrix (small-angle safe)."""
-    c = min(max((np.trace(R) - 1.0) / 2.0, -1.0), 1.0)
-    a = math.acos(c)
-    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    return 0.5 * v if a < 1e-6 else v * (a / (2.0 * math.sin(a)))
 
 
 def run_sim(config: SimConfig | None = None, panda: PandaModel | None = None) -> SimResult:
@@ -254,9 +245,7 @@ def run_sim(config: SimConfig | None = None, panda: PandaModel | None = None) ->
         p = d.xpos[tcp] + R @ reg.handle_offset_m
         mujoco.mj_jac(m, d, jacp, jacr, p, tcp)
         v, w = jacp @ dq, jacr @ dq
-        F = cfg.hand_stiffness_N_m * (p_star - p) - cfg.hand_damping_Ns_m * v
-        rv = _rotvec(R_ee0 @ R.T)
-        T = cfg.hand_rot_stiffness_Nm_rad * rv - cfg.hand_rot_damping_Nms_rad * w
+        F, T, rv = cfg.grip.wrench(p, R, v, w, p_star, R_ee0)
         d.qfrc_applied[:] = 0.0
         mujoco.mj_applyFT(m, d, F, T, p, tcp, d.qfrc_applied)
         log["q"][step] = q
