@@ -5,7 +5,7 @@ stages as ``ergocap serve``) on its own asyncio loop in a thread and hands each 
 one worker to the controller's :class:`~ergocap.robot.human_stream.HumanBuffer` through
 its ``on_frames`` hook and :func:`~ergocap.robot.human_stream.human_sample_from_frame`.
 :class:`ApproachFeed` streams the simulated suit of the thesis's test (:mod:`.approach`)
-in real time through a :class:`~ergocap.live.pipeline.LivePipeline`. Both can stop
+in real time through the live pipeline. Both can stop
 delivering after ``stop_after_s`` to exercise the watchdog; neither ever blocks the robot.
 
 :class:`FeedProcess` runs either in a child process that sends the samples over the
@@ -91,9 +91,9 @@ class LiveFeed(_Feed):
     def __init__(self, suit: Path, calibration: Path, source: str, buffer: Any, guide: GuidePoint,
                  worker: str | None = None, stop_after_s: float | None = None, height_m: float | None = None) -> None:
         super().__init__(buffer, stop_after_s)
-        from ..live.service import LiveService, ServiceSettings
+        from .live_link import make_service
 
-        self.service = LiveService(ServiceSettings(suit=suit, source=source, calibration=calibration, height_m=height_m))
+        self.service = make_service(suit, source, calibration, height_m)
         self.points = HumanPointMap(self.service.pipeline.point_names, guide)
         self.worker = worker
         self.service.on_frames.append(self._on_frames)
@@ -133,21 +133,20 @@ class ApproachFeed(_Feed):
                  elbow_RCS: np.ndarray, stop_after_s: float | None = None, rate_hz: float = 100.0,
                  script: ApproachScript | None = None) -> None:
         super().__init__(buffer, stop_after_s)
-        from ..live.pipeline import LivePipeline, PipelineConfig
+        from .live_link import make_pipeline
 
         self.suit = SimulatedSuit(script, rate_hz=rate_hz)
         names, rest = self.suit.rest_positions()
         pm = HumanPointMap(names, registration.guide)
         r0 = np.asarray(handle_RCS) - registration.R_RCS_VCS @ pm.points(rest)[4]
         self.suit.aim_at(registration.R_RCS_VCS.T @ (np.asarray(elbow_RCS) - r0))
-        self.pipeline = LivePipeline(self.suit.suit(), self.suit.body, self.suit.calibration(),
-                                     PipelineConfig(rate_hz=rate_hz))
+        self.pipeline = make_pipeline(self.suit.suit(), self.suit.body, self.suit.calibration(), rate_hz)
         self.points = HumanPointMap(self.pipeline.point_names, registration.guide)
         if self.points.guide_idx is None:
             raise ConfigError("the simulated suit has no guiding arm")
 
     def _run(self) -> None:
-        from ..live.types import SensorPacket
+        from .live_link import make_packet
 
         rate = self.suit.rate_hz
         k = 0
@@ -156,8 +155,7 @@ class ApproachFeed(_Feed):
             delay = due - time.monotonic()
             if delay > 0:
                 self._stop.wait(delay)
-            pkt = SensorPacket(worker="operator", sample_time_s=k / rate, arrival_time_s=time.monotonic(),
-                               sensors=self.suit.segments, quat=self.suit.quat(k), counter=k)
+            pkt = make_packet("operator", k / rate, time.monotonic(), self.suit.segments, self.suit.quat(k), k)
             for f in self.pipeline.push(pkt):
                 s = human_sample_from_frame(f, self.points)
                 if s is not None:

@@ -5,7 +5,7 @@ locked, joint damping for the joints' friction). The operator's left hand holds 
 handle — a translational and rotational spring-damper from a world-fixed grasp to the
 TCP, since the operator stands still — while the simulated suit (:mod:`.approach`)
 reaches with the right arm for the robot's elbow. Suit frames (100 Hz, IMU quaternions)
-go through the live pipeline (:class:`~ergocap.live.pipeline.LivePipeline`: calibration,
+go through the live pipeline (the live pipeline: calibration,
 kinematics) and :func:`~ergocap.robot.human_stream.human_sample_from_frame` into the
 controller's buffer with a transport latency; the controller (:class:`CobotController`)
 commands ``τ_c = g(q) + τ_null + τ_damp`` every millisecond.
@@ -162,8 +162,7 @@ def run_sim(config: SimConfig | None = None, panda: PandaModel | None = None) ->
     """
     import mujoco
 
-    from ..live.pipeline import LivePipeline, PipelineConfig
-    from ..live.types import SensorPacket
+    from .live_link import make_packet, make_pipeline
     from .mjcf import panda_spec
 
     cfg = config or SimConfig()
@@ -196,7 +195,7 @@ def run_sim(config: SimConfig | None = None, panda: PandaModel | None = None) ->
     r0 = reg.handle_position(p_ee0, R_ee0) - reg.R_RCS_VCS @ guide0
     robot0 = panda.segment_points(q0)
     suit.aim_at(reg.R_RCS_VCS.T @ (robot0[1] - r0))  # reach for the elbow (joint 4 origin)
-    pipeline = LivePipeline(suit.suit(), suit.body, suit.calibration(), PipelineConfig(rate_hz=cfg.suit_rate_hz))
+    pipeline = make_pipeline(suit.suit(), suit.body, suit.calibration(), cfg.suit_rate_hz)
     pmap = HumanPointMap(pipeline.point_names, reg.guide)
 
     n = int(round(cfg.script.duration_s / cfg.dt_s))
@@ -220,8 +219,7 @@ def run_sim(config: SimConfig | None = None, panda: PandaModel | None = None) ->
         clock[0] = t
         if step % every == 0:
             k = step // every
-            pkt = SensorPacket(worker="operator", sample_time_s=k / cfg.suit_rate_hz, arrival_time_s=t + lat,
-                               sensors=suit.segments, quat=suit.quat(k), counter=k)
+            pkt = make_packet("operator", k / cfg.suit_rate_hz, t + lat, suit.segments, suit.quat(k), k)
             pending.append(pkt)
             truth = suit.truth_positions(k / cfg.suit_rate_hz)
             arm_true = pmap.points(truth)[:4] @ reg.R_RCS_VCS.T + r0
