@@ -152,7 +152,7 @@ def run(
             receiver = HumanUdpReceiver(0)
             feed = FeedProcess("approach", receiver.port, handle_RCS=reg.handle_position(p, R),
                                elbow_RCS=panda.segment_points(q)[1], stop_after_s=stop_stream_after_s,
-                               script=ApproachScript(rest_s=3.0 + MOVE_S + 0.5),
+                               script=ApproachScript(rest_s=MOVE_S + 1.0, reach_s=3.0),
                                registration={"q_RCS_VCS": reg.q_RCS_VCS, "handle_offset_m": reg.handle_offset_m,
                                              "guide": reg.guide})
         else:
