@@ -184,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
         "numpy_pinv_6x7": percentiles(_time(lambda i: np.linalg.pinv(J), comp_n)),
         "cholesky_projector": percentiles(_time(lambda i: project_kinematic(J, G), comp_n)),
         "null_vector_projector": percentiles(_time(lambda i: proj.project(J, G), comp_n)),
-        "pinocchio_computeJointJacobians": percentiles(_time(lambda i: panda.update(Q[off + i]), comp_n)),
+        "pinocchio_computeJointJacobians": percentiles(_time(lambda i: panda.update(Q[off + i % (n - off)]), comp_n)),
     }
     o = panda.origins
     args = (panda.J_world, o[2], o[4], o[6], ctl.arm_RCS, True, DQ[off], panda.gravity(Q[off]), ctl._visc, ctl._coul,
