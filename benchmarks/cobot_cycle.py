@@ -114,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--cycles", type=int, default=20000)
     ap.add_argument("--peer-cycles", type=int, default=5000)
-    ap.add_argument("--warmup", type=int, default=2000)
+    ap.add_argument("--warmup", type=int, default=2000, help="cycles before timing (>= 500: the watchdog arms and ramps up)")
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args(argv)
 
