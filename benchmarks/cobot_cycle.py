@@ -163,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
         peer_tau[i] = _plain_numpy(pin, model, data, fid, reg, Q[i], DQ[i], human[i // 10], ns.h, ns.s, ns.w_mid,
                                    cfg.null_damping_Nms)
 
-    for i in range(min(a.warmup, 500)):
+    for i in range(min(500, n - off)):
         peer(off + i)
     peer_us = _time(lambda i: peer(off + i), a.peer_cycles)
     m = min(a.cycles, a.peer_cycles)
