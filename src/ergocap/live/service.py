@@ -286,6 +286,7 @@ class LiveService:
         self._gather_timer: asyncio.TimerHandle | None = None
         self._tasks: list[asyncio.Task] = []
         self.on_frames: list[Callable[[list[FrameResult]], None]] = []
+        self.cobot_view: Callable[[], dict[str, Any]] | None = None
 
     def _sensor_map(self, rec: Any) -> dict[str, str] | None:
         """Sensor id → segment for a replayed per-sensor take (the suit matches file names)."""
@@ -456,7 +457,10 @@ class LiveService:
             d["active_alerts"] = [a["rule"] for a in self.alerts.active(name)]
             d["coverage"] = w.frames / (w.frames + w.frames_lost) if w.frames + w.frames_lost else None
             out[name] = d
-        return json_safe({"type": "frame", "time": time.time(), "workers": out, "source_done": self.source_done})
+        msg = {"type": "frame", "time": time.time(), "workers": out, "source_done": self.source_done}
+        if self.cobot_view is not None:  # ergocap.robot.dashboard.cobot_view of a running controller
+            msg["cobot"] = self.cobot_view()
+        return json_safe(msg)
 
     async def broadcast_loop(self) -> None:
         """Push warnings at once and worker frames at the display rate to every dashboard."""

@@ -216,7 +216,7 @@
         state.model = m.model;
         if (!state.helloSeen) (m.alerts || []).forEach(a => onAlert(a, true));
         state.helloSeen = true;
-      } else if (m.type === "frame" && state.model) onFrame(m);
+      } else if (m.type === "frame" && state.model) { onFrame(m); if (m.cobot && window.ergocapCobot) window.ergocapCobot.onFrame(m.cobot); }
       else if (m.type === "alert") onAlert(m.alert, false);
     };
   }
