@@ -16,7 +16,10 @@ new sample: Eq. 1, plausibility check). Both sides compute the same command
   pairs as one vectorised numpy closed form, ``∂w/∂q`` from ``getJointJacobian``, the TCP
   Jacobian from ``computeFrameJacobian`` and ``N = I − Jᵀ pinv(J)ᵀ`` with numpy's SVD pinv.
 
-Each call is timed with ``perf_counter_ns`` after a warm-up, garbage collection on.
+Each call is timed with ``perf_counter_ns`` (wall: what the robot sees) and
+``thread_time_ns`` (this thread's CPU time: without the time a shared machine's scheduler
+gave to other processes) after a warm-up, garbage collection on; the load average is
+recorded with the machine.
 Also timed alone: numpy ``pinv`` of the 6×7 Jacobian, the Cholesky projector
 (``project_kinematic``: ``J Jᵀ`` solved by LAPACK ``dposv``), the null-vector projector, and
 the compiled kernel. The two commands are compared on every cycle. Prints ONE JSON line.
@@ -100,13 +103,20 @@ def _plain_numpy(pin, model, data, fid, reg, q, dq, pts, h, s, w_mid, D):
     return g + k * (N @ grad) + N @ (-D * dq)
 
 
-def _time(fn, n: int) -> np.ndarray:
+def _time(fn, n: int, cpu: list | None = None) -> np.ndarray:
+    """Wall time of each call (µs); with ``cpu`` also this thread's CPU time of each call, which
+    leaves out the time the scheduler gave to other processes (the machine may be shared)."""
     out = np.empty(n, dtype=np.int64)
-    clock = time.perf_counter_ns
+    cout = np.empty(n, dtype=np.int64)
+    clock, tclock = time.perf_counter_ns, time.thread_time_ns
     for i in range(n):
+        c0 = tclock()
         t0 = clock()
         fn(i)
         out[i] = clock() - t0
+        cout[i] = tclock() - c0
+    if cpu is not None:
+        cpu.append(cout / 1e3)
     return out / 1e3  # µs
 
 
@@ -152,7 +162,8 @@ def main(argv: list[str] | None = None) -> int:
     for i in range(a.warmup):
         ours(i)
     off = a.warmup
-    ours_us = _time(lambda i: ours(off + i), a.cycles)
+    cpu: list = []
+    ours_us = _time(lambda i: ours(off + i), a.cycles, cpu)
 
     # --- the plain numpy way ------------------------------------------------------------------
     model, data = panda.model, panda.model.createData()
@@ -165,7 +176,7 @@ def main(argv: list[str] | None = None) -> int:
 
     for i in range(min(500, n - off)):
         peer(off + i)
-    peer_us = _time(lambda i: peer(off + i), a.peer_cycles)
+    peer_us = _time(lambda i: peer(off + i), a.peer_cycles, cpu)
     m = min(a.cycles, a.peer_cycles)
     # The peer registers every cycle with the EE of that cycle, ours when a sample arrives: compare
     # on the cycles where a sample arrived (same inputs exactly).
@@ -199,6 +210,8 @@ def main(argv: list[str] | None = None) -> int:
         "cycles": a.cycles, "peer_cycles": a.peer_cycles,
         "ours_us": {**po, "max": float(ours_us.max()), "mean": float(ours_us.mean())},
         "plain_numpy_us": {**pp, "max": float(peer_us.max()), "mean": float(peer_us.mean())},
+        "ours_cpu_us": percentiles(cpu[0], (50, 90, 99, 99.9)),
+        "plain_numpy_cpu_us": percentiles(cpu[1], (50, 90, 99, 99.9)),
         "ratio_p50": pp["p50"] / po["p50"], "ratio_p99": pp["p99"] / po["p99"],
         "floor_p99_us": 50.0, "floor_met": po["p99"] <= 50.0,
         "components_us": comp,
