@@ -4,7 +4,6 @@ properties ((J⁺)ᵀ τ = 0; J M⁻¹ τ = 0 for the dynamically consistent one
 
 from __future__ import annotations
 
-import coal
 import numpy as np
 import pinocchio as pin
 import pytest

@@ -143,8 +143,6 @@ def run(
         ctl = CobotController(panda, reg, buffer, cfg,
                               on_event=lambda e: console.print(f"watchdog {e.kind}: {e.reason}", highlight=False))
         if source == "cobot-sim":
-            import pylibfranka as fr
-
             from ..robot.sim import THESIS_Q0
 
             q = move_to = np.asarray(THESIS_Q0)  # the test's posture: the robot is brought there first

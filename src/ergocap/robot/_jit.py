@@ -1,9 +1,10 @@
 """Compile the 1 kHz kernels with numba when it is installed (the ``cobot`` extra brings it).
 
 One source for each kernel: compiled (``nopython``, cached on disk next to the module)
-with numba, plain Python without it. Plain Python gives the same numbers, about 20×
-slower — too slow for the 1 kHz cycle on a loaded machine (``benchmarks/cobot_cycle.py``),
-so the controller warns when it runs uncompiled.
+with numba, plain Python without it. Plain Python gives the same numbers about ten times
+slower (a cycle 187 µs p50 with ``NUMBA_DISABLE_JIT=1`` against 13-25 µs compiled, same
+machine and load, ``benchmarks/cobot_cycle.py``): too slow for the 1 kHz cycle.
+``CobotController.compiled`` says which one runs.
 """
 
 from __future__ import annotations

@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,7 +29,8 @@ from ._jit import HAVE_NUMBA, jit
 from .distance import HUMAN_SEGMENTS, gradient_kernel, least_distance_kernel
 from .failsafe import FAULTS, FailSafeConfig, HumanCheck, Watchdog, WatchdogEvent
 from .human_stream import HumanBuffer, HumanSample
-from .nullspace import NullSpaceParams, NullSpaceProjector, null_vector_kernel, project_dynamic, project_pinv
+from .nullspace import (NullSpaceParams, NullSpaceProjector, null_vector_kernel, project_dynamic, project_pinv,
+                        sigmoid_gain)
 from .panda import ROBOT_SEGMENTS, PandaModel
 from .registration import Registration, register_arm_kernel
 
@@ -172,8 +173,7 @@ def cycle_kernel(J: Array, o2: Array, o4: Array, o6: Array, H: Array, use_human:
     k = 0.0
     if use_human:
         witness_gradient_kernel(J, o2, o4, o6, H, R, rec, grad)
-        x = s * (rec[0] - w_mid)
-        k = 0.0 if x > 700.0 else h / (1.0 + np.exp(x))
+        k = sigmoid_gain(rec[0], h, s, w_mid)
     else:
         rec[:] = np.nan
         grad[:] = 0.0
@@ -196,11 +196,6 @@ def cycle_kernel(J: Array, o2: Array, o4: Array, o6: Array, H: Array, use_human:
     return 0
 
 
-def _gain(w: float, p: NullSpaceParams) -> float:
-    x = p.s * (w - p.w_mid)
-    return 0.0 if x > 700.0 else p.h / (1.0 + math.exp(x))
-
-
 def null_space_command(panda: PandaModel, q: Array, arm_RCS: Array, params: NullSpaceParams,
                        projector: NullSpaceProjector | None = None) -> NullSpaceCommand:
     """Eq. 3-4 for one robot configuration and one right-arm pose.
@@ -221,7 +216,7 @@ def null_space_command(panda: PandaModel, q: Array, arm_RCS: Array, params: Null
     o = panda.origins
     rec, grad = np.empty(12), np.empty(7)
     witness_gradient_kernel(panda.J_world, o[2], o[4], o[6], H, np.empty((3, 3)), rec, grad)
-    k = _gain(float(rec[0]), params)
+    k = float(sigmoid_gain(float(rec[0]), params.h, params.s, params.w_mid))
     if params.projector == "dynamic":
         tau, fb = project_dynamic(panda.J_world, panda.mass_matrix_inverse(q), k * grad), False
     elif params.projector == "none":
@@ -421,8 +416,3 @@ class CobotController:
         fresh = CobotController(self.panda, self.registration, HumanBuffer(), self.config, clock=self.clock)
         fresh.step(q, np.zeros(7), 0.0)
         self.panda.update(q)
-
-    def with_config(self, **changes: Any) -> "CobotController":
-        """A fresh controller on the same model, registration and buffer with config changes."""
-        return CobotController(self.panda, self.registration, self.buffer, replace(self.config, **changes),
-                               self.watchdog.on_event, self.clock)

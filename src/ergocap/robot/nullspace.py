@@ -108,6 +108,7 @@ class NullSpaceParams:
         return asdict(self)
 
 
+@jit
 def sigmoid_gain(w: float, h: float, s: float, w_mid: float) -> float:
     """``k = h / (1 + e^{s (w − w_mid)})`` (Eq. 4), without overflow far away."""
     x = s * (w - w_mid)

@@ -33,7 +33,7 @@ from .distance import least_distance
 from .failsafe import WatchdogEvent
 from .hand import Grip
 from .human_stream import HumanBuffer, HumanPointMap, human_sample_from_frame
-from .nullspace import PROJECTORS, NullSpaceParams
+from .nullspace import PROJECTORS
 from .panda import PandaModel
 from .registration import Registration
 
@@ -266,8 +266,3 @@ def run_sim(config: SimConfig | None = None, panda: PandaModel | None = None) ->
     return SimResult(cfg, np.arange(n) * cfg.dt_s, log["q"], log["tau_null"], log["tau_c"], log["distance"],
                      log["gain"], log["alpha"], log["ee"], log["rot"], log["robot"], log["rw"], log["hw"], log["arm"],
                      log["static"], log["body"], tuple(pipeline.point_names), list(pipeline.bones), events, stats)
-
-
-def default_params() -> NullSpaceParams:
-    """The thesis's gains (4.3)."""
-    return NullSpaceParams()
