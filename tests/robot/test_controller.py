@@ -154,3 +154,21 @@ def test_loopback_socket_round_trip_never_blocks():
     finally:
         rx.close()
         tx.close()
+
+
+def test_config_file(tmp_path):
+    from ergocap.errors import ConfigError
+
+    p = tmp_path / "cobot.toml"
+    p.write_text('stream_mode = "interpolate"\nnull_damping_Nms = 1.5\nfriction_viscous_Nms = [0.1, 0.1, 0.1, 0.1, 0.05, 0.05, 0.05]\n'
+                 '[nullspace]\nh = 2.0\nprojector = "dynamic"\n[failsafe]\nmax_age_ms = 30\n')
+    c = CobotConfig.load(p)
+    assert (c.stream_mode, c.null_damping_Nms, c.nullspace.h, c.nullspace.s, c.nullspace.projector,
+            c.failsafe.max_age_ms) == ("interpolate", 1.5, 2.0, 30.0, "dynamic", 30.0)
+    assert c.friction_viscous_Nms[4] == 0.05
+    p.write_text("[nullspace]\nh = -1\n")
+    with pytest.raises(ConfigError, match="h >= 0"):
+        CobotConfig.load(p)
+    p.write_text("speed = 3\n")
+    with pytest.raises(ConfigError, match="unknown keys"):
+        CobotConfig.load(p)
