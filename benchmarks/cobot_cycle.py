@@ -22,7 +22,9 @@ gave to other processes) after a warm-up, garbage collection on; the load averag
 recorded with the machine.
 Also timed alone: numpy ``pinv`` of the 6×7 Jacobian, the Cholesky projector
 (``project_kinematic``: ``J Jᵀ`` solved by LAPACK ``dposv``), the null-vector projector, and
-the compiled kernel. The two commands are compared on every cycle. Prints ONE JSON line.
+the compiled kernel. The two commands are compared on every cycle. ``--fifo 80`` runs the
+whole benchmark under the real-time scheduler, as a robot controller process runs (libfranka
+asks for it); the default is the ordinary scheduler. Prints ONE JSON line.
 """
 
 from __future__ import annotations
@@ -126,7 +128,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--peer-cycles", type=int, default=5000)
     ap.add_argument("--warmup", type=int, default=2000, help="cycles before timing (>= 500: the watchdog arms and ramps up)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--fifo", type=int, default=0,
+                    help="run under SCHED_FIFO at this priority (as a robot controller runs; needs root), 0: normal")
     a = ap.parse_args(argv)
+    import os
+
+    sched = "SCHED_OTHER"
+    if a.fifo:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(a.fifo))
+        sched = f"SCHED_FIFO {a.fifo}"
 
     import pinocchio as pin
 
@@ -198,9 +208,8 @@ def main(argv: list[str] | None = None) -> int:
         "pinocchio_computeJointJacobians": percentiles(_time(lambda i: panda.update(Q[off + i % (n - off)]), comp_n)),
     }
     o = panda.origins
-    args = (panda.J_world, o[2], o[4], o[6], ctl.arm_RCS, True, DQ[off], panda.gravity(Q[off]), ctl._visc, ctl._coul,
-            ctl._effort, ctl._par, ctl.projector.seed, ctl.projector.work, ctl.projector.n, ctl._R, ctl.rec, ctl.grad,
-            ctl.tau_null, ctl.tau_damp, ctl.tau_c)
+    args = (panda.J_world, o[2], o[4], o[6], ctl.arm_RCS, True, DQ[off], panda.gravity(Q[off]), ctl._consts,
+            ctl._par, ctl.projector.work, ctl._state, ctl._R, ctl._out)
     comp["compiled_kernel_alone"] = percentiles(_time(lambda i: cycle_kernel(*args), comp_n))
     gc.collect()
 
@@ -218,6 +227,7 @@ def main(argv: list[str] | None = None) -> int:
         "max_tau_difference_Nm": diff,
         "tau_null_max_Nm": float(tau_null_max[0]),  # the avoidance was active during the timing
         "compiled": ctl.compiled,
+        "scheduler": sched,
         "machine": machine(),
     })
     return 0

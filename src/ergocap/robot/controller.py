@@ -161,14 +161,18 @@ def witness_gradient_kernel(J: Array, o2: Array, o4: Array, o6: Array, H: Array,
 
 @jit
 def cycle_kernel(J: Array, o2: Array, o4: Array, o6: Array, H: Array, use_human: bool, dq: Array, grav: Array,
-                 visc: Array, coul: Array, effort: Array, par: Array, seed: Array, work: Array, n: Array, R: Array,
-                 rec: Array, grad: Array, tau_null: Array, tau_damp: Array, tau_c: Array) -> int:
+                 consts: Array, par: Array, work: Array, state: Array, R: Array, out: Array) -> int:
     """Distance, gradient, gain, kinematic null-space projection and ``τ_c`` of one cycle.
 
-    ``par`` = ``(h, s, w_mid, α, null damping, min pivot ratio, friction smoothing,
-    clip to effort)``. Returns 0, or 1 when the null-vector solve failed (the caller
-    re-seeds or falls back to the pseudo-inverse) — then only ``rec`` and ``grad`` are set.
+    Few arguments on purpose (each costs the dispatcher a type check): ``consts`` (3, 7)
+    = viscous and Coulomb friction, effort limits; ``par`` = ``(h, s, w_mid, α, null
+    damping, min pivot ratio, friction smoothing, clip to effort)``; ``work`` (7, 8) the
+    elimination workspace; ``state`` (2, 7) = the null-vector seed and the null vector;
+    ``out`` (5, 12) = the witness record (+ gain), ``∂w/∂q``, ``τ_null``, ``τ_damp``, ``τ_c``.
+    Returns 0, or 1 when the null-vector solve failed (the caller re-seeds or falls back
+    to the pseudo-inverse) — then only the record and the gradient are set.
     """
+    rec, grad = out[0], out[1]
     h, s, w_mid, alpha, damping = par[0], par[1], par[2], par[3], par[4]
     k = 0.0
     if use_human:
@@ -178,7 +182,8 @@ def cycle_kernel(J: Array, o2: Array, o4: Array, o6: Array, H: Array, use_human:
         rec[:] = np.nan
         grad[:] = 0.0
     rec[GAIN_SLOT] = k
-    if not null_vector_kernel(J, seed, work, n, par[5]):
+    n = state[1]
+    if not null_vector_kernel(J, state[0], work, n, par[5]):
         return 1
     ng, nd = 0.0, 0.0
     for i in range(7):
@@ -187,12 +192,14 @@ def cycle_kernel(J: Array, o2: Array, o4: Array, o6: Array, H: Array, use_human:
     ng *= alpha * k
     nd *= damping
     for i in range(7):
-        tau_null[i] = n[i] * ng
-        tau_damp[i] = n[i] * nd
-        t = grav[i] + visc[i] * dq[i] + coul[i] * np.tanh(dq[i] / par[6]) + tau_null[i] + tau_damp[i]
+        tn = n[i] * ng
+        td = n[i] * nd
+        out[2, i] = tn
+        out[3, i] = td
+        t = grav[i] + consts[0, i] * dq[i] + consts[1, i] * np.tanh(dq[i] / par[6]) + tn + td
         if par[7] > 0.0:
-            t = min(max(t, -effort[i]), effort[i])
-        tau_c[i] = t
+            t = min(max(t, -consts[2, i]), consts[2, i])
+        out[4, i] = t
     return 0
 
 
@@ -271,16 +278,22 @@ class CobotController:
         self._par = np.array([ns.h, ns.s, ns.w_mid, 0.0, c.null_damping_Nms, self.projector.min_pivot_ratio,
                               c.friction_smooth_rad_s, 1.0 if c.clip_to_effort else 0.0])
         self._slow = ns.projector != "kinematic"  # dynamic or none: projected in numpy
-        self._visc = np.array(c.friction_viscous_Nms, dtype=float)
-        self._coul = np.array(c.friction_coulomb_Nm, dtype=float)
-        self._effort = panda.effort_Nm.copy()
+        self._consts = np.stack([np.array(c.friction_viscous_Nms, dtype=float), np.array(c.friction_coulomb_Nm, dtype=float),
+                                 panda.effort_Nm.copy()])
+        self._visc, self._coul, self._effort = self._consts  # views
+        # The projector's seed and null vector live in one (2, 7) array the kernel takes whole.
+        self._state = np.zeros((2, 7))
+        self._state[0] = self.projector.seed
+        self.projector.seed, self.projector.n = self._state[0], self._state[1]
         self._zeros = np.zeros(7)
         self._R = np.zeros((3, 3))
-        self.rec = np.full(12, np.nan)
-        self.grad = np.zeros(7)
-        self.tau_c = np.zeros(7)
-        self.tau_null = np.zeros(7)
-        self.tau_damp = np.zeros(7)
+        self._out = np.zeros((5, 12))
+        self.rec = self._out[0]  # views of the kernel's output
+        self.rec[:] = np.nan
+        self.grad = self._out[1, :7]
+        self.tau_null = self._out[2, :7]
+        self.tau_damp = self._out[3, :7]
+        self.tau_c = self._out[4, :7]
         self.tau_task = np.zeros(7)
         self.arm_RCS = np.full((4, 3), np.nan)
         self._arm_prev = np.full((4, 3), np.nan)
@@ -380,15 +393,14 @@ class CobotController:
         self._par[3] = alpha
         grav = p.gravity(q) if c.gravity else self._zeros
         o = p.origins
-        args = (p.J_world, o[2], o[4], o[6], self.arm_RCS, use_human, dq, grav, self._visc, self._coul, self._effort,
-                self._par, self.projector.seed, self.projector.work, self.projector.n, self._R, self.rec, self.grad,
-                self.tau_null, self.tau_damp, self.tau_c)
+        args = (p.J_world, o[2], o[4], o[6], self.arm_RCS, use_human, dq, grav, self._consts, self._par,
+                self.projector.work, self._state, self._R, self._out)
         if cycle_kernel(*args) != 0 or self._slow:
             if not self._slow and self.projector.reseed(p.J_world) and cycle_kernel(*args) == 0:
                 pass  # re-seeded from an SVD: fine again
             else:
                 self._slow_path(q, dq, grav, alpha)
-        self.tau_task[:] = grav
+        self.tau_task = grav  # pinocchio's gravity buffer (or zeros): valid until the next cycle
         self.cycles += 1
         return self.tau_c
 

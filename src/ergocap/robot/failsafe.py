@@ -210,6 +210,7 @@ class Watchdog:
         self.events: list[WatchdogEvent] = []
         self._good_since: float | None = None
         self._last: float | None = None
+        self._max_age_s = config.max_age_ms * 1e-3
         self._down = 1e3 / config.ramp_down_ms  # per second
         self._up = 1e3 / config.ramp_up_ms
 
@@ -222,6 +223,9 @@ class Watchdog:
 
     def update(self, now: float, age_s: float, fault: str | None) -> float:
         """One cycle: the newest sample's age and its check result → ``α``."""
+        if fault is None and not self.tripped and self.alpha == 1.0 and age_s <= self._max_age_s:
+            self._last = now  # the common case, armed and fresh: nothing to ramp
+            return 1.0
         dt = 0.0 if self._last is None else min(max(now - self._last, 0.0), 0.1)
         self._last = now
         if fault is None and age_s > self.config.max_age_ms * 1e-3:
