@@ -8,8 +8,9 @@ effector where it started, as the operator's left hand would — for runs withou
 operator, e.g. against franka-sim.
 
 Measured per run (:class:`ClientReport`): the robot's cycle period (``Duration`` of each
-``readOnce``) and wall-clock period, missed cycles (periods of 2 ms or more), the
-controller's compute time, the end-effector wrench due to ``τ_null`` through both
+``readOnce``) and wall-clock period, missed cycles (periods of 2 ms or more), the compute
+time from state to command sent (``compute_us``), of it the controller's step
+(``step_us``) and libfranka's ``writeOnce`` (``write_us``), the end-effector wrench due to ``τ_null`` through both
 libfranka's own Jacobian (``zero_jacobian``) and pinocchio's, the watchdog's trips, and
 the end-effector drift.
 """
@@ -42,6 +43,7 @@ class ClientReport:
     wall_period_ms: dict[str, float] = field(default_factory=dict)
     compute_us: dict[str, float] = field(default_factory=dict)
     step_us: dict[str, float] = field(default_factory=dict)
+    write_us: dict[str, float] = field(default_factory=dict)
     missed_cycles: int = 0
     tau_null_max_Nm: float = 0.0
     ee_wrench_from_tau_null: dict[str, float] = field(default_factory=dict)
@@ -128,6 +130,7 @@ def run_client(controller: CobotController, robot_ip: str = "127.0.0.1", duratio
     walls = np.zeros(n_max)
     compute = np.zeros(n_max)
     step = np.zeros(n_max)
+    write = np.zeros(n_max)
     samples: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     drift = 0.0
     tau_max = 0.0
@@ -167,8 +170,11 @@ def run_client(controller: CobotController, robot_ip: str = "127.0.0.1", duratio
                 v = J @ dq
                 F, T, _ = grip.wrench(panda.ee_position, panda.ee_rotation, v[:3], v[3:], p0, R0)
                 tau = tau + J.T @ np.concatenate([F, T])
+            w0 = time.perf_counter()
             ctrl.writeOnce(fr.Torques(tau.tolist()))
-            compute[k] = time.perf_counter() - c0
+            w1 = time.perf_counter()
+            compute[k] = w1 - c0
+            write[k] = w1 - w0
             d = dur.to_sec()
             periods[k] = d
             walls[k] = now - last_wall
@@ -207,6 +213,7 @@ def run_client(controller: CobotController, robot_ip: str = "127.0.0.1", duratio
     rep.wall_period_ms = _pct(walls[a:k], 1e3)
     rep.compute_us = _pct(compute[a:k], 1e6)
     rep.step_us = _pct(step[a:k], 1e6)
+    rep.write_us = _pct(write[a:k], 1e6)
     rep.missed_cycles = int(np.round(periods[a:k] * 1000).clip(1, None).sum() - (k - a)) if k > a else 0
     rep.tau_null_max_Nm = tau_max
     rep.ee_drift_max_mm = drift * 1e3
