@@ -41,7 +41,7 @@ def test_holds_its_cycle(report):
     assert r["robot_errors"] is None
     assert r["cycles"] >= 5900  # 6 s of robot time at 1 kHz
     assert r["period_ms"]["p50"] == pytest.approx(1.0)
-    # Measured 0-3 missed in 6-10 s alone, 76 (1.3 %) with the two cores shared with other work:
+    # Measured 0-3 missed in most 6-10 s runs, 76 (1.3 %) in one at load average 4 (the two cores shared):
     # the bound leaves room for a loaded CI machine, not for a broken loop (that misses most).
     assert r["missed_cycles"] <= 0.05 * r["cycles"], (r["missed_cycles"], r["period_ms"], r["step_us"])
 
