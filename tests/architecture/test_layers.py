@@ -29,6 +29,7 @@ LAYERS: list[set[str]] = [
     {"validation", "live"},
     {"pipeline"},
     {"service"},
+    {"robot"},
     {"cli"},
 ]
 _LEVEL = {pkg: i for i, layer in enumerate(LAYERS) for pkg in layer}
