@@ -1,6 +1,10 @@
 """Sensor-to-segment calibration (thesis ch. 2.2.2-2.3.1): VCS, static poses, functional axes."""
 
 from .artifact import FORMAT, VERSION, BodyCalibration, SegmentCalibration
+from .domain import (
+    HEADING_METHODS, CalibrationDomain, HeadingMethod, HeadingSpec, HeadingStream, check_domain, heading_method,
+    heading_stream, prepare, register_heading_method, suit_heading,
+)
 from .sensor_to_segment import (
     MOVEMENTS,
     POSES,
@@ -21,7 +25,9 @@ from .sensor_to_segment import (
 __all__ = [
     "FORMAT", "VERSION", "BodyCalibration", "SegmentCalibration", "MOVEMENTS", "POSES", "TABLE5_VARIANTS",
     "Movement", "axis_in_segment", "calibrate", "correct_heading", "cpose_angle_rad", "estimate_vcs", "functional_axis", "mean_static",
-    "pose_orientation", "refine_functional", "static_pose",
+    "pose_orientation", "refine_functional", "static_pose", "HEADING_METHODS", "CalibrationDomain", "HeadingMethod",
+    "HeadingSpec", "HeadingStream", "check_domain", "heading_method", "heading_stream", "prepare",
+    "register_heading_method", "suit_heading",
 ]
 
 from .heading import HEADING_ALIGNMENTS, HeadingAlignment, align_headings  # noqa: E402

@@ -39,9 +39,9 @@ class FusionResult:
     Attributes
     ----------
     recording : Recording
-        The input with ``quat`` = ``q_ECS_TRF`` (ECS ENU for 9D), NaN in gaps;
-        ``source["ecs"]``, ``source["fusion"]`` describe it. The kinematics stage takes
-        it as it is.
+        The input with ``quat`` = ``q_ECS_TRF`` (ECS ENU for 9D), NaN in gaps, and
+        ``earth`` naming the frame (9D: the frame the ``vqf9d`` heading methods make,
+        shared by every sensor; 6D: each sensor's own); ``source["fusion"]`` describes it.
     mag_disturbed : numpy.ndarray of bool, shape (N, S)
         VQF's magnetic disturbance detection per sample (all False in 6D).
     rest : numpy.ndarray of bool, shape (N, S)

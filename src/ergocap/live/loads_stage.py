@@ -49,8 +49,9 @@ class LoadsSettings:
         Sensor pose file (``ergocap loads --ft-pose`` format); default
         (:func:`ergocap.loads.default_ft_pose`): sensor frame = hand BCS at the hand's
         CoM, on the body's only arm (a body with two arms needs one).
-    mass_kg, cutoff_hz : float
-        :class:`~ergocap.loads.LoadsConfig`.
+    mass_kg, cutoff_hz : float or None
+        Body mass and derivative cut-off; None: the pipeline's (the suit's ``[subject]
+        mass_kg``, the batch commands' filter). Given here, they must agree with it.
     max_age_s : float
         A frame takes the newest F/T sample received at most this long before it;
         older (a sensor that stopped) gives no wrench, hence no torques: a gap.
@@ -63,8 +64,8 @@ class LoadsSettings:
     ft: str | None = None
     worker: str | None = None
     ft_pose: str | None = None
-    mass_kg: float = 75.0
-    cutoff_hz: float = 6.0
+    mass_kg: float | None = None
+    cutoff_hz: float | None = None
     max_age_s: float = 0.1
     height_m: float | None = None
     limits: str = "computed"
@@ -163,7 +164,7 @@ class LoadsStage:
         self.settings = settings
         # The batch path's configuration when the pipeline gives it (mass, inertia model,
         # filter, angular-velocity source); else the [loads] table's mass and cut-off.
-        self.config = config or LoadsConfig(mass_kg=settings.mass_kg, cutoff_hz=settings.cutoff_hz)
+        self.config = config or LoadsConfig(mass_kg=settings.mass_kg or 75.0, cutoff_hz=settings.cutoff_hz or 6.0)
         if ft_pose is None and settings.ft_pose:
             ft_pose = read_ft_pose(settings.ft_pose)
         if ft_pose is None:

@@ -349,6 +349,11 @@ class Pipeline:
         if loads is None and self.live_config.loads is not None:
             loads = LoadsSettings.from_dict(self.live_config.loads)
         if loads is not None:
+            for key, mine in (("mass_kg", self.loads_config.mass_kg), ("cutoff_hz", self.loads_config.cutoff_hz)):
+                theirs = getattr(loads, key)
+                if theirs is not None and abs(theirs - mine) > 1e-9:
+                    raise ConfigError(f"[loads] {key} = {theirs:g} but the pipeline uses {mine:g} (the suit's [subject] "
+                                      "or the command's option): give it once")
             # The loads stage takes the pipeline's configuration (mass, inertia, filter), not a second default.
             pose = self.ft_pose if (self.ft_pose is not None and not loads.ft_pose) else None
             loads_stage = LoadsStage(self.body, loads, pose, self.loads_config)
