@@ -26,7 +26,7 @@ Array = NDArray[np.float64]
 
 @dataclass
 class ExternalLoad:
-    """The load on one hand at one frame, in ergocap's hand BCS (``docs/conventions.md``).
+    """The load on one hand at one frame, in ergocap's hand BCS (``docs/conventions.md``) or the VCS.
 
     The common language between the F/T input (:mod:`ergocap.loads.wrench`) and every
     backend: each backend places the hand BCS on its own hand (origin at the wrist).
@@ -40,12 +40,17 @@ class ExternalLoad:
     point_m : numpy.ndarray, shape (3,)
         Application point in the hand BCS, from the wrist.
     side : str
+    frame : {"hand", "vcs"}
+        Frame of ``force_N`` and ``moment_Nm``: the hand BCS (an F/T sensor on the
+        hand) or the subject's VCS (x anterior, y left, z up: a weight hanging from the
+        hand is ``(0, 0, -m g)``). ``point_m`` is always in the hand BCS.
     """
 
     force_N: Array
     moment_Nm: Array
     point_m: Array
     side: str = "right"
+    frame: str = "hand"
 
 
 class MuscleModel(ABC):
