@@ -22,6 +22,8 @@ zero (locked, as around a tool handle; their moments are not balanced):
   ``mj_fwdActuation`` at a = 0 and a = 1; ``A = Gᵀ Mᵀ diag(gain)`` and
   ``b = τ − Gᵀ Mᵀ bias`` with ``M`` the actuator moment arms.
 
+MyoArm's helper ("phantom") bodies come with placeholder inertias (1 kg·m² for 1 g) that
+would dominate the dynamics: they are made point masses (:meth:`MyoArm._massless_phantoms`).
 The model is MyoArm's generic size (no scaling to the subject); its torso is upright
 unless a per-frame gravity direction is given.
 """
@@ -99,6 +101,7 @@ class MyoArm(MuscleModel):
         m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
         if not passive_joint_forces:
             m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_SPRING) | int(mujoco.mjtDisableBit.mjDSBL_DAMPER)
+        self._phantoms = self._massless_phantoms(m)
         self._m = m
         self._d = mujoco.MjData(m)
         self.name = "MyoArm (myo-sim, right arm)"
@@ -125,6 +128,26 @@ class MyoArm(MuscleModel):
         self._set(np.zeros(len(COORDINATES)), np.zeros(len(COORDINATES)), np.zeros(len(COORDINATES)))
         mujoco.mj_kinematics(m, self._d)
         self._R_body_hand = self._d.xmat[self._hand].reshape(3, 3).T @ R_WORLD_BCS
+
+    @staticmethod
+    def _massless_phantoms(m) -> list[str]:
+        """Give the helper ("phantom") bodies a negligible inertia; returns their names.
+
+        MyoArm's clavphant, scapphant, humphant and humphant1 bodies (they carry the
+        joints that undo the girdle rotations and split the humerothoracic rotation)
+        weigh 1 g but have 1 kg·m² principal moments of inertia, a radius of gyration
+        of 30 m: a placeholder that turns the plane-of-elevation coordinate into a
+        flywheel (2 kg·m² about elv_angle, 150 N·m of inverse-dynamics moment at the
+        drinking task's accelerations). A body under 10 g is treated as a point: its
+        inertia becomes ``mass × (1 cm)²``.
+        """
+        out = []
+        for b in range(m.nbody):
+            mass = float(m.body_mass[b])
+            if 0 < mass < 0.01 and float(np.max(m.body_inertia[b])) > mass * 0.1**2:
+                m.body_inertia[b] = mass * 0.01**2
+                out.append(m.body(b).name)
+        return out
 
     # ------------------------------------------------------------------ coupling
     def _equalities(self, jid: dict[str, int]) -> list[tuple[int, int, Array, float, float]]:
@@ -189,6 +212,8 @@ class MyoArm(MuscleModel):
         return ArmChain(chains)
 
     def coordinates(self, motion: CoordinateMotion) -> CoordinateMotion:
+        if motion.kind == "myoarm":
+            return motion
         if motion.kind == "opensim":
             missing = [c for c in COORDINATES if c not in motion.names]
             if missing:

@@ -6,29 +6,35 @@ the thighs, thumbs forward). MyoArm's zero pose is that same neutral pose (check
 ``tests/muscles/test_myoarm.py``: hand hanging, thumb forward, palm medial), so each
 ergocap joint rotation is also MyoArm's rotation of the child body relative to the
 parent body from zero. The mapping rebuilds that rotation from the ergocap angles and
-finds the MyoArm coordinates whose chain of revolute joints (the model's own,
-slightly oblique, axes) reproduces it:
+sets MyoArm's coordinates from it:
 
-=========================  ============================================  =======================
-ergocap joint (angles)     MyoArm chain (coordinates, axis at zero)       fitted
-=========================  ============================================  =======================
-shoulder: flexion,         elv_angle (vertical), shoulder_elv (posterior  3 coordinates to a
-abduction, rotation        horizontal), shoulder1_r2 = −elv_angle,        3-DOF rotation: exact
-(chest → upper arm)        shoulder_rot (humerus long axis)
-elbow: flexion,            elbow_flexion (lateral, oblique: carrying      2 to a 2-DOF rotation:
-pronation                  angle), pro_sup (forearm long axis)            least squares
-wrist: flexion,            deviation (lateral), flexion (anterior)        2 to 2: least squares
-deviation
-=========================  ============================================  =======================
+=========================  ============================================  =========================
+ergocap joint (angles)     MyoArm chain (coordinates, axis at zero)       how
+=========================  ============================================  =========================
+shoulder: flexion,         elv_angle_r (vertical), shoulder_elv_r         rotation matched exactly:
+abduction, rotation        (posterior horizontal), shoulder1_r2_r =       3 coordinates fitted to the
+(chest → upper arm)        −elv_angle_r, shoulder_rot_r (humerus axis)    3-DOF humerothoracic rotation
+elbow: flexion,            elbow_flexion_r (lateral, 3° oblique: the      angle to angle:
+pronation                  carrying angle), pro_sup_r (forearm axis)      flexion → elbow_flexion_r,
+                                                                          pronation → pro_sup_r
+wrist: flexion,            deviation_r (lateral), then flexion_r          angle to angle:
+deviation                  (anterior)                                     flexion → flexion_r,
+                                                                          deviation (ulnar +) →
+                                                                          −deviation_r (radial +)
+=========================  ============================================  =========================
 
-Each fit is a Gauss-Newton iteration on the rotation error ``log(R(q)ᵀ R_target)``
-with the analytic Jacobian (the joint axes carried into the child frame), vectorised
-over frames, started from a closed-form guess (the shoulder's Y-X-Y decomposition; the
-elbow and wrist angles with the signs of their axes). The shoulder's plane of elevation
-is undefined with the arm hanging (gimbal lock of the Y-X-Y sequence): below 5° of
-elevation it is carried over from the neighbouring frames, which leaves the humerus
-orientation exact and keeps the coordinates continuous. The clavicle and scapula
-follow shoulder_elv through the model's equality constraints (:mod:`.myoarm`).
+The shoulder fit is a Gauss-Newton iteration on the rotation error
+``log(R(q)ᵀ R_target)`` with the analytic Jacobian (the joint axes carried into the
+child frame), vectorised over frames, from the closed-form Y-X-Y decomposition. Its
+plane of elevation is undefined with the arm hanging (gimbal lock of the Y-X-Y
+sequence): below 5° of elevation it is carried over from the neighbouring frames,
+which leaves the humerus orientation exact and the coordinates continuous. Elbow and
+wrist keep the anatomical angles: MyoArm's wrist turns deviation first and flexion
+second, ergocap's the other way round, so no pair of its coordinates reproduces the
+hand's rotation at combined flexion and deviation (the twist left over is of order
+flexion × deviation); the signs come from the dot products of the axes. What each
+joint leaves unmatched is reported (``fit_error_deg``). The clavicle and scapula follow
+shoulder_elv through the model's equality constraints (:mod:`.myoarm`).
 """
 
 from __future__ import annotations
@@ -40,7 +46,8 @@ from numpy.typing import NDArray
 
 from ..rotations import as_euler, as_matrix, from_euler, from_matrix
 
-__all__ = ["ArmChain", "JointChain", "fit_chain", "ergocap_joint_matrix", "ERGOCAP_DOFS", "MYOARM_COORDINATES"]
+__all__ = ["ArmChain", "JointChain", "fit_chain", "ergocap_joint_matrix", "ERGOCAP_DOFS", "MYOARM_COORDINATES",
+           "rotation_error"]
 
 Array = NDArray[np.float64]
 
@@ -147,6 +154,15 @@ def _log(R: Array) -> Array:
     return as_rotvec(from_matrix(R))
 
 
+def rotation_error(chain: JointChain, x: Array, target: Array) -> Array:
+    """Angle (rad) of ``R(x)ᵀ R_target`` per frame (NaN where either is missing)."""
+    out = np.full(x.shape[0], np.nan)
+    ok = np.isfinite(target).all(axis=(1, 2)) & np.isfinite(x).all(axis=1)
+    if ok.any():
+        out[ok] = np.linalg.norm(_log(np.einsum("nji,njk->nik", chain.matrix(x[ok]), target[ok])), axis=1)
+    return out
+
+
 def fit_chain(chain: JointChain, target: Array, x0: Array, iterations: int = 8,
               damping: float = 1e-9) -> tuple[Array, Array]:
     """Coordinates whose chain rotation best matches each target rotation.
@@ -181,10 +197,8 @@ def fit_chain(chain: JointChain, target: Array, x0: Array, iterations: int = 8,
         H = np.einsum("nik,nil->nkl", B, B) + damping * np.eye(k)
         g = np.einsum("nik,ni->nk", B, e)
         xs = xs + np.linalg.solve(H, g[..., None])[..., 0]
-    R = chain.matrix(xs)
     x[ok] = xs
-    err[ok] = np.linalg.norm(_log(np.einsum("nji,njk->nik", R, T)), axis=1)
-    return x, err
+    return x, rotation_error(chain, x, target)
 
 
 @dataclass(frozen=True)
@@ -221,8 +235,13 @@ class ArmChain:
             a = np.stack([np.asarray(angles.get(k, np.zeros(n)), float) for k in names], axis=1)
             T = ergocap_joint_matrix(joint, a)
             ch = self.chains[joint]
-            x0 = _shoulder_guess(T) if joint == "shoulder" else self._signed_guess(joint, a)
-            x, e = fit_chain(ch, T, x0)
+            if joint == "shoulder":
+                x, e = fit_chain(ch, T, _shoulder_guess(T))
+            else:
+                # Angle to angle: a 2-DOF chain in another order cannot match the rotation; the
+                # anatomical angles carry over, and what is left unmatched is reported.
+                x = self._signed_guess(joint, a)
+                e = rotation_error(ch, x, T)
             for k, c in enumerate(MYOARM_COORDINATES[joint]):
                 out[c] = x[:, k]
             errs[joint] = e
@@ -235,7 +254,8 @@ class ArmChain:
         guess = np.zeros((a.shape[0], ch.coupling.shape[1]))
         for k in range(ch.coupling.shape[1]):
             ax = ch.axes[int(np.argmax(np.abs(ch.coupling[:, k])))]
-            dots = [float(ax @ axes[i]) * sign for i, sign in dofs]
+            # dofs index the sequence's letters; the axis of letter L is row "XYZ".index(L) of the joint axes.
+            dots = [float(ax @ axes["XYZ".index(seq[i])]) * sign for i, sign in dofs]
             col = int(np.argmax(np.abs(dots)))
             guess[:, k] = np.sign(dots[col]) * a[:, col]
         return guess

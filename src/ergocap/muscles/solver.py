@@ -19,7 +19,7 @@ Solver: the problem is strictly convex and separable, so its optimum is
 ``a = clip(Aᵀλ, lo, hi)``, ``r = ρλ`` for the multipliers λ (one per coordinate) that
 satisfy ``F(λ) = A clip(Aᵀλ, lo, hi) + ρ² λ − b = 0``. ``F`` is the gradient of a convex
 piecewise-quadratic dual function; a semismooth Newton iteration on it (generalised
-Jacobian ``A_F A_Fᵀ + ρ² I`` over the muscles strictly inside their bounds, Armijo line
+Jacobian ``A_F A_Fᵀ + ρ² I`` over the muscles strictly inside their bounds, exact line
 search on the dual) ends exactly once the active set is right. Warm-started from the
 previous frame's λ it usually takes 1-3 iterations of an m×m solve (m = 7 on MyoArm):
 an active-set method, not a generic NLP (SLSQP), and exact to round-off.
@@ -120,12 +120,28 @@ class FrameSolution:
     residual: float = field(default=0.0)
 
 
-def _dual_at(lam: Array, A: Array, b: Array, lo: Array, hi: Array, rho2: float) -> tuple[float, Array, Array]:
-    """Dual objective θ(λ) = Σ φ(Aᵀλ) + ½ρ²|λ|² − bᵀλ (φ' = clip(·, lo, hi)), with ``s = Aᵀλ`` and ``clip(s)``."""
-    s = A.T @ lam
-    c = np.minimum(np.maximum(s, lo), hi)
-    # φ(s) = c·s − ½c² holds on all three pieces (c = s inside, c = bound outside).
-    return float(c @ s - 0.5 * (c @ c) + 0.5 * rho2 * (lam @ lam) - b @ lam), s, c
+def _line_minimum(s: Array, u: Array, lo: Array, hi: Array, c0: float, c1: float) -> float:
+    """Exact minimiser t >= 0 of the dual along a direction.
+
+    Along ``λ + t d`` the dual's slope is ``g(t) = u·clip(s + t u) + c0 + c1 t`` with
+    ``u = Aᵀd``: piecewise linear and non-decreasing in t, with breakpoints where a
+    muscle reaches a bound. Evaluate it at every breakpoint and interpolate its zero.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tb = np.concatenate([(lo - s) / u, (hi - s) / u])
+    tb = np.unique(tb[np.isfinite(tb) & (tb > 0)])
+    T = np.concatenate([[0.0], tb])
+    C = np.minimum(np.maximum(s[None, :] + T[:, None] * u[None, :], lo), hi)
+    g = C @ u + c0 + c1 * T
+    k = int(np.searchsorted(g >= 0, True))  # g is non-decreasing: first breakpoint with g >= 0
+    if k == 0:
+        return 0.0
+    if k == T.size:
+        # Beyond the last breakpoint g is linear with slope u·u_free + c1 = c1 (all clipped) or more.
+        slope = c1 + float(u[(s + T[-1] * u > lo) & (s + T[-1] * u < hi)] @ u[(s + T[-1] * u > lo) & (s + T[-1] * u < hi)])
+        return float(T[-1] - g[-1] / slope) if slope > 0 else float(T[-1])
+    t0, t1, g0, g1 = T[k - 1], T[k], g[k - 1], g[k]
+    return float(t0 - g0 * (t1 - t0) / (g1 - g0)) if g1 > g0 else float(t1)
 
 
 def solve_frame(problem: MomentProblem, config: StaticOptimizationConfig = StaticOptimizationConfig(),
@@ -157,24 +173,28 @@ def solve_frame(problem: MomentProblem, config: StaticOptimizationConfig = Stati
     lam = np.zeros(m) if warm is None else np.array(warm, float)
     tol = config.tolerance * max(1.0, float(np.max(np.abs(b))) if m else 1.0)
     reg = rho2 * np.eye(m)
-    th, s, a = _dual_at(lam, A, b, lo, hi, rho2)
     for it in range(config.max_iterations):
+        s = A.T @ lam
+        a = np.minimum(np.maximum(s, lo), hi)
         F = A @ a + rho2 * lam - b
         res = float(np.max(np.abs(F)))
         if res <= tol:
             return FrameSolution(a, rho2 * lam, lam, it, res)
         Af = A[:, (s > lo) & (s < hi)]
         d = -np.linalg.solve(Af @ Af.T + reg, F)
-        # Armijo backtracking on the dual: full steps once the active set is right.
-        slope = float(F @ d)
-        t = 1.0
-        while True:
-            lam_t = lam + t * d
-            th_t, s_t, a_t = _dual_at(lam_t, A, b, lo, hi, rho2)
-            if th_t <= th + 1e-4 * t * slope or t < 1e-12:
-                break
-            t *= 0.5
-        lam, th, s, a = lam_t, th_t, s_t, a_t
+        # The full step ends the iteration when the active set is right; otherwise an exact
+        # line search on the dual.
+        u = A.T @ d
+        s1 = s + u
+        a1 = np.minimum(np.maximum(s1, lo), hi)
+        F1 = A @ a1 + rho2 * (lam + d) - b
+        if float(np.max(np.abs(F1))) <= tol:
+            lam = lam + d
+            return FrameSolution(a1, rho2 * lam, lam, it + 1, float(np.max(np.abs(F1))))
+        t = _line_minimum(s, u, lo, hi, rho2 * float(d @ lam) - float(d @ b), rho2 * float(d @ d))
+        lam = lam + (t if t > 0 else 1.0) * d
+    s = A.T @ lam
+    a = np.minimum(np.maximum(s, lo), hi)
     res = float(np.max(np.abs(A @ a + rho2 * lam - b)))
     if res > 1e3 * tol:
         raise ValueError(f"static optimisation did not converge in {config.max_iterations} iterations "
