@@ -130,6 +130,8 @@ def assess_cmd(
     torques: Optional[Path] = typer.Option(None, "--torques", help="Joint torques CSV (ergocap loads output) instead of --wrench."),
     torque_limits: Optional[Path] = typer.Option(None, "--torque-limits", help="TOML of joint-torque limits (N·m) by torque name."),
     summary: Optional[Path] = typer.Option(None, "--json", help="Also write the summary as JSON."),
+    muscles: Optional[str] = typer.Option(None, "--muscles", help="myoarm: force multiplier from muscle activity "
+                                          "(static optimisation; with --wrench the load is on the hand)."),
 ) -> None:
     """Assess a trial against a task: OCRA, checklist, RULA, REBA, as a self-contained HTML report."""
     from ..calibration import BodyCalibration
@@ -152,7 +154,12 @@ def assess_cmd(
             tq = _torques_from_wrench(rec, suit, cal, body, kin, wrench, ft_pose, torque_limits)
         elif torques is not None:
             tq = _torques_from_csv(torques, torque_limits, _stature(suit, cal))
-        ass = assess(kin.time_s, kin.angle_names, kin.angles_rad, task, trial=trial.name, torques=tq)
+        mus = None
+        if muscles is not None:
+            from ..muscles import force_multiplier_from_muscles
+
+            mus = force_multiplier_from_muscles(kin, wrench, ft_pose, model=muscles, task=task)
+        ass = assess(kin.time_s, kin.angle_names, kin.angles_rad, task, trial=trial.name, torques=tq, muscles=mus)
     except (InputError, ValueError) as e:
         _fail(str(e))
     output.parent.mkdir(parents=True, exist_ok=True)

@@ -77,6 +77,7 @@ class Assessment:
     cycles: dict[str, Any]
     torques: dict[str, Any] | None
     notes: list[str] = field(default_factory=list)
+    muscles: dict[str, Any] | None = None  # limb → ergocap.muscles.MuscleForce (assess --muscles)
 
     def verdict(self) -> tuple[str, list[str]]:
         """Traffic light (the worst OCRA 3-band class of the limbs) and what drives it."""
@@ -121,13 +122,15 @@ class Assessment:
         if self.torques is not None:
             out["torques"] = {"limits_Nm": self.torques["limits_Nm"],
                               "mean_mvc_pct": {k: float(np.nanmean(v)) for k, v in self.torques["mvc_pct"].items()}}
+        if self.muscles:
+            out["muscles"] = {k: v.summary() for k, v in self.muscles.items()}
         return out
 
 
 def assess(time_s: NDArray[np.float64], angle_names: Sequence[str], angles_rad: NDArray[np.float64], task: TaskFile,
            trial: str = "", torques: Mapping[str, Any] | None = None,
            rula_config: Mapping[str, Any] | None = None, reba_config: Mapping[str, Any] | None = None,
-           max_gap_share: float = MAX_GAP_SHARE) -> Assessment:
+           max_gap_share: float = MAX_GAP_SHARE, muscles: Mapping[str, Any] | None = None) -> Assessment:
     """Assess one recording against a task file.
 
     Parameters
@@ -146,6 +149,9 @@ def assess(time_s: NDArray[np.float64], angle_names: Sequence[str], angles_rad: 
     rula_config, reba_config : mapping, optional
         Fields of :class:`RulaConfig` / :class:`RebaConfig` (side excluded).
     max_gap_share : float
+    muscles : mapping, optional
+        Limb → :class:`ergocap.muscles.MuscleForce` (force multiplier from muscle
+        activity, thesis Eq. 10); takes precedence over the torques' for those limbs.
 
     Raises
     ------
@@ -202,6 +208,8 @@ def assess(time_s: NDArray[np.float64], angle_names: Sequence[str], angles_rad: 
             mvc[limb] = m
         tq = dict(torques)
         tq["mvc_pct"] = mvc
+    for limb, mf in (muscles or {}).items():
+        force[limb] = (mf.multiplier, mf.how)
     cols = [i for i, n in enumerate(names) if n.split("_")[1] in ("shoulder", "elbow", "wrist")]
     cyc = detect_cycles(t, a[:, cols] if cols else a)
     cyc["task_cycle_time_s"] = measured.cycle_time_s
@@ -226,7 +234,8 @@ def assess(time_s: NDArray[np.float64], angle_names: Sequence[str], angles_rad: 
         assumed = sorted(set(rula[side].assumed) | set(reba[side].assumed))
         if assumed:
             notes.append(f"RULA/REBA {side}: not measured, scored as neutral (0°): {', '.join(assumed)}")
-    return Assessment(trial, task.source, tb.version, t, names, a, ocra, posture, checklist, rula, reba, cyc, tq, notes)
+    return Assessment(trial, task.source, tb.version, t, names, a, ocra, posture, checklist, rula, reba, cyc, tq, notes,
+                      dict(muscles) if muscles else None)
 
 
 # --------------------------------------------------------------------------- HTML
@@ -420,6 +429,10 @@ def write_html(ass: Assessment, path: str | Path) -> None:
     else:
         P("<h2>Joint torques</h2><p>No wrench given (<code>--wrench</code>): the force multiplier comes from the "
           "task file (see its source above).</p>")
+    if ass.muscles:
+        from ..muscles.report import muscles_html
+
+        P(muscles_html(ass.muscles))
     # RULA/REBA
     sf = _score_figure(ass)
     if sf:

@@ -19,8 +19,9 @@ zero (locked, as around a tool handle; their moments are not balanced):
   Jacobian ``G = ∂q/∂q_ind``;
 - each muscle's force is ``gain(L, V)·a + bias(L, V)`` (MuJoCo's muscle model:
   active force-length-velocity and passive force-length), evaluated by
-  ``mj_fwdActuation`` at a = 0 and a = 1; ``A = Gᵀ Mᵀ diag(gain)`` and
-  ``b = τ − Gᵀ Mᵀ bias`` with ``M`` the actuator moment arms.
+  ``mj_fwdActuation`` at a = 0 and a = 1; ``A = Gᵀ Mᵀ diag(gain)`` with ``M`` the
+  actuator moment arms, and ``b = τ`` (or ``τ − Gᵀ Mᵀ bias`` with the passive forces,
+  ``passive_muscle_forces=True``; off by default, see :class:`MyoArm`).
 
 MyoArm's helper ("phantom") bodies come with placeholder inertias (1 kg·m² for 1 g) that
 would dominate the dynamics: they are made point masses (:meth:`MyoArm._massless_phantoms`).
@@ -71,9 +72,20 @@ def _import():
 @lru_cache(maxsize=1)
 def _compiled():
     mujoco, build_spec = _import()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # "Attaching a spec with an empty prefix": harmless, MyoSuite's own
-        return build_spec("myoarm_r").compile()
+    # myo-sim's composition attaches specs without a prefix, and MuJoCo says so on stderr
+    # ("Attaching a spec with an empty prefix ..."): harmless for a model never saved.
+    seen: list[str] = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda msg: seen.append(str(msg)))
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return build_spec("myoarm_r").compile()
+    finally:
+        mujoco.set_mju_user_warning(previous)
+        other = [w for w in seen if "empty prefix" not in w]
+        if other:
+            warnings.warn("MuJoCo: " + "; ".join(other), stacklevel=2)
 
 
 def load_myoarm_model():
@@ -91,11 +103,20 @@ class MyoArm(MuscleModel):
     passive_joint_forces : bool
         Keep MuJoCo's joint and tendon springs and dampers (default off: MyoSuite's
         damping stabilises simulations; it is not tissue).
+    passive_muscle_forces : bool
+        Let the muscles' passive force-length (MuJoCo's bias term) load the joints.
+        Off by default, as in OpenSim's StaticOptimization: MuJoCo derives each
+        muscle's normalised length from its length range over the joint ranges
+        (``L`` from about 0.35 to 1.55), not from a calibrated tendon slack length, so
+        mid-range postures already stretch some muscles into their passive curve (on
+        the drinking trial, 0.5 N·m of passive supination at 40-70° of pronation, which
+        keeps pronator quadratus at 40-100 %).
     """
 
-    def __init__(self, passive_joint_forces: bool = False) -> None:
+    def __init__(self, passive_joint_forces: bool = False, passive_muscle_forces: bool = False) -> None:
         mujoco, _ = _import()
         self._mj = mujoco
+        self.passive_muscle_forces = passive_muscle_forces
         m = load_myoarm_model()
         # Never simulated: no constraint solving in inverse dynamics, optionally no passive joint forces.
         m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
@@ -283,7 +304,8 @@ class MyoArm(MuscleModel):
         tau = G.T @ (self._d.qfrc_inverse - self._external(load))
         gain, bias = self._gain_bias()
         MG = self._moment_matrix() @ G  # (nu, 7): each muscle's moment arm about each coordinate
-        return MomentProblem(MG.T * gain[None, :], tau - MG.T @ bias, self.lower, self.upper)
+        b = tau - MG.T @ bias if self.passive_muscle_forces else tau
+        return MomentProblem(MG.T * gain[None, :], b, self.lower, self.upper)
 
     def muscle_moments(self, q: Array, qd: Array, activation: Array) -> Array:
         m, d, mj = self._m, self._d, self._mj
@@ -292,7 +314,12 @@ class MyoArm(MuscleModel):
         mj.mj_fwdVelocity(m, d)
         d.act[:] = activation
         mj.mj_fwdActuation(m, d)
-        return G.T @ d.qfrc_actuator
+        out = G.T @ d.qfrc_actuator
+        if not self.passive_muscle_forces:
+            d.act[:] = 0.0
+            mj.mj_fwdActuation(m, d)
+            out = out - G.T @ d.qfrc_actuator
+        return out
 
     def moment_arms(self, q: Array) -> Array:
         G = self._set(q, np.zeros_like(q), np.zeros_like(q))

@@ -138,7 +138,7 @@ def _gravity_from_chest(kinematics) -> Array | None:
 def force_multiplier_from_muscles(kinematics, wrench_path: str | Path | None = None,
                                   ft_pose_path: str | Path | None = None, model: str | Path = "myoarm",
                                   tables=None, interpolation: str = "linear",
-                                  config: StaticOptimizationConfig | None = None) -> dict[str, MuscleForce]:
+                                  config: StaticOptimizationConfig | None = None, task=None) -> dict[str, MuscleForce]:
     """The OCRA force multiplier of each limb from muscle activity: one call from a kinematics result.
 
     Parameters
@@ -154,12 +154,18 @@ def force_multiplier_from_muscles(kinematics, wrench_path: str | Path | None = N
         The task's OCRA tables.
     interpolation : {"linear", "column"}
     config : StaticOptimizationConfig, optional
+    task : TaskFile, optional
+        Takes the OCRA tables and Table 12 interpolation from the task file.
 
     Returns
     -------
     dict
         ``{"right": MuscleForce}``.
     """
+    if task is not None:
+        from ..ergonomics.ocra_tables import get_tables
+
+        tables, interpolation = get_tables(task.table_version), task.force_interpolation
     names = tuple(kinematics.angle_names)
     motion = CoordinateMotion(np.asarray(kinematics.time_s, float), names, np.asarray(kinematics.angles_rad, float),
                               "ergocap", {"path": "kinematics", **{k: v for k, v in dict(kinematics.source).items()
