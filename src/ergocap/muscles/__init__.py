@@ -17,13 +17,14 @@ from .model import ExternalLoad, MuscleModel
 from .motion import CoordinateMotion, read_motion, smooth_derivatives
 from .pipeline import force_multiplier_from_muscles, hand_loads, load_model, muscle_activity
 from .report import muscles_html
+from .sensitivity import SensitivityResult, sensitivity
 from .solver import FrameSolution, MomentProblem, StaticOptimizationConfig, solve_frame
 
 __all__ = [
     "MuscleActivity", "solve_motion", "MuscleForce", "force_from_activity", "ExternalLoad", "MuscleModel",
     "CoordinateMotion", "read_motion", "smooth_derivatives", "force_multiplier_from_muscles", "hand_loads",
     "load_model", "muscle_activity", "muscles_html", "FrameSolution", "MomentProblem", "StaticOptimizationConfig",
-    "solve_frame", "MyoArm", "OpenSimModel",
+    "solve_frame", "MyoArm", "OpenSimModel", "SensitivityResult", "sensitivity",
 ]
 
 

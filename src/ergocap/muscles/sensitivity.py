@@ -93,7 +93,8 @@ def _rms(x: Array) -> Array:
 def sensitivity(model: MuscleModel, motion: CoordinateMotion, muscles: Sequence[str],
                 steps: Sequence[float] = THESIS_STEPS, parameters: Sequence[str] = PARAMETERS,
                 loads: Sequence[ExternalLoad | None] | None = None, config: StaticOptimizationConfig | None = None,
-                cutoff_hz: float | None = 6.0, active_threshold: float = 0.01) -> SensitivityResult:
+                cutoff_hz: float | None = 6.0, active_threshold: float = 0.01,
+                derivatives: tuple[Array, Array, Array] | None = None) -> SensitivityResult:
     """Run the perturbations and compute LSI and OSI (module docstring).
 
     Parameters
@@ -110,6 +111,9 @@ def sensitivity(model: MuscleModel, motion: CoordinateMotion, muscles: Sequence[
         As :func:`~.activity.solve_motion`.
     active_threshold : float
         RMS activation under which a muscle is left out of the OSI.
+    derivatives : (q, qd, qdd), optional
+        The model coordinates already smoothed and differentiated (e.g. at a higher rate
+        than the frames studied).
 
     Returns
     -------
@@ -123,7 +127,7 @@ def sensitivity(model: MuscleModel, motion: CoordinateMotion, muscles: Sequence[
     if bad:
         raise UsageError(f"parameters {bad}: expected {PARAMETERS}")
     mc = model.coordinates(motion)
-    der = smooth_derivatives(mc.time_s, mc.q, cutoff_hz)
+    der = derivatives if derivatives is not None else smooth_derivatives(mc.time_s, mc.q, cutoff_hz)
     ones = np.ones(len(names))
     model.set_muscle_scales(ones, ones)
 
