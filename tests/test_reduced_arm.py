@@ -124,3 +124,32 @@ def test_on_the_optical_recordings(shared_data):
     for i in (0, 1):                                   # shoulder flexion and abduction follow ISB
         assert np.sqrt(np.nanmean(d[:, i] ** 2)) < 5.0
     assert np.nanstd(d[:, 3]) < 5.0                    # elbow flexion up to an offset
+
+
+def test_subject_axis_torques_project_the_joint_moment():
+    from types import SimpleNamespace
+
+    from ergocap.kinematics.reduced_arm import subject_axis_torques
+    from ergocap.loads import LoadsResult
+    from ergocap.rotations import from_axis_angle, rotate
+
+    rng = np.random.default_rng(4)
+    n = 20
+    names = tuple(f"right_{j}_{d}_Nm" for j, ds in (("elbow", ("flexion", "abduction", "pronation")),
+                                                     ("wrist", ("flexion", "deviation", "pronation"))) for d in ds)
+    tq = rng.normal(size=(n, 6))
+    loads = LoadsResult(np.arange(n) * 0.01, names, tq, (), np.zeros((n, 0)))
+    segs = ("chest", "right_upper_arm", "right_forearm", "right_hand")
+    q = np.stack([from_axis_angle(_unit(rng.normal(size=3)), rng.uniform(0, 1.5)) for _ in range(n * 4)]).reshape(n, 4, 4)
+    kin = SimpleNamespace(segments=segs, q_VCS_BCS=q)
+    # nominal axes: the named flexion/pronation/deviation columns come back
+    out = subject_axis_torques(loads, kin, dict(NOMINAL_AXES))
+    np.testing.assert_allclose(out["right_elbow_pronation_subject_Nm"], tq[:, 2], atol=1e-12)
+    np.testing.assert_allclose(out["right_wrist_deviation_subject_Nm"], tq[:, 4], atol=1e-12)
+    # a tilted flexion axis fixed in the upper arm: a · M, both in the lab
+    a = _unit([-0.35, -0.93, 0.1])
+    out = subject_axis_torques(loads, kin, dict(NOMINAL_AXES, elbow_flexion=a))
+    M_fa = tq[:, 0:1] * np.array([0, -1.0, 0]) + tq[:, 1:2] * np.array([-1.0, 0, 0]) + tq[:, 2:3] * np.array([0, 0, 1.0])
+    M_lab = rotate(q[:, 2], M_fa)
+    a_lab = rotate(q[:, 1], np.broadcast_to(a, (n, 3)))
+    np.testing.assert_allclose(out["right_elbow_flexion_subject_Nm"], np.sum(a_lab * M_lab, axis=1), atol=1e-12)

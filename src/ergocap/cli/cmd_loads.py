@@ -28,6 +28,8 @@ def loads_cmd(
     inertia: str = typer.Option("winter", "--inertia", help="winter (thesis), deleva_male, deleva_female."),
     cutoff_hz: float = typer.Option(6.0, "--cutoff-hz", help="Smoothing of the differentiated kinematics."),
     angular_velocity: str = typer.Option("auto", "--angular-velocity", help="auto, gyroscope or orientation."),
+    subject_axes: Optional[Path] = typer.Option(None, "--subject-axes", help="ARM.json (ergocap subject-axes): also the "
+                                                "moments about the subject's functional elbow and wrist axes."),
 ) -> None:
     """Upper-limb joint moments (thesis 3.4.2) from a trial and a hand F/T recording."""
     from ..calibration import BodyCalibration
@@ -51,6 +53,10 @@ def loads_cmd(
             config = LoadsConfig(mass_kg=float(m), inertia_model=inertia, cutoff_hz=cutoff_hz,
                                  angular_velocity=angular_velocity)
         res = loads_for_trial(rec, suit, cal, body, kin, wrench, ft_pose, config)
+        if subject_axes is not None:
+            from ..kinematics.reduced_arm import ReducedArm, with_subject_axes
+
+            res = with_subject_axes(res, kin, ReducedArm.load(subject_axes))
     except (InputError, ValueError) as e:
         _fail(str(e))
     output.parent.mkdir(parents=True, exist_ok=True)

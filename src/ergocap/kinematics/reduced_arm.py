@@ -42,7 +42,8 @@ from numpy.typing import NDArray
 
 from ..errors import CalibrationError, InputError
 
-__all__ = ["DOFS", "ReducedArm", "ReducedArmFit", "functional_axes", "build_reduced_arm", "FORMAT", "VERSION"]
+__all__ = ["DOFS", "ReducedArm", "ReducedArmFit", "functional_axes", "build_reduced_arm", "subject_axis_torques",
+           "with_subject_axes", "FORMAT", "VERSION"]
 
 Array = NDArray[np.float64]
 FORMAT = "ergocap.reduced_arm"
@@ -488,3 +489,71 @@ def _two_hinge_offset(a1: Array, a2_child: Array, R_rel: Array, iterations: int 
             break
         Cp = Cn
     return Cp, q, float(np.linalg.norm(_rotvec(Cp[None])[0]))
+
+
+#: Joint-moment columns of the loads stage the subject's axes re-project, and the segments around each joint.
+_LOADS_JOINTS = {"elbow": ("upper_arm", "forearm", ("flexion", "abduction", "pronation"),
+                           (("flexion", "elbow_flexion", "parent"), ("pronation", "elbow_pronation", "child"))),
+                 "wrist": ("forearm", "hand", ("flexion", "deviation", "pronation"),
+                           (("flexion", "wrist_flexion", "parent"), ("deviation", "wrist_deviation", "child")))}
+
+
+def subject_axis_torques(loads, kinematics, axes: Mapping[str, Array], side: str = "right") -> dict[str, Array]:
+    """Joint moments about the subject's own elbow and wrist axes (thesis 3.5 in the loads stage).
+
+    The loads stage (:mod:`ergocap.loads`) gives each joint's moment on three orthogonal
+    named axes of the distal segment. A revolute joint's generalised force is the joint
+    moment projected on its axis: ``τ_k = a_k · M``. The flexion axes are fixed in the
+    proximal segment and turn into the distal frame with the joint rotation of each
+    frame; the pronation and deviation axes are fixed in the distal segment.
+
+    Parameters
+    ----------
+    loads : LoadsResult
+        ``<side>_elbow_*_Nm`` and ``<side>_wrist_*_Nm`` columns.
+    kinematics : KinematicsResult
+        The segment orientations the loads came from.
+    axes : mapping
+        :attr:`ReducedArm.axes` (:func:`functional_axes`, from IMU or optical trials).
+    side : {"right"}
+
+    Returns
+    -------
+    dict
+        ``<side>_<joint>_<dof>_subject_Nm`` → (N,).
+    """
+    from ..loads import JOINT_AXES
+    from ..rotations import as_matrix, conjugate, multiply
+
+    if side != "right":
+        raise InputError("subject axes: only the right arm is modelled")
+    segs = list(kinematics.segments)
+    out: dict[str, Array] = {}
+    for joint, (parent, child, named, dofs) in _LOADS_JOINTS.items():
+        cols = [f"{side}_{joint}_{n}_Nm" for n in named]
+        if not all(c in loads.names for c in cols) or f"{side}_{parent}" not in segs or f"{side}_{child}" not in segs:
+            continue
+        basis = np.array([dict(JOINT_AXES[joint])[n] for n in named])  # rows: named axes in the distal BCS
+        M = np.stack([loads.torque(c) for c in cols], axis=1) @ basis  # moment vector, distal BCS
+        q = multiply(conjugate(kinematics.q_VCS_BCS[:, segs.index(f"{side}_{parent}")]),
+                     kinematics.q_VCS_BCS[:, segs.index(f"{side}_{child}")])
+        R = as_matrix(q)  # R_parent_child
+        for dof, key, fixed in dofs:
+            a = np.asarray(axes[key], float)
+            a_child = np.einsum("nji,j->ni", R, a) if fixed == "parent" else np.broadcast_to(a, M.shape)
+            out[f"{side}_{joint}_{dof}_subject_Nm"] = np.einsum("ni,ni->n", a_child, M)
+    return out
+
+
+def with_subject_axes(loads, kinematics, arm: "ReducedArm"):
+    """A copy of a LoadsResult with the :func:`subject_axis_torques` columns appended."""
+    from dataclasses import replace
+
+    extra = subject_axis_torques(loads, kinematics, arm.axes, arm.side)
+    if not extra:
+        raise InputError("subject axes: the loads have no elbow/wrist moments of the right arm")
+    names = tuple(loads.names) + tuple(extra)
+    tq = np.concatenate([loads.torques_Nm, np.stack(list(extra.values()), axis=1)], axis=1)
+    notes = list(loads.notes) + [f"moments about the subject's functional elbow and wrist axes "
+                                 f"({', '.join(extra)}): {arm.source.get('functional', 'reduced arm')}"]
+    return replace(loads, names=names, torques_Nm=tq, notes=notes)
