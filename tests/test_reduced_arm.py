@@ -153,3 +153,41 @@ def test_subject_axis_torques_project_the_joint_moment():
     M_lab = rotate(q[:, 2], M_fa)
     a_lab = rotate(q[:, 1], np.broadcast_to(a, (n, 3)))
     np.testing.assert_allclose(out["right_elbow_flexion_subject_Nm"], np.sum(a_lab * M_lab, axis=1), atol=1e-12)
+
+
+def test_cli_subject_axes_into_loads(tmp_path):
+    """``ergocap subject-axes`` from the bundled IMU functional trials, then ``loads --subject-axes``."""
+    from typer.testing import CliRunner
+
+    from ergocap.cli.main import app
+    from ergocap.io.table import read_table_csv
+
+    ex = Path(__file__).resolve().parents[1] / "examples" / "upperlimb_imu_optical"
+    t = ex / "trials"
+    cal = tmp_path / "cal.json"
+    run = CliRunner().invoke
+    r = run(app, ["calibrate-body", str(ex / "suit.toml"), "--static", f"npose={t / '01_N_cali'}:0-1",
+                  "--functional", f"elbow_flexion={t / '02_eFlexCali'}", "--functional", f"elbow_pronation={t / '03_eProCali'}",
+                  "--functional", f"wrist_flexion={t / '04_wFlexCali'}", "--functional", f"wrist_deviation={t / '05_wDevCali'}",
+                  "-o", str(cal)])
+    assert r.exit_code == 0, r.output
+    arm = tmp_path / "arm.json"
+    r = run(app, ["subject-axes", str(ex / "suit.toml"), "--calibration", str(cal),
+                  "--functional", f"elbow_flexion={t / '02_eFlexCali'}", "--functional", f"elbow_pronation={t / '03_eProCali'}",
+                  "--functional", f"wrist_flexion={t / '04_wFlexCali'}", "--functional", f"wrist_deviation={t / '05_wDevCali'}",
+                  "-o", str(arm)])
+    assert r.exit_code == 0, r.output
+    a = ReducedArm.load(arm)
+    assert a.source["axes_quality"]["elbow_pronation"]["planarity"] > 0.98
+    out = tmp_path / "tq.csv"
+    r = run(app, ["loads", str(t / "18_drinking"), "--suit", str(ex / "suit.toml"), "--calibration", str(cal),
+                  "--wrench", str(ex / "cup_wrench.csv"), "--ft-pose", str(ex / "cup_pose.toml"), "--mass-kg", "75",
+                  "--subject-axes", str(arm), "-o", str(out)])
+    assert r.exit_code == 0, r.output
+    tab = read_table_csv(out)
+    assert {"right_elbow_flexion_subject_Nm", "right_wrist_deviation_subject_Nm"} <= set(tab)
+    ok = np.isfinite(tab["right_elbow_pronation_subject_Nm"])
+    assert ok.mean() > 0.9
+    # the pronation axis is within a few degrees of the forearm's long axis: nearly the named column
+    d = tab["right_elbow_pronation_subject_Nm"][ok] - tab["right_elbow_pronation_Nm"][ok]
+    assert np.sqrt(np.mean(d**2)) < 0.5 * np.sqrt(np.mean(tab["right_elbow_pronation_Nm"][ok] ** 2))
