@@ -29,3 +29,27 @@ def drinking_angles(out_dir: Path) -> Path:
         "-o", cal)
     run("kinematics", t / "18_drinking", "--suit", EX / "suit.toml", "--calibration", cal, "-o", ang)
     return ang
+
+
+def run_opensim_so(work: Path) -> tuple[Path, float]:
+    """OpenSim's own StaticOptimization on Arm26 (the peer), in a writable copy; (folder, seconds of ``run()``)."""
+    import os
+    import shutil
+    import time
+
+    import opensim
+
+    d = work / "arm26"
+    shutil.copytree(ARM26, d, dirs_exist_ok=True)
+    for f in d.iterdir():
+        os.chmod(f, 0o644)  # the shared copy is read-only
+    opensim.Logger.setLevelString("error")
+    cwd = os.getcwd()
+    try:
+        os.chdir(d)  # setup_so.xml names its files relative to its folder
+        tool = opensim.AnalyzeTool("setup_so.xml")
+        t0 = time.perf_counter()
+        tool.run()
+        return d, time.perf_counter() - t0
+    finally:
+        os.chdir(cwd)

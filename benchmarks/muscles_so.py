@@ -20,8 +20,6 @@ Prints ONE JSON line.
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
 import statistics
 import sys
 import tempfile
@@ -33,7 +31,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _common import emit, machine, opensim_available  # noqa: E402
-from _muscles import ARM26, CUP_POSE, CUP_WRENCH, drinking_angles  # noqa: E402
+from _muscles import CUP_POSE, CUP_WRENCH, drinking_angles, run_opensim_so  # noqa: E402
 
 from ergocap.muscles import hand_loads, load_model, read_motion, solve_frame  # noqa: E402
 from ergocap.muscles.motion import smooth_derivatives  # noqa: E402
@@ -98,24 +96,9 @@ def myoarm(work: Path, repeat: int, slsqp_frames: int) -> dict:
 def arm26(work: Path) -> dict | None:
     if not opensim_available():
         return None
-    import opensim
-
     from ergocap.muscles import muscle_activity
 
-    d = work / "arm26"
-    shutil.copytree(ARM26, d, dirs_exist_ok=True)
-    for f in d.iterdir():
-        os.chmod(f, 0o644)
-    opensim.Logger.setLevelString("error")
-    cwd = os.getcwd()
-    try:
-        os.chdir(d)
-        tool = opensim.AnalyzeTool("setup_so.xml")
-        t0 = time.perf_counter()
-        tool.run()
-        peer = time.perf_counter() - t0
-    finally:
-        os.chdir(cwd)
+    d, peer = run_opensim_so(work)
     t0 = time.perf_counter()
     model = load_model(d / "arm26.osim")
     act = muscle_activity(model, read_motion(d / "arm26_InverseKinematics.mot"))

@@ -18,8 +18,6 @@ Prints ONE JSON line.
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -29,7 +27,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _common import REPO, emit, machine, opensim_available  # noqa: E402
-from _muscles import ARM26, CUP_POSE, CUP_WRENCH, drinking_angles  # noqa: E402
+from _muscles import CUP_POSE, CUP_WRENCH, drinking_angles, run_opensim_so  # noqa: E402
 
 from ergocap.muscles import (ExternalLoad, force_from_activity, load_model, muscle_activity, read_motion,  # noqa: E402
                              solve_frame)
@@ -47,21 +45,9 @@ def _plt():
 def arm26(work: Path, img: Path) -> dict | None:
     if not opensim_available():
         return None
-    import opensim
-
     from ergocap.io.opensim_sto import read_sto
 
-    d = work / "arm26"
-    shutil.copytree(ARM26, d, dirs_exist_ok=True)
-    for f in d.iterdir():
-        os.chmod(f, 0o644)
-    opensim.Logger.setLevelString("error")
-    cwd = os.getcwd()
-    try:
-        os.chdir(d)
-        opensim.AnalyzeTool("setup_so.xml").run()
-    finally:
-        os.chdir(cwd)
+    d, _ = run_opensim_so(work)
     peer = read_sto(d / "so_out" / "arm26_StaticOptimization_activation.sto")
     act = muscle_activity(load_model(d / "arm26.osim"), read_motion(d / "arm26_InverseKinematics.mot"))
     rows = {}

@@ -9,6 +9,7 @@ import pytest
 from ergocap.kinematics.reduced_arm import (DOFS, NOMINAL_AXES, ReducedArm, _rot, build_reduced_arm,
                                             functional_axes)
 from ergocap.rotations import from_matrix
+from tests.ergonomics.test_assess import calibration  # noqa: F401  (the bundled arm's calibration fixture)
 
 
 def _unit(v):
@@ -155,7 +156,7 @@ def test_subject_axis_torques_project_the_joint_moment():
     np.testing.assert_allclose(out["right_elbow_flexion_subject_Nm"], np.sum(a_lab * M_lab, axis=1), atol=1e-12)
 
 
-def test_cli_subject_axes_into_loads(tmp_path):
+def test_cli_subject_axes_into_loads(calibration, tmp_path):
     """``ergocap subject-axes`` from the bundled IMU functional trials, then ``loads --subject-axes``."""
     from typer.testing import CliRunner
 
@@ -164,13 +165,8 @@ def test_cli_subject_axes_into_loads(tmp_path):
 
     ex = Path(__file__).resolve().parents[1] / "examples" / "upperlimb_imu_optical"
     t = ex / "trials"
-    cal = tmp_path / "cal.json"
+    cal = calibration
     run = CliRunner().invoke
-    r = run(app, ["calibrate-body", str(ex / "suit.toml"), "--static", f"npose={t / '01_N_cali'}:0-1",
-                  "--functional", f"elbow_flexion={t / '02_eFlexCali'}", "--functional", f"elbow_pronation={t / '03_eProCali'}",
-                  "--functional", f"wrist_flexion={t / '04_wFlexCali'}", "--functional", f"wrist_deviation={t / '05_wDevCali'}",
-                  "-o", str(cal)])
-    assert r.exit_code == 0, r.output
     arm = tmp_path / "arm.json"
     r = run(app, ["subject-axes", str(ex / "suit.toml"), "--calibration", str(cal),
                   "--functional", f"elbow_flexion={t / '02_eFlexCali'}", "--functional", f"elbow_pronation={t / '03_eProCali'}",

@@ -5,7 +5,8 @@ activation exponent 2, the model's force set, 6 Hz low-pass); ergocap reads the 
 model through the ``opensim`` package and solves each frame itself.
 """
 
-import shutil
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,32 +15,28 @@ pytest.importorskip("opensim")  # the optional 'opensim' extra; CI installs it (
 
 
 @pytest.fixture(scope="module")
-def arm26(tmp_path_factory):
+def arm26_peer(tmp_path_factory):
+    """OpenSim's StaticOptimization run on a writable copy of the shared Arm26 folder (benchmarks/_muscles.py)."""
     from tests.conftest import shared_data_dir
-
-    src = shared_data_dir() / "musculoskeletal" / "arm26"
-    work = tmp_path_factory.mktemp("arm26")
-    for f in ("arm26.osim", "arm26_InverseKinematics.mot", "setup_so.xml"):
-        shutil.copy(src / f, work / f)
-    return work
-
-
-@pytest.fixture(scope="module")
-def peer(arm26):
-    import os
-
-    import opensim
 
     from ergocap.io.opensim_sto import read_sto
 
-    opensim.Logger.setLevelString("error")
-    cwd = os.getcwd()
-    try:
-        os.chdir(arm26)
-        assert opensim.AnalyzeTool("setup_so.xml").run()
-    finally:
-        os.chdir(cwd)
-    return read_sto(arm26 / "so_out" / "arm26_StaticOptimization_activation.sto")
+    shared_data_dir()  # skips when ../shared/data is absent
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from _muscles import run_opensim_so
+
+    work, _ = run_opensim_so(tmp_path_factory.mktemp("arm26"))
+    return work, read_sto(work / "so_out" / "arm26_StaticOptimization_activation.sto")
+
+
+@pytest.fixture(scope="module")
+def arm26(arm26_peer):
+    return arm26_peer[0]
+
+
+@pytest.fixture(scope="module")
+def peer(arm26_peer):
+    return arm26_peer[1]
 
 
 @pytest.fixture(scope="module")

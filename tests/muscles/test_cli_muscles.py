@@ -51,17 +51,7 @@ def test_muscles_bad_input_is_one_line(tmp_path):
     assert r.exit_code == 2 and ".osim" in r.output
 
 
-@pytest.fixture(scope="module")
-def calibration(tmp_path_factory):
-    out = tmp_path_factory.mktemp("cal") / "calibration.json"
-    t = EX / "trials"
-    r = CliRunner().invoke(app, [
-        "calibrate-body", str(EX / "suit.toml"), "--static", f"npose={t / '01_N_cali'}:0-1",
-        "--functional", f"elbow_flexion={t / '02_eFlexCali'}", "--functional", f"elbow_pronation={t / '03_eProCali'}",
-        "--functional", f"wrist_flexion={t / '04_wFlexCali'}", "--functional", f"wrist_deviation={t / '05_wDevCali'}",
-        "-o", str(out)])
-    assert r.exit_code == 0, r.output
-    return out
+from tests.ergonomics.test_assess import calibration  # noqa: E402,F401  (the bundled arm's calibration fixture)
 
 
 def test_drinking_report_shows_the_force_multiplier_from_muscles(calibration, tmp_path):

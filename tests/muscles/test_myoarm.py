@@ -6,7 +6,6 @@ import pytest
 from ergocap.kinematics import joint_angles
 from ergocap.muscles import ExternalLoad, solve_frame
 from ergocap.muscles.myoarm import COORDINATES, R_WORLD_BCS, MyoArm
-from ergocap.muscles.myoarm_pose import ERGOCAP_DOFS
 from ergocap.rotations import from_matrix
 
 mujoco = pytest.importorskip("mujoco")  # declared in the 'muscles' extra, which CI installs

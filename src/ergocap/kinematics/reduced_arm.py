@@ -41,6 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import CalibrationError, InputError
+from ..rotations import as_matrix, as_rotvec, axis_mean, conjugate, from_axis_angle, from_matrix, multiply, rotation_axes
 
 __all__ = ["DOFS", "ReducedArm", "ReducedArmFit", "functional_axes", "build_reduced_arm", "subject_axis_torques",
            "with_subject_axes", "FORMAT", "VERSION"]
@@ -71,17 +72,12 @@ SEGMENTS = ("upper_arm", "forearm", "hand")
 
 
 def _rot(axis: Array, angle: Array) -> Array:
-    """Rodrigues matrices (N, 3, 3) about one unit axis."""
-    a = np.asarray(axis, float)
-    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
-    return np.eye(3) + s * K + (1 - c) * (K @ K)
+    """Rotation matrices (N, 3, 3) about one unit axis (ergocap.rotations)."""
+    return as_matrix(from_axis_angle(np.broadcast_to(np.asarray(axis, float), np.shape(angle) + (3,)), angle))
 
 
 def _axis_in_frames(q_parent: Array, q_child: Array, fixed_in: str) -> tuple[Array, dict[str, float]]:
     """Mean rotation axis of the child relative to the parent, in the parent's or the child's frame."""
-    from ..rotations import axis_mean, conjugate, multiply, rotation_axes
-
     q = multiply(conjugate(q_parent), q_child)
     ok = np.isfinite(q).all(axis=1)
     q = q[ok]
@@ -460,8 +456,6 @@ def _mean_rotation(R: Array) -> Array:
 
 
 def _rotvec(R: Array) -> Array:
-    from ..rotations import as_rotvec, from_matrix
-
     return as_rotvec(from_matrix(R))
 
 
@@ -523,8 +517,6 @@ def subject_axis_torques(loads, kinematics, axes: Mapping[str, Array], side: str
         ``<side>_<joint>_<dof>_subject_Nm`` → (N,).
     """
     from ..loads import JOINT_AXES
-    from ..rotations import as_matrix, conjugate, multiply
-
     if side != "right":
         raise InputError("subject axes: only the right arm is modelled")
     segs = list(kinematics.segments)

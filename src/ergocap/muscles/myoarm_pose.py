@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ..rotations import as_euler, as_matrix, from_euler, from_matrix
+from ..rotations import as_euler, as_matrix, as_rotvec, from_axis_angle, from_euler, from_matrix
 
 __all__ = ["ArmChain", "JointChain", "fit_chain", "ergocap_joint_matrix", "ERGOCAP_DOFS", "MYOARM_COORDINATES",
            "rotation_error"]
@@ -140,17 +140,12 @@ class JointChain:
 
 
 def _rot(axis: Array, angle: Array) -> Array:
-    """Rodrigues rotation matrices (N, 3, 3) about one unit axis."""
-    a = np.asarray(axis, float)
-    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-    s, c = np.sin(angle)[:, None, None], np.cos(angle)[:, None, None]
-    return np.eye(3) + s * K + (1 - c) * (K @ K)
+    """Rotation matrices (N, 3, 3) about one unit axis (ergocap.rotations)."""
+    return as_matrix(from_axis_angle(np.broadcast_to(np.asarray(axis, float), np.shape(angle) + (3,)), angle))
 
 
 def _log(R: Array) -> Array:
     """Rotation vectors (N, 3) of rotation matrices."""
-    from ..rotations import as_rotvec
-
     return as_rotvec(from_matrix(R))
 
 
