@@ -91,6 +91,13 @@ class MuscleActivity:
             out[j] = np.where(k >= 0, cols[np.clip(k, 0, None)], -1)
         return out
 
+    def mvc_pct(self) -> dict[str, dict[str, float]]:
+        """Mean %MVC per muscle (100 × mean activation) and per joint (its most active muscle, thesis Eq. 10)."""
+        with np.errstate(invalid="ignore"):
+            mus = {m: float(100 * np.nanmean(self.activation[:, i])) for i, m in enumerate(self.muscle_names)}
+            jnt = {j: float(100 * np.nanmean(a)) for j, a in self.joint_activity().items()}
+        return {"muscles": mus, "joints": jnt}
+
     def table(self, reserves: bool | None = None) -> dict[str, Array]:
         """``{"time_s", <muscle>..., reserve_<coordinate>_Nm...}`` for a CSV writer.
 
@@ -118,6 +125,7 @@ class MuscleActivity:
             "model": self.model, "frames": int(self.time_s.size),
             "muscles": {m: stat(self.activation[:, i]) for i, m in enumerate(self.muscle_names)},
             "joints": {j: stat(a) for j, a in self.joint_activity().items()},
+            "mvc_pct": self.mvc_pct(),
             "reserve_frames": int(rf.sum()),
             "max_reserve_Nm": float(np.nanmax(np.abs(self.reserve_Nm))) if np.isfinite(self.reserve_Nm).any() else None,
             "max_residual_Nm": float(np.nanmax(self.residual_Nm)) if np.isfinite(self.residual_Nm).any() else None,

@@ -75,7 +75,7 @@ class OpenSimModel(MuscleModel):
                              "supports models whose free coordinates are all independent")
         self._coords = [c for c in coords if not c.getLocked(self._s)]
         self.coordinate_names = tuple(c.getName() for c in self._coords)
-        self._rotational = np.array([c.getMotionType() == 1 for c in self._coords])
+        self._rotational = np.array([c.getMotionType() == osim.Coordinate.Rotational for c in self._coords])
         self.joint_of_coordinate = {c.getName(): c.getJoint().getName() for c in self._coords}
         ms = self._model.getMuscles()
         self._muscles = [ms.get(i) for i in range(ms.getSize())]
