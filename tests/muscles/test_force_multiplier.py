@@ -44,8 +44,9 @@ def test_a_two_joint_muscle_counts_for_both_and_the_worst_joint_drives():
     np.testing.assert_allclose(ja["elbow"], 0.3)
     f = force_from_activity(act)
     assert f.joint_mvc_pct == pytest.approx({"shoulder": 30.0, "elbow": 30.0, "wrist": 5.0})
-    assert act.mvc_pct() == pytest.approx({"muscles": {"BIClong": 30.0, "DELT2": 10.0, "FCR": 5.0},
-                                           "joints": {"shoulder": 30.0, "elbow": 30.0, "wrist": 5.0}})
+    mvc = act.mvc_pct()
+    assert mvc["muscles"] == pytest.approx({"BIClong": 30.0, "DELT2": 10.0, "FCR": 5.0})
+    assert mvc["joints"] == pytest.approx({"shoulder": 30.0, "elbow": 30.0, "wrist": 5.0})
     assert f.multiplier == pytest.approx(0.35) and f.joint in ("shoulder", "elbow")
 
 
