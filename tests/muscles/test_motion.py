@@ -42,5 +42,10 @@ def test_read_both_formats(tmp_path):
     m = read_motion(tmp_path / "a.mot")
     assert m.kind == "opensim" and m.source["in_degrees"]
     np.testing.assert_allclose(m.q[:, 0], np.pi / 4)
+    # ergocap kinematics --mot: ergocap's angle names, read as the angles CSV
+    write_mot(tmp_path / "b.mot", t, {"right_elbow_flexion": np.full(5, 90.0), "right_shoulder_abduction": np.zeros(5)})
+    m = read_motion(tmp_path / "b.mot")
+    assert m.kind == "ergocap"
+    np.testing.assert_allclose(m.column("right_elbow_flexion"), np.pi / 2)
     with pytest.raises(InputError, match="no such motion"):
         read_motion(tmp_path / "missing.csv")

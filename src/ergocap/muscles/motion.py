@@ -84,7 +84,9 @@ def read_motion(path: str | Path, rotational: set[str] | None = None) -> Coordin
         if tab.in_degrees:
             rot = [n in rotational if rotational is not None else True for n in names]
             q = np.where(np.array(rot)[None, :], np.radians(q), q)
-        return CoordinateMotion(tab.time_s, names, q, "opensim",
+        # ``ergocap kinematics --mot`` writes ergocap's own angle names: the same motion as the angles CSV.
+        kind = "ergocap" if names and all(_is_ergocap_angle(n) for n in names) else "opensim"
+        return CoordinateMotion(tab.time_s, names, q, kind,
                                 {"path": str(path), "format": "opensim", "in_degrees": bool(tab.in_degrees)})
     from ..io.table import read_table_csv
 
@@ -100,6 +102,18 @@ def read_motion(path: str | Path, rotational: set[str] | None = None) -> Coordin
     if not np.all(np.diff(t) > 0):
         raise InputError(f"{path}: column time_s: times must increase strictly")
     return CoordinateMotion(t, names, q, "ergocap", {"path": str(path), "format": "ergocap_angles_csv"})
+
+
+def _is_ergocap_angle(name: str) -> bool:
+    """``<side>_<joint>_<dof>`` or ``<joint>_<dof>`` of :data:`ergocap.kinematics.JOINTS`."""
+    from ..kinematics.angles import JOINTS
+
+    parts = name.split("_")
+    if parts and parts[0] in ("right", "left"):
+        parts = parts[1:]
+    if len(parts) < 2 or parts[0] not in JOINTS:
+        return False
+    return "_".join(parts[1:]) in {d for d, _, _ in JOINTS[parts[0]].dofs}
 
 
 def _runs(ok: NDArray[np.bool_]) -> list[tuple[int, int]]:
