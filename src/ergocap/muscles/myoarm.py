@@ -135,6 +135,10 @@ class MyoArm(MuscleModel):
             raise InputError("MyoArm: expected hinge joints only")
         self._ind = np.array([m.jnt_dofadr[jid[c]] for c in COORDINATES])
         self._coupling = self._equalities(jid)
+        col = {d: k for k, d in enumerate(self._ind)}
+        self._cpl = (np.array([e[0] for e in self._coupling]), np.array([e[1] for e in self._coupling]),
+                     np.array([col[e[1]] for e in self._coupling]), np.stack([e[2] for e in self._coupling]),
+                     np.array([e[3] for e in self._coupling]), np.array([e[4] for e in self._coupling]))
         self._gain_prm0 = m.actuator_gainprm.copy()
         self._bias_prm0 = m.actuator_biasprm.copy()
         self.max_isometric_force_N = self._f0()
@@ -193,16 +197,17 @@ class MyoArm(MuscleModel):
         G = np.zeros((nv, len(COORDINATES)))
         Q[self._ind], V[self._ind], A[self._ind] = q, qd, qdd
         G[self._ind, np.arange(len(COORDINATES))] = 1.0
-        col = {d: k for k, d in enumerate(self._ind)}
-        for d1, d2, c, y0, x0 in self._coupling:
-            x, xd, xdd = Q[d2] - x0, V[d2], A[d2]
-            p = c[0] + c[1] * x + c[2] * x**2 + c[3] * x**3 + c[4] * x**4
-            dp = c[1] + 2 * c[2] * x + 3 * c[3] * x**2 + 4 * c[4] * x**3
-            ddp = 2 * c[2] + 6 * c[3] * x + 12 * c[4] * x**2
-            Q[d1] = y0 + p
-            V[d1] = dp * xd
-            A[d1] = dp * xdd + ddp * xd * xd
-            G[d1, col[d2]] = dp
+        d1, d2, col, c, y0, x0 = self._cpl
+        # y − y0 = Σ c_k (x − x0)^k (MuJoCo's joint equality), all couplings at once
+        x, xd, xdd = Q[d2] - x0, V[d2], A[d2]
+        xp = x[:, None] ** np.arange(5)[None, :]  # 1, x, x², x³, x⁴
+        p = np.sum(c * xp, axis=1)
+        dp = np.sum(c[:, 1:] * np.arange(1, 5) * xp[:, :4], axis=1)
+        ddp = np.sum(c[:, 2:] * np.array([2.0, 6.0, 12.0]) * xp[:, :3], axis=1)
+        Q[d1] = y0 + p
+        V[d1] = dp * xd
+        A[d1] = dp * xdd + ddp * xd * xd
+        G[d1, col] = dp
         return Q, V, A, G
 
     def _set(self, q: Array, qd: Array, qdd: Array) -> Array:
