@@ -119,6 +119,17 @@ def test_static_inverse_dynamics_is_the_gradient_of_potential_energy(arm):
         tau = arm.inverse_dynamics(q, z, z)
         fd = np.array([(V(q + e) - V(q - e)) / 2e-6 for e in np.eye(7) * 1e-6])
         np.testing.assert_allclose(tau, fd, atol=1e-5)
+    # a trunk bent forward 30°: gravity tilted in the torso's frame (what assess passes from the chest IMU)
+    g = 9.81 * np.array([0.0, np.sin(np.radians(30)), -np.cos(np.radians(30))])  # world −y is anterior
+
+    def Vg(q):
+        d = _kin(arm, q)
+        return float(-np.sum(m.body_mass[:, None] * g[None, :] * d.xipos))
+
+    q = np.radians([40, 30, 0, 70, 20, 0, 0])
+    fd = np.array([(Vg(q + e) - Vg(q - e)) / 2e-6 for e in np.eye(7) * 1e-6])
+    np.testing.assert_allclose(arm.inverse_dynamics(q, z, z, gravity=g), fd, atol=1e-5)
+    assert np.max(np.abs(fd - arm.inverse_dynamics(q, z, z))) > 0.5
 
 
 def test_hand_load_adds_its_lever_moment_at_the_elbow(arm):

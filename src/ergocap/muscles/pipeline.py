@@ -11,8 +11,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
-
 import numpy as np
 from numpy.typing import NDArray
 
@@ -176,7 +174,3 @@ def force_multiplier_from_muscles(kinematics, wrench_path: str | Path | None = N
         raise InputError("muscle activity: no frame could be solved (angles or wrench missing everywhere)")
     return {"right": force_from_activity(act, "right", tables, interpolation)}
 
-
-def describe(activity: MuscleActivity) -> dict[str, Any]:
-    """Short JSON description of an activity result (CLI ``--json``)."""
-    return activity.summary()
