@@ -120,7 +120,7 @@ def test_static_inverse_dynamics_is_the_gradient_of_potential_energy(arm):
         fd = np.array([(V(q + e) - V(q - e)) / 2e-6 for e in np.eye(7) * 1e-6])
         np.testing.assert_allclose(tau, fd, atol=1e-5)
     # a trunk bent forward 30°: gravity tilted in the torso's frame (what assess passes from the chest IMU)
-    g = 9.81 * np.array([0.0, np.sin(np.radians(30)), -np.cos(np.radians(30))])  # world −y is anterior
+    g = 9.81 * np.array([0.0, np.sin(np.radians(30)), -np.cos(np.radians(30))])  # tilted 30° in the sagittal plane
 
     def Vg(q):
         d = _kin(arm, q)
