@@ -426,7 +426,7 @@ def write_html(ass: Assessment, path: str | Path) -> None:
         for limb, m in ass.torques["mvc_pct"].items():
             P(f"<tr><td>{limb}</td><td class='n'>{np.nanmean(m):.1f}</td></tr>")
         P("</table>")
-    else:
+    elif not ass.muscles:
         P("<h2>Joint torques</h2><p>No wrench given (<code>--wrench</code>): the force multiplier comes from the "
           "task file (see its source above).</p>")
     if ass.muscles:
