@@ -43,6 +43,22 @@ def test_muscles_on_myoarm_with_a_hand_load(tmp_path):
     assert s["reserve_frames"] == 0 and s["max_residual_Nm"] < 1e-6
 
 
+def test_a_load_beyond_the_muscles_is_reported_as_reserves(tmp_path):
+    motion, t = _angles(tmp_path, n=60)
+    ft = tmp_path / "ft.csv"
+    w = np.zeros((t.size, 6))
+    w[:, 0] = -400.0  # 40 kg hanging from the hand at 90° of elbow flexion: beyond MyoArm's flexors
+    write_wrench_csv(ft, t, w)
+    out = tmp_path / "a.csv"
+    r = CliRunner().invoke(app, ["muscles", str(motion), "-o", str(out), "--wrench", str(ft)])
+    assert r.exit_code == 0, r.output
+    tab = read_table_csv(out)
+    res = [k for k in tab if k.startswith("reserve_")]
+    assert len(res) == 7 and np.nanmax(np.abs(tab["reserve_elbow_flexion_r_Nm"])) > 5.0
+    assert "need reserve moments" in r.output
+    assert np.nanmax(tab["BRA"]) == pytest.approx(1.0)  # the helping muscles saturate first
+
+
 def test_muscles_bad_input_is_one_line(tmp_path):
     r = CliRunner().invoke(app, ["muscles", str(tmp_path / "nope.csv"), "-o", str(tmp_path / "x.csv")])
     assert r.exit_code == 2 and "no such motion file" in r.output and "Traceback" not in r.output
