@@ -26,7 +26,7 @@ LAYERS: list[set[str]] = [
     {"kinematics"},
     {"loads"},
     {"ergonomics"},
-    {"validation", "live"},
+    {"validation", "live", "muscles"},
     {"pipeline"},
     {"service"},
     {"robot"},

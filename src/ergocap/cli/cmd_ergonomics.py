@@ -81,6 +81,8 @@ def assess_cmd(
     summary: Optional[Path] = typer.Option(None, "--json", help="Also write the summary as JSON."),
     live: bool = typer.Option(False, "--live", help="Run the take frame by frame through the live service's path "
                               "(ergocap serve, sources aside): its stages give the assessment."),
+    muscles: Optional[str] = typer.Option(None, "--muscles", help="myoarm: force multiplier from muscle activity "
+                                          "(static optimisation; with --wrench the load is on the hand)."),
 ) -> None:
     """Assess a trial against a task: OCRA, checklist, RULA, REBA, as a self-contained HTML report."""
     from ..ergonomics.report import summary_json, write_html
@@ -93,6 +95,8 @@ def assess_cmd(
         if live:
             if torques is not None:
                 raise UsageError("--live computes the torques live: give --wrench, not --torques")
+            if muscles is not None:
+                raise UsageError("--muscles is a batch stage (static optimisation per frame): run it without --live")
             from ..service.offline import run_offline
 
             run = run_offline(p, rec, wrench)
@@ -102,12 +106,17 @@ def assess_cmd(
             _report_live(run)
         else:
             tq = _torques_from_csv(torques) if torques is not None else None
-            ass = p.assess(rec, wrench, tq, torque_limits, trial=trial.name)
+            ass = p.assess(rec, wrench, tq, torque_limits, trial=trial.name, muscles=muscles)
         if ass.torques is not None:
             for n in ass.torques.get("notes", []) or []:
                 note(f"note: {n}")
         output.parent.mkdir(parents=True, exist_ok=True)
-        write_html(ass, output)
+        extra = ()
+        if ass.muscles:
+            from ..muscles.report import muscles_html
+
+            extra = (muscles_html(ass.muscles),)
+        write_html(ass, output, extra)
         if summary is not None:
             summary.parent.mkdir(parents=True, exist_ok=True)
             summary.write_text(summary_json(ass))

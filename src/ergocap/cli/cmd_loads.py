@@ -29,6 +29,8 @@ def loads_cmd(
     inertia: str = typer.Option("winter", "--inertia", help="winter (thesis), deleva_male, deleva_female."),
     cutoff_hz: float = typer.Option(6.0, "--cutoff-hz", help="Smoothing of the differentiated kinematics."),
     angular_velocity: str = typer.Option("auto", "--angular-velocity", help="auto, gyroscope or orientation."),
+    subject_axes: Optional[Path] = typer.Option(None, "--subject-axes", help="ARM.json (ergocap subject-axes): also the "
+                                                "moments about the subject's functional elbow and wrist axes."),
 ) -> None:
     """Upper-limb joint moments (thesis 3.4.2) from a trial and a hand F/T recording."""
     from ..loads import LoadsConfig
@@ -36,7 +38,14 @@ def loads_cmd(
     with errors():
         cfg = LoadsConfig(inertia_model=inertia, cutoff_hz=cutoff_hz, angular_velocity=angular_velocity)
         p = pipeline(suit_path, calibration, height_m=height_m, mass_kg=mass_kg, ft_pose=ft_pose, loads_config=cfg)
-        res = p.loads(p.read(trial), wrench)
+        rec = p.read(trial)
+        kin = p.kinematics(rec)
+        res = p.loads(rec, wrench, kin)
+        if subject_axes is not None:
+            from ..kinematics.reduced_arm import ReducedArm
+            from ..loads.subject_axes import with_subject_axes
+
+            res = with_subject_axes(res, kin, ReducedArm.load(subject_axes))
         output.parent.mkdir(parents=True, exist_ok=True)
         write_table_csv(output, res.table())
         if forces is not None:

@@ -79,6 +79,7 @@ class Assessment:
     cycles: dict[str, Any]
     torques: dict[str, Any] | None
     notes: list[str] = field(default_factory=list)
+    muscles: dict[str, Any] | None = None  # limb → ergocap.muscles.MuscleForce (assess --muscles)
 
     def verdict(self) -> tuple[str, list[str]]:
         """Traffic light (the worst OCRA 3-band class of the limbs) and what drives it."""
@@ -123,13 +124,15 @@ class Assessment:
         if self.torques is not None:
             out["torques"] = {"limits_Nm": self.torques["limits_Nm"],
                               "mean_mvc_pct": {k: float(np.nanmean(v)) for k, v in self.torques["mvc_pct"].items()}}
+        if self.muscles:
+            out["muscles"] = {k: v.summary() for k, v in self.muscles.items()}
         return out
 
 
 def assess(time_s: NDArray[np.float64], angle_names: Sequence[str], angles_rad: NDArray[np.float64], task: TaskFile,
            trial: str = "", torques: Mapping[str, Any] | None = None,
            rula_config: Mapping[str, Any] | None = None, reba_config: Mapping[str, Any] | None = None,
-           max_gap_share: float = MAX_GAP_SHARE) -> Assessment:
+           max_gap_share: float = MAX_GAP_SHARE, muscles: Mapping[str, Any] | None = None) -> Assessment:
     """Assess one recording against a task file (the batch path: every stage on the whole take).
 
     Parameters
@@ -148,6 +151,9 @@ def assess(time_s: NDArray[np.float64], angle_names: Sequence[str], angles_rad: 
     rula_config, reba_config : mapping, optional
         Fields of :class:`RulaConfig` / :class:`RebaConfig` (side excluded).
     max_gap_share : float
+    muscles : mapping, optional
+        Limb → :class:`ergocap.muscles.MuscleForce` (force multiplier from muscle
+        activity, thesis Eq. 10); takes precedence over the torques' for those limbs.
 
     Raises
     ------
@@ -188,14 +194,14 @@ def assess(time_s: NDArray[np.float64], angle_names: Sequence[str], angles_rad: 
     if torques is not None:
         tq = dict(torques)
         tq["mvc_pct"] = mvc
-    return assessment_from_stages(trial, task, t, names, a, posture, force, rula, reba, tq, max_gap_share)
+    return assessment_from_stages(trial, task, t, names, a, posture, force, rula, reba, tq, max_gap_share, muscles)
 
 
 def assessment_from_stages(trial: str, task: TaskFile, time_s: NDArray[np.float64], angle_names: Sequence[str],
                            angles_rad: NDArray[np.float64], posture: Mapping[str, PostureExposure],
                            force: Mapping[str, ForceExposure], rula: Mapping[str, Any], reba: Mapping[str, Any],
                            torques: Mapping[str, Any] | None = None,
-                           max_gap_share: float = MAX_GAP_SHARE) -> Assessment:
+                           max_gap_share: float = MAX_GAP_SHARE, muscles: Mapping[str, Any] | None = None) -> Assessment:
     """The assessment from the stages' state after a whole take (batch or live).
 
     Parameters
@@ -211,6 +217,8 @@ def assessment_from_stages(trial: str, task: TaskFile, time_s: NDArray[np.float6
     torques : mapping, optional
         As :func:`assess` takes it, with ``"mvc_pct"`` per limb (for the report).
     max_gap_share : float
+    muscles : mapping, optional
+        See :func:`assess`.
 
     Raises
     ------
@@ -246,6 +254,8 @@ def assessment_from_stages(trial: str, task: TaskFile, time_s: NDArray[np.float6
         if fe.gap_frames:
             limb_notes.setdefault(limb, []).append(
                 f"{limb}: {100 * fe.gap_frames / (fe.frames + fe.gap_frames):.1f} % torque frames with gaps left out of %MVC")
+    for limb, mf in (muscles or {}).items():
+        force_res[limb] = (mf.multiplier, mf.how)
     cols = [i for i, n in enumerate(names) if n.split("_")[1] in ("shoulder", "elbow", "wrist")]
     cyc = detect_cycles(t, a[:, cols] if cols else a)
     cyc["task_cycle_time_s"] = measured.cycle_time_s
@@ -269,4 +279,4 @@ def assessment_from_stages(trial: str, task: TaskFile, time_s: NDArray[np.float6
         if assumed:
             notes.append(f"RULA/REBA {side}: not measured, scored as neutral (0°): {', '.join(assumed)}")
     return Assessment(trial, task.source, tb.version, t, names, a, ocra, posture_res, checklist, dict(rula), dict(reba),
-                      cyc, None if torques is None else dict(torques), notes)
+                      cyc, None if torques is None else dict(torques), notes, dict(muscles) if muscles else None)

@@ -141,8 +141,12 @@ def _band(b: str) -> str:
             f'{html.escape(b.replace("_", " "))}</span>')
 
 
-def write_html(ass: Assessment, path: str | Path) -> None:
-    """Write the self-contained HTML report of an assessment."""
+def write_html(ass: Assessment, path: str | Path, extra_sections: tuple[str, ...] = ()) -> None:
+    """Write the self-contained HTML report of an assessment.
+
+    ``extra_sections`` are HTML fragments placed after the torques (e.g.
+    :func:`ergocap.muscles.report.muscles_html`): stages above the ergonomics package add
+    their part without it importing them."""
     E = html.escape
     worst, drivers = ass.verdict()
     tb = get_tables(ass.table_version)
@@ -217,9 +221,11 @@ def write_html(ass: Assessment, path: str | Path) -> None:
         for limb, m in ass.torques["mvc_pct"].items():
             P(f"<tr><td>{limb}</td><td class='n'>{np.nanmean(m):.1f}</td></tr>")
         P("</table>")
-    else:
+    elif not ass.muscles:
         P("<h2>Joint torques</h2><p>No wrench given (<code>--wrench</code>): the force multiplier comes from the "
           "task file (see its source above).</p>")
+    for sec in extra_sections:  # sections of stages above this one (the muscles' force multiplier)
+        P(sec)
     # RULA/REBA
     sf = _score_figure(ass)
     if sf:

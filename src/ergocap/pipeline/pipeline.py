@@ -262,7 +262,7 @@ class Pipeline:
 
     def assess(self, recording: Recording | str | Path, wrench: WrenchSeries | str | Path | None = None,
                torques: Mapping[str, Any] | None = None, torque_limits: str | Path | None = None,
-               trial: str | None = None) -> Any:
+               trial: str | None = None, muscles: str | Path | None = None) -> Any:
         """The ergonomic assessment of a take against the pipeline's task (OCRA, checklist, RULA, REBA).
 
         Parameters
@@ -276,6 +276,9 @@ class Pipeline:
             TOML of limits by torque name (default EN 1005-3 at the body's stature).
         trial : str, optional
             Label for the report (default the take's file name).
+        muscles : str or path, optional
+            ``"myoarm"`` or an ``.osim``: the force multiplier from muscle activity
+            (:func:`ergocap.muscles.force_multiplier_from_muscles`, the hand wrench on the model).
 
         Returns
         -------
@@ -297,8 +300,15 @@ class Pipeline:
             tq = dict(torques)
         if tq is not None:
             tq["limits_Nm"] = self.torque_limits(tq["names"], torque_limits)
+        mus = None
+        if muscles is not None:
+            from ..muscles import force_multiplier_from_muscles
+
+            ft = self.ft_pose.source if self.ft_pose is not None and self.ft_pose.source != "default" else None
+            mus = force_multiplier_from_muscles(kin, wrench if isinstance(wrench, (str, Path)) else None, ft,
+                                                model=muscles, task=self.task)
         label = trial or Path(str(rec.source.get("path", "recording"))).name
-        return assess(kin.time_s, kin.angle_names, kin.angles_rad, self.task, trial=label, torques=tq)
+        return assess(kin.time_s, kin.angle_names, kin.angles_rad, self.task, trial=label, torques=tq, muscles=mus)
 
     # -- live ---------------------------------------------------------------------------------
     def ocra_stage_options(self) -> dict[str, Any]:
