@@ -13,6 +13,7 @@ ergocap calibrate-body "$here/suit.toml" \
   --functional elbow_pronation="$t/03_eProCali" \
   --functional wrist_flexion="$t/04_wFlexCali" \
   --functional wrist_deviation="$t/05_wDevCali" \
+  --heading-trial "$t/09_sEleCali" --heading-trial "$t/10_sProCali" \
   -o "$out/calibration.json"
 ergocap kinematics "$t/18_drinking" --suit "$here/suit.toml" --calibration "$out/calibration.json" \
   -o "$out/drinking_angles.csv" --positions "$out/drinking_positions.csv" \

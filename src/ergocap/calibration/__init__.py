@@ -12,6 +12,7 @@ from .sensor_to_segment import (
     cpose_angle_rad,
     estimate_vcs,
     functional_axis,
+    functional_warnings,
     mean_static,
     pose_orientation,
     refine_functional,
@@ -20,7 +21,7 @@ from .sensor_to_segment import (
 
 __all__ = [
     "FORMAT", "VERSION", "BodyCalibration", "SegmentCalibration", "MOVEMENTS", "POSES", "TABLE5_VARIANTS",
-    "Movement", "axis_in_segment", "calibrate", "correct_heading", "cpose_angle_rad", "estimate_vcs", "functional_axis", "mean_static",
+    "Movement", "axis_in_segment", "calibrate", "correct_heading", "cpose_angle_rad", "estimate_vcs", "functional_axis", "functional_warnings", "mean_static",
     "pose_orientation", "refine_functional", "static_pose",
 ]
 

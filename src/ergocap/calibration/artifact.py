@@ -57,6 +57,12 @@ class BodyCalibration:
         Every trial and window the calibration came from.
     body : dict
         Anthropometry used (``height_m``, ``model``, ``lengths_m``).
+    warnings : list of str
+        What the calibration found doubtful (functional axes far from the static result,
+        functional movements of one joint that disagree); printed by ``calibrate-body``.
+    heading : dict
+        The heading stage of the session: ``config`` and the magnetometer ``prior``
+        (:class:`ergocap.heading.MagnetometerPrior` as a dict) later recordings start from.
     created : str
         ISO time stamp (UTC).
     """
@@ -67,6 +73,8 @@ class BodyCalibration:
     sources: list[dict[str, Any]] = field(default_factory=list)
     body: dict[str, Any] = field(default_factory=dict)
     created: str = field(default_factory=lambda: datetime.now(timezone.utc).isoformat(timespec="seconds"))
+    warnings: list[str] = field(default_factory=list)
+    heading: dict[str, Any] = field(default_factory=dict)
 
     def q_TRF_BCS(self, segments: list[str] | tuple[str, ...]) -> np.ndarray:
         """``(K, 4)`` sensor-to-segment quaternions in the given segment order."""
@@ -90,6 +98,8 @@ class BodyCalibration:
             },
             "sources": _jsonable(self.sources),
             "body": _jsonable(self.body),
+            "warnings": list(self.warnings),
+            "heading": _jsonable(self.heading),
         }
 
     def save(self, path: str | Path) -> None:
@@ -124,6 +134,8 @@ class BodyCalibration:
             sources=list(d.get("sources", [])),
             body=dict(d.get("body", {})),
             created=str(d.get("created", "")),
+            warnings=[str(w) for w in d.get("warnings", [])],
+            heading=dict(d.get("heading", {})),
         )
 
     @classmethod

@@ -59,7 +59,18 @@ __all__ = [
     "calibrate",
     "correct_heading",
     "axis_in_segment",
+    "functional_warnings",
+    "MAX_FUNCTIONAL_CHANGE_DEG",
+    "MAX_AXES_DISAGREEMENT_DEG",
 ]
+
+#: A functional calibration that turns a segment frame further than this from its static
+#: estimate is reported: either the static pose was not the assumed one or the movement
+#: was not about the intended axis (on the bundled data: the hand 36-65°, the forearm 34°).
+MAX_FUNCTIONAL_CHANGE_DEG = 20.0
+#: The two functional axes of one joint (elbow flexion and pronation, wrist flexion and
+#: deviation) should be perpendicular; a larger departure than this is reported.
+MAX_AXES_DISAGREEMENT_DEG = 10.0
 
 POSES = ("npose", "tpose", "cpose")
 
@@ -583,6 +594,36 @@ def calibrate(
     cal = mean_static(cals)
     if functional_trials:
         cal = refine_functional(cal, functional_trials, suit, min_range_deg, hinge_to_parent)
+        cal.warnings = functional_warnings(cal)
     if body is not None:
         cal.body = {"height_m": body.lengths.height_m, "model": body.lengths.model, "lengths_m": dict(body.overrides_m)}
     return cal
+
+
+def functional_warnings(
+    cal: BodyCalibration,
+    max_change_deg: float = MAX_FUNCTIONAL_CHANGE_DEG,
+    max_disagreement_deg: float = MAX_AXES_DISAGREEMENT_DEG,
+) -> list[str]:
+    """Doubts about a functional calibration, in words (recorded in ``BodyCalibration.warnings``).
+
+    A segment frame that the functional axes turned far from the static result, and two
+    functional movements of one joint whose axes are not perpendicular (each says the
+    other was not a clean movement about its own axis).
+    """
+    out = []
+    for seg, sc in cal.segments.items():
+        q = sc.quality
+        mvs = [k for k, v in q.items() if isinstance(v, dict) and "planarity" in v]
+        if not mvs:
+            continue
+        change = q.get("change_deg")
+        if change is not None and change > max_change_deg:
+            detail = ", ".join(f"{k} axis {q[k].get('axis_vs_static_deg', float('nan')):.0f}° from the static one" for k in mvs)
+            out.append(f"{seg}: the functional axes turn the segment frame {change:.1f}° from the static pose ({detail}); "
+                       "check that the static pose was held as assumed and the movements were about one axis")
+        aa = q.get("axes_angle_deg")
+        if aa is not None and abs(90.0 - aa) > max_disagreement_deg:
+            out.append(f"{seg}: the {' and '.join(mvs)} axes are {aa:.1f}° apart, not perpendicular: "
+                       "the two functional movements of this joint disagree")
+    return out

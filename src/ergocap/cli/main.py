@@ -32,11 +32,14 @@ def _fail(msg: str) -> NoReturn:
     raise typer.Exit(2)
 
 
-def _read(path: Path, suit: Suit, heading_alignment: Optional[str] = None) -> Recording:
+def _read(path: Path, suit: Suit, heading_alignment: Optional[str] = None, heading_prior: Optional[dict] = None,
+          heading: bool = True) -> Recording:
     """Read a trial as the suit says; re-fuse it into one shared heading if asked to.
 
     Every take of a calibration and of its analysis goes through the same alignment:
     a calibration made in one set of fusion headings does not carry over to another.
+    With a ``[heading]`` method in the suit, the heading stage brings every sensor into
+    the reference sensor's frame (``heading_prior``: the calibration's ``heading["prior"]``).
     """
     from ..calibration.heading import align_headings
     from ..io import read_trial
@@ -49,6 +52,13 @@ def _read(path: Path, suit: Suit, heading_alignment: Optional[str] = None) -> Re
         if not q.consistent:
             console.print(f"[yellow]warning:[/] {path}: the IMUs do not see one magnetic field "
                           f"(dip angles spread {q.dip_spread_deg:.0f}°): headings may still disagree")
+    if heading and suit.heading_config.method != "none":
+        from ..heading import MagnetometerPrior, apply_heading
+
+        prior = MagnetometerPrior.from_dict(heading_prior, "calibration heading prior") if heading_prior else None
+        rec, rep = apply_heading(rec, suit, prior)
+        for w in rep.warnings:
+            console.print(f"[yellow]warning:[/] {path}: heading: {w}")
     return rec
 
 
@@ -93,30 +103,43 @@ def calibrate_body(
     model: Optional[str] = typer.Option(None, "--model", help="drillis_contini (default), deleva_male, deleva_female."),
     accelerometer: bool = typer.Option(False, "--accelerometer-up", help="Take the vertical from the accelerometer instead of the fusion frame."),
     heading_alignment: Optional[str] = typer.Option(None, "--heading-alignment", help=_ALIGN_HELP),
+    heading_trials: list[Path] = typer.Option([], "--heading-trial", help="Further TRIAL of the session for the [heading] stage's magnetometer prior only (e.g. arm movements that turn the upper-arm IMU)."),
     output: Path = typer.Option(..., "-o", "--output", help="Calibration JSON to write."),
 ) -> None:
     """Sensor-to-segment calibration from static poses and functional movements."""
     try:
         suit = load_suit(suit_path)
         body = _body_for(suit, None, height_m, model)
+        # Whole recordings first: the heading stage fits its session prior on all of them.
+        st = [_parse_spec(spec, POSES, "--static") for spec in static]
+        fu = [_parse_spec(spec, tuple(MOVEMENTS), "--functional") for spec in functional]
+        st_recs = [_read(path, suit, heading_alignment, heading=False) for _, path, _ in st]
+        fu_recs = [_read(path, suit, heading_alignment, heading=False) for _, path, _ in fu]
+        notes: list[str] = []
+        if suit.heading_config.method != "none":
+            from ..heading import headings_for_calibration
+
+            extra = [_read(p, suit, heading_alignment, heading=False) for p in heading_trials]
+            st_recs, fu_recs, prior, notes = headings_for_calibration(suit, st_recs, fu_recs, extra)
         statics: dict[str, Recording] = {}
-        for spec in static:
-            pose, path, win = _parse_spec(spec, POSES, "--static")
-            rec = _read(path, suit, heading_alignment)
+        for (pose, _, win), rec in zip(st, st_recs):
             t0, t1 = win if win is not None else (0.0, 1.0)
             w = rec.window(t0, t1)
             w.source["window_offset_s"] = t0
             statics[pose] = w
-        funcs: dict[str, Recording] = {}
-        for spec in functional:
-            mv, path, win = _parse_spec(spec, tuple(MOVEMENTS), "--functional")
-            rec = _read(path, suit, heading_alignment)
-            funcs[mv] = rec.window(*win) if win is not None else rec
+        funcs: dict[str, Recording] = {mv: (rec.window(*win) if win is not None else rec) for (mv, _, win), rec in zip(fu, fu_recs)}
         cal = calibrate(suit, statics, funcs, body=body, use_accelerometer=accelerometer)
         # Kinematics must read its trials with the same alignment as the calibration's.
         cal.vcs["heading_alignment"] = heading_alignment or suit.heading_alignment
+        if suit.heading_config.method != "none":
+            cal.heading = {"config": suit.heading_config.to_dict(), "prior": prior.to_dict() if prior is not None else None,
+                           "notes": notes}
     except InputError as e:
         _fail(str(e))
+    for n in notes:
+        console.print(f"[yellow]warning:[/] {n}")
+    for w in cal.warnings:
+        console.print(f"[yellow]warning:[/] calibration: {w}")
     output.parent.mkdir(parents=True, exist_ok=True)
     cal.save(output)
     t = Table(title=f"body calibration → {output}")
@@ -151,7 +174,7 @@ def kinematics(
         body = _body_for(suit, cal, height_m, None)
         with Progress(console=console, transient=True) as prog:
             task = prog.add_task("reading", total=3)
-            rec = _read(trial, suit, heading_alignment or cal.vcs.get("heading_alignment"))
+            rec = _read(trial, suit, heading_alignment or cal.vcs.get("heading_alignment"), (cal.heading or {}).get("prior"))
             prog.update(task, advance=1, description="kinematics")
             res = compute_kinematics(rec, suit, cal, body)
             prog.update(task, advance=1, description="writing")

@@ -8,6 +8,9 @@ Example (``examples/upperlimb_imu_optical/suit.toml``)::
     heading_alignment = "none"    # or "vqf9d": re-fuse raw acc/gyr/mag so that all IMUs
                                   # share one magnetic-north frame (ergocap.calibration.heading)
 
+    [heading]                     # optional: the heading stage (ergocap.heading.HeadingConfig)
+    method = "magnetometer"       # one earth frame for every IMU, estimated per recording
+
     [vcs]                         # the heading-free virtual frame of thesis Eq. 3
     segment = "chest"             # the IMU whose mounting is known
     forward_axis = "-z"           # axis of that IMU's case that points anteriorly when worn
@@ -103,6 +106,9 @@ class Suit:
     heading_alignment : str
         ``"none"``, ``"vqf9d"`` or ``"vqf9d_online"``: re-fuse every take from raw data
         before calibration and kinematics (see :func:`ergocap.calibration.align_headings`).
+    heading : dict
+        The ``[heading]`` table as written (validated at load); :attr:`heading_config`
+        parses it into :class:`ergocap.heading.HeadingConfig`.
     format : str or None
         Reader for per-sensor files.
     subject : dict
@@ -118,9 +124,17 @@ class Suit:
     vcs_forward_axis: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
     vcs_heading: str | None = None
     heading_alignment: str = "none"
+    heading: dict[str, Any] = field(default_factory=dict)
     format: str | None = None
     subject: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
+
+    @property
+    def heading_config(self):
+        """The heading stage's configuration (``method = "none"`` without a ``[heading]`` table)."""
+        from ..heading.config import HeadingConfig  # local import: the heading stage depends on io
+
+        return HeadingConfig.from_table(self.heading, where=f"suit {self.path or self.name}: [heading]")
 
     @property
     def ecs_up(self) -> np.ndarray:
@@ -200,6 +214,18 @@ def load_suit(path: str | Path) -> Suit:
     alignment = str(data.get("heading_alignment", "none"))
     if alignment not in HEADING_ALIGNMENTS:
         raise InputError(f"suit file {path}: heading_alignment = {alignment!r}: expected one of {list(HEADING_ALIGNMENTS)}")
+    heading_table = data.get("heading", {})
+    if not isinstance(heading_table, dict):
+        raise InputError(f"suit file {path}: [heading] must be a table")
+    from ..errors import ConfigError
+    from ..heading.config import HeadingConfig  # local import: the heading stage depends on io
+
+    try:
+        cfg = HeadingConfig.from_table(heading_table, where=f"suit file {path}: [heading]")
+    except ConfigError as e:  # the suit's other field errors are InputError, which the CLI reports
+        raise InputError(str(e)) from None
+    if cfg.reference is not None and cfg.reference not in segs:
+        raise InputError(f"suit file {path}: [heading] reference = {cfg.reference!r} has no sensor in [segments]")
     subject = data.get("subject", {})
     if not isinstance(subject, dict):
         raise InputError(f"suit file {path}: [subject] must be a table")
@@ -214,6 +240,7 @@ def load_suit(path: str | Path) -> Suit:
         vcs_forward_axis=fwd,
         vcs_heading=heading,
         heading_alignment=alignment,
+        heading=dict(heading_table),
         format=data.get("format"),
         subject=subject,
         path=path,
