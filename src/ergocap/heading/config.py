@@ -72,8 +72,6 @@ class HeadingConfig:
     max_rate_rad_s : float
         Samples rotating faster than this are not used (orientation lag of the fusion and
         sampling skew between magnetometer and quaternion grow with the rate).
-    constraint_window_s : float
-        Window of the joint-constraint estimate (``magnetometer+constraints``).
     constraint_min_rating : float
         Smallest observability rating (0-1, RMS product of the horizontal parts of the
         two joint axes) for a constraint estimate to be used.
@@ -87,6 +85,10 @@ class HeadingConfig:
         heading in the common frame is unknown, so no number is given) or ``"raw"`` (its
         own fusion orientation, flagged; for suits whose fusions already share one
         heading, e.g. Xsens MTw exported by MT Manager).
+    raw_prior_sd_deg : float
+        With ``unresolved = "raw"``, how far (SD, degrees) a sensor's own fusion frame is
+        believed to be from the common one; a constraint estimate is fused with that
+        belief instead of replacing it.
     """
 
     method: str = "none"
@@ -101,11 +103,11 @@ class HeadingConfig:
     min_evidence_s: float = 0.25
     reacquire_s: float = 2.0
     max_rate_rad_s: float = 8.0
-    constraint_window_s: float = 4.0
     constraint_min_rating: float = 0.3
     constraint_weight: float = 1.0
     warn_min_s: float = 0.5
     unresolved: str = "gap"
+    raw_prior_sd_deg: float = 5.0
 
     def __post_init__(self) -> None:
         self.validate()
@@ -126,8 +128,7 @@ class HeadingConfig:
             raise ConfigError(f"{where}: unresolved = {self.unresolved!r}: expected 'gap' or 'raw'")
         if self.hard_iron not in ("estimate", "prior"):
             raise ConfigError(f"{where}: hard_iron = {self.hard_iron!r}: expected 'estimate' or 'prior'")
-        positive = ("epoch_s", "tau_s", "gate", "field_tolerance", "dip_tolerance_deg", "reacquire_s", "max_rate_rad_s",
-                    "constraint_window_s")
+        positive = ("epoch_s", "tau_s", "gate", "field_tolerance", "dip_tolerance_deg", "reacquire_s", "max_rate_rad_s", "raw_prior_sd_deg")
         for name in positive:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v > 0):

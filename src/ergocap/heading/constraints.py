@@ -10,10 +10,12 @@ axes perpendicular: ``a · Rz(Δ) b = 0`` (Laidig 2019's Euler constraint). Eith
 evidence only while it is excited: a hinge axis near vertical has no heading, and a
 2-DoF joint held still or moved about one axis leaves ``Δ`` free. The rating (RMS of the
 product of the horizontal parts of ``a`` and ``b``, as ``qmt.headingCorrection``) and the
-curvature of the cost decide whether a window's estimate is used.
+curvature of the cost decide whether the estimate is used.
 
-The axes come from a body calibration (:func:`joint_constraints`); the estimate is made
-every epoch over the last ``constraint_window_s`` seconds, at 10 Hz, and fused with the
+The axes come from a body calibration (:func:`joint_constraints`). Both costs depend on
+``Δ`` through a few sums over the samples (:func:`_stats`), so the evidence accumulates
+exactly, every epoch, at 10 Hz, with the stage's memory ``tau_s`` (infinite: one constant
+offset per recording, like the magnetometer's); the estimate is fused with the
 magnetometer's per-sensor offsets by weighted least squares over the kinematic tree.
 """
 
@@ -81,67 +83,83 @@ def _joint_name(child: str) -> str | None:
     return {"shank": "knee", "forearm": "elbow", "hand": "wrist", "foot": "ankle"}.get(kind)
 
 
-def hinge_offset(a: Array, b: Array) -> tuple[float, float, float]:
-    """Heading offset that turns ``b`` (child frame) onto ``a`` (parent frame) about z.
+def _stats(a: Array, b: Array) -> Array:
+    """Sufficient statistics of one joint's constraint over a set of samples.
 
-    Returns ``(Δ, rating, residual_sd)``: the weighted circular mean of the heading
-    differences (weight ``|a_h| |b_h|``), the RMS weight, and the weighted SD of the
-    residual heading differences (radians).
+    With ``A = a_x b_x + a_y b_y``, ``B = a_y b_x − a_x b_y``, ``C = a_z b_z`` and
+    ``w = |a_h| |b_h|``: ``a · Rz(Δ) b = A cos Δ + B sin Δ + C`` and the horizontal parts
+    satisfy ``a_h · Rz(Δ) b_h = A cos Δ + B sin Δ``. Both costs below are functions of
+    ``Δ`` through these sums only, so evidence accumulates exactly, block by block.
+
+    Returns ``[n, Σw², Σ(|a_h|²+|b_h|²), ΣA, ΣB, ΣA², ΣB², ΣC², ΣAB, ΣAC, ΣBC]``.
     """
-    w = np.hypot(a[:, 0], a[:, 1]) * np.hypot(b[:, 0], b[:, 1])
-    if not np.any(w > 0):
-        return 0.0, 0.0, math.inf
-    d = np.arctan2(a[:, 1], a[:, 0]) - np.arctan2(b[:, 1], b[:, 0])
-    z = np.sum(w * np.exp(1j * d))
-    delta = float(np.angle(z))
-    r = np.angle(np.exp(1j * (d - delta)))
-    sd = float(np.sqrt(np.sum(w * w * r * r) / np.sum(w * w)))
-    return delta, float(np.sqrt(np.mean(w * w))), sd
-
-
-def perpendicular_offset(a: Array, b: Array, near: float) -> tuple[float, float, float]:
-    """Heading offset ``Δ`` that makes ``a · Rz(Δ) b = 0`` over a window (2-DoF joint).
-
-    ``a·Rz(Δ)b = A cos Δ + B sin Δ + C`` per sample; the weighted least-squares cost is
-    evaluated on a 1° grid and refined by Newton steps at the local minimum nearest to
-    ``near`` (a 2-DoF cost has two minima, the magnetometer says which one is meant).
-
-    Returns ``(Δ, rating, sd)``: ``sd`` is the curvature-based standard deviation of
-    ``Δ`` (inf when the cost is flat: the constraint is not excited).
-    """
-    w = np.hypot(a[:, 0], a[:, 1]) * np.hypot(b[:, 0], b[:, 1])
-    rating = float(np.sqrt(np.mean(w * w))) if len(w) else 0.0
     A = a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]
     B = a[:, 1] * b[:, 0] - a[:, 0] * b[:, 1]
     C = a[:, 2] * b[:, 2]
+    ha = a[:, 0] ** 2 + a[:, 1] ** 2
+    hb = b[:, 0] ** 2 + b[:, 1] ** 2
+    return np.array([len(a), np.sum(ha * hb), np.sum(ha + hb), A.sum(), B.sum(), A @ A, B @ B, C @ C, A @ B, A @ C, B @ C])
+
+
+def hinge_offset(st: Array) -> tuple[float, float, float]:
+    """Heading offset ``Δ`` turning the child's hinge axis onto the parent's, from :func:`_stats`.
+
+    Minimises ``Σ |a_h − Rz(Δ) b_h|²`` (Laidig 2017's heading-difference constraint,
+    weighted by the horizontal lengths): ``Δ = atan2(ΣB, ΣA)``. Returns ``(Δ, rating,
+    sd)``, ``sd`` from the residual and the curvature ``2 |(ΣA, ΣB)|``, per sample.
+    """
+    n = st[0]
+    if n < 3:
+        return 0.0, 0.0, math.inf
+    rating = math.sqrt(st[1] / n)
+    R = math.hypot(st[3], st[4])
+    if R <= 0:
+        return 0.0, rating, math.inf
+    delta = math.atan2(st[4], st[3])
+    cost = max(st[2] - 2 * R, 0.0)  # Σ |a_h − Rz(Δ) b_h|² at the minimum
+    var = cost / (2 * max(n - 1, 1))  # per component
+    return delta, rating, math.sqrt(max(var, 1e-8) / R)
+
+
+def perpendicular_offset(st: Array, near: float) -> tuple[float, float, float]:
+    """Heading offset ``Δ`` that makes ``a · Rz(Δ) b = 0`` (2-DoF joint), from :func:`_stats`.
+
+    The least-squares cost ``Σ (A cos Δ + B sin Δ + C)²`` is evaluated on a 1° grid and
+    refined by Newton steps at the local minimum nearest to ``near`` (a 2-DoF cost has
+    two minima; the magnetometer says which one is meant). Returns ``(Δ, rating, sd)``:
+    ``sd`` is the Gauss-Newton standard deviation (inf when the cost is flat: the
+    constraint is not excited).
+    """
+    n, w2, _, _, _, AA, BB, CC, AB, AC, BC = st
+    if n < 3:
+        return near, 0.0, math.inf
+    rating = math.sqrt(w2 / n)
+
+    def parts(x):
+        c, s = np.cos(x), np.sin(x)
+        f = c * c * AA + s * s * BB + CC + 2 * c * s * AB + 2 * c * AC + 2 * s * BC
+        # Σ r dr and Σ dr² with r = A c + B s + C, dr = −A s + B c.
+        g = -c * s * AA + s * c * BB + (c * c - s * s) * AB - s * AC + c * BC
+        h = s * s * AA + c * c * BB - 2 * s * c * AB
+        return f, g, h
+
     grid = np.radians(np.arange(360.0))
-    e = A[None] * np.cos(grid)[:, None] + B[None] * np.sin(grid)[:, None] + C[None]
-    cost = np.sum(e * e, axis=1)
-    is_min = (cost <= np.roll(cost, 1)) & (cost <= np.roll(cost, -1))
+    f, _, _ = parts(grid)
+    is_min = (f <= np.roll(f, 1)) & (f <= np.roll(f, -1))
     cands = grid[is_min]
     if cands.size == 0:
         return near, rating, math.inf
     x = float(cands[np.argmin(np.abs(np.angle(np.exp(1j * (cands - near)))))])
     for _ in range(5):
-        c, s = math.cos(x), math.sin(x)
-        r = A * c + B * s + C
-        dr = -A * s + B * c
-        ddr = -A * c - B * s
-        g = float(np.sum(r * dr))
-        h = float(np.sum(dr * dr + r * ddr))
+        _, g, h = parts(x)
         if h <= 0:
             break
-        x -= g / h
-    c, s = math.cos(x), math.sin(x)
-    r = A * c + B * s + C
-    dr = -A * s + B * c
-    info = float(np.sum(dr * dr))  # Gauss-Newton curvature of ½Σr²
-    n = len(r)
-    if info <= 0 or n < 3:
+        x -= float(g) / float(h)
+    fx, _, hx = parts(x)
+    if hx <= 0:
         return float(math.remainder(x, 2 * math.pi)), rating, math.inf
-    res_var = float(np.sum(r * r)) / max(n - 1, 1)
-    sd = math.sqrt(max(res_var, 1e-6) / info)
-    return float(math.remainder(x, 2 * math.pi)), rating, sd
+    var = max(float(fx), 0.0) / max(n - 1, 1)
+    return float(math.remainder(x, 2 * math.pi)), rating, math.sqrt(max(var, 1e-8) / float(hx))
 
 
 @dataclass
@@ -149,8 +167,7 @@ class _Joint:
     axes: JointAxes
     ip: int
     ic: int
-    buf_a: list[Array] = field(default_factory=list)
-    buf_b: list[Array] = field(default_factory=list)
+    stats: Array = field(default_factory=lambda: np.zeros(11))
     delta: float = 0.0
     rating: float = 0.0
     sd: float = math.inf
@@ -170,10 +187,11 @@ class JointConstraints:
         self.axes = list(axes)
         self.joints: list[_Joint] = []
         self.step = 1
-        self.window_n = 0
         self.n_pushed = 0
         self.min_rating = 0.3
         self.weight = 1.0
+        self.tau_n = math.inf
+        self._pending: list[list[Array]] = []
 
     def for_recording(self, segments: Sequence[str | None], rate_hz: float, config: Any) -> "JointConstraints":
         """A fresh copy bound to a column order, rate and configuration."""
@@ -182,9 +200,10 @@ class JointConstraints:
         out.joints = [_Joint(ax, segs.index(ax.parent), segs.index(ax.child)) for ax in self.axes
                       if ax.parent in segs and ax.child in segs]
         out.step = max(1, int(round(rate_hz / _SAMPLE_HZ)))
-        out.window_n = max(3, int(round(config.constraint_window_s * rate_hz / out.step)))
+        out.tau_n = config.tau_s * rate_hz / out.step  # memory in kept samples (inf: constant offset)
         out.min_rating = config.constraint_min_rating
         out.weight = config.constraint_weight
+        out._pending = [[] for _ in out.joints]
         return out
 
     def push(self, q: Array) -> None:
@@ -195,36 +214,35 @@ class JointConstraints:
         self.n_pushed += n
         if idx.size == 0:
             return
-        for jt in self.joints:
+        for k, jt in enumerate(self.joints):
             qp, qc = q[idx, jt.ip], q[idx, jt.ic]
             ok = np.all(np.isfinite(qp), axis=-1) & np.all(np.isfinite(qc), axis=-1)
-            jt.buf_a.append(rotate(qp[ok], np.broadcast_to(jt.axes.axis_parent, (int(ok.sum()), 3))))
-            jt.buf_b.append(rotate(qc[ok], np.broadcast_to(jt.axes.axis_child, (int(ok.sum()), 3))))
+            a = rotate(qp[ok], np.broadcast_to(jt.axes.axis_parent, (int(ok.sum()), 3)))
+            b = rotate(qc[ok], np.broadcast_to(jt.axes.axis_child, (int(ok.sum()), 3)))
+            self._pending[k].append(np.concatenate([a, b], axis=1))
 
     def contributes(self, j: int) -> bool:
         return any(jt.used and jt.ic == j for jt in self.joints)
 
     def epoch(self, est: Any, t_now: float) -> None:
-        """Estimate each joint's offset over its window and fuse with the magnetometer (tree LS)."""
-        for jt in self.joints:
-            a = np.concatenate(jt.buf_a) if jt.buf_a else np.zeros((0, 3))
-            b = np.concatenate(jt.buf_b) if jt.buf_b else np.zeros((0, 3))
-            if len(a) > self.window_n:
-                a, b = a[-self.window_n:], b[-self.window_n:]
-            jt.buf_a, jt.buf_b = [a], [b]
+        """Add the epoch to each joint's evidence, estimate its offset, fuse with the magnetometer (tree LS)."""
+        for k, jt in enumerate(self.joints):
+            ab = np.concatenate(self._pending[k]) if self._pending[k] else np.zeros((0, 6))
+            self._pending[k] = []
+            if not math.isinf(self.tau_n):
+                jt.stats *= math.exp(-len(ab) / self.tau_n) if len(ab) else 1.0
+            if len(ab):
+                jt.stats = jt.stats + _stats(ab[:, :3], ab[:, 3:])
             jt.used = False
             jt.n_epochs += 1
-            if len(a) < 3:
-                continue
             sp, sc = est.sensors[jt.ip], est.sensors[jt.ic]
             near = (sc.delta if (sc.trusted or sc.ever_trusted) else 0.0) - (sp.delta if (sp.trusted or sp.ever_trusted) else 0.0)
             if jt.axes.kind == "hinge":
-                d, rating, sd = hinge_offset(a, b)
-                sd = sd / math.sqrt(max(len(a) / _SAMPLE_HZ, 1.0))  # about one independent heading per second
+                d, rating, sd = hinge_offset(jt.stats)
             else:
-                d, rating, sd = perpendicular_offset(a, b, near)
-                sd = sd * math.sqrt(_SAMPLE_HZ)  # samples 0.1 s apart are not independent: about one per second
-            jt.delta, jt.rating, jt.sd = d, rating, max(sd, math.radians(0.5))
+                d, rating, sd = perpendicular_offset(jt.stats, near)
+            # Samples 0.1 s apart are not independent: count about one per second.
+            jt.delta, jt.rating, jt.sd = d, rating, max(sd * math.sqrt(_SAMPLE_HZ), math.radians(0.5))
         self._fuse(est)
 
     def _fuse(self, est: Any) -> None:
@@ -263,6 +281,13 @@ class JointConstraints:
         r = np.zeros(len(var))
         for j in soft:
             H[pos[j], pos[j]] += 1.0 / max(est.sensors[j].delta_sd, math.radians(0.5)) ** 2  # residual 0 at x
+        if raw:
+            # A sensor left in its own frame is believed near the common one: a soft prior at 0.
+            w0 = 1.0 / math.radians(est.config.raw_prior_sd_deg) ** 2
+            for j in var:
+                if j not in soft:
+                    H[pos[j], pos[j]] += w0
+                    r[pos[j]] += w0 * math.remainder(0.0 - x[j], 2 * math.pi)
         used = []
         for jt in usable:
             if not ((jt.ic in pos or jt.ic in fixed) and (jt.ip in pos or jt.ip in fixed)):

@@ -22,7 +22,7 @@ import numpy as np
 
 from ..io.recording import Recording
 from .config import HeadingConfig
-from .estimator import _segments_of, estimate_headings
+from .estimator import _segments_of, estimate_headings, estimate_headings_offline
 from .prior import MagnetometerPrior, fit_magnetometer_prior
 from .report import HeadingFlag, HeadingReport
 
@@ -35,17 +35,26 @@ def apply_heading(
     prior: MagnetometerPrior | None = None,
     config: HeadingConfig | None = None,
     constraints: Any = None,
+    offline: bool = False,
 ) -> tuple[Recording, HeadingReport]:
     """Correct one recording with the suit's heading configuration (``method = "none"``: unchanged).
 
-    Returns the recording in the common frame (``source["ecs"]`` the frame tag,
-    ``source["heading"]`` the report) and the report.
+    ``offline`` selects :func:`~ergocap.heading.estimator.estimate_headings_offline`
+    (constant offsets from the whole recording; no constraints) instead of the online
+    estimator. Returns the recording in the common frame (``source["ecs"]`` the frame
+    tag, ``source["heading"]`` the report) and the report.
     """
     cfg = config if config is not None else suit.heading_config
     if cfg.method == "none":
         return recording, HeadingReport("none", str(recording.source.get("ecs", "")))
-    res = estimate_headings(recording, suit, cfg, prior, constraints)
+    res = _estimate(recording, suit, cfg, prior, constraints, offline)
     return res.recording, res.report
+
+
+def _estimate(recording, suit, cfg, prior, constraints, offline):
+    if offline:
+        return estimate_headings_offline(recording, suit, cfg, prior)
+    return estimate_headings(recording, suit, cfg, prior, constraints)
 
 
 def headings_for_calibration(
@@ -54,6 +63,7 @@ def headings_for_calibration(
     functional: Sequence[Recording],
     extra: Sequence[Recording] = (),
     config: HeadingConfig | None = None,
+    offline: bool = False,
 ) -> tuple[list[Recording], list[Recording], MagnetometerPrior | None, list[str]]:
     """Fit the session prior on every recording given and correct the calibration recordings.
 
@@ -69,6 +79,8 @@ def headings_for_calibration(
         movements do not).
     config : HeadingConfig, optional
         The suit's by default.
+    offline : bool
+        Use the whole-recording variant (see :func:`apply_heading`).
 
     Returns
     -------
@@ -97,11 +109,11 @@ def headings_for_calibration(
                              "turns it, e.g. arm movements, with --heading-trial)")
     out_static, out_func = [], []
     for rec in static:
-        r, rep = apply_heading(rec, suit, prior, cfg)
+        r, rep = apply_heading(rec, suit, prior, cfg, offline=offline)
         out_static.append(r)
         notes += [f"{rec.source.get('path', 'recording')}: {w}" for w in rep.warnings]
     for rec in functional:
-        res = estimate_headings(rec, suit, cfg, prior)
+        res = _estimate(rec, suit, cfg, prior, None, offline)
         r = res.recording
         never = np.all((res.flags & HeadingFlag.NO_EVIDENCE) != 0, axis=0)
         if never.any():
