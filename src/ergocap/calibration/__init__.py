@@ -2,6 +2,8 @@
 
 from .artifact import FORMAT, VERSION, BodyCalibration, SegmentCalibration
 from .sensor_to_segment import (
+    MAX_AXES_DISAGREEMENT_DEG,
+    MAX_FUNCTIONAL_CHANGE_DEG,
     MOVEMENTS,
     POSES,
     TABLE5_VARIANTS,
@@ -20,7 +22,7 @@ from .sensor_to_segment import (
 )
 
 __all__ = [
-    "FORMAT", "VERSION", "BodyCalibration", "SegmentCalibration", "MOVEMENTS", "POSES", "TABLE5_VARIANTS",
+    "FORMAT", "VERSION", "BodyCalibration", "SegmentCalibration", "MAX_AXES_DISAGREEMENT_DEG", "MAX_FUNCTIONAL_CHANGE_DEG", "MOVEMENTS", "POSES", "TABLE5_VARIANTS",
     "Movement", "axis_in_segment", "calibrate", "correct_heading", "cpose_angle_rad", "estimate_vcs", "functional_axis", "functional_warnings", "mean_static",
     "pose_orientation", "refine_functional", "static_pose",
 ]

@@ -66,9 +66,9 @@ class HeadingConfig:
     min_evidence_s : float
         Accepted magnetometer data a sensor needs before its offset is applied.
     reacquire_s : float
-        A sensor whose samples were all rejected for this long restarts its field model
-        from the current data (the first field it locked onto was a disturbance), after
-        the consistency check above.
+        A sensor without trusted evidence whose samples were all rejected for this long
+        restarts its field model from the current data (the first field it locked onto was
+        a disturbance); a trusted sensor keeps its model and rejects.
     max_rate_rad_s : float
         Samples rotating faster than this are not used (orientation lag of the fusion and
         sampling skew between magnetometer and quaternion grow with the rate).
@@ -100,7 +100,7 @@ class HeadingConfig:
     hard_iron_prior_weight_s: float = 2.0
     field_tolerance: float = 0.25
     dip_tolerance_deg: float = 15.0
-    min_evidence_s: float = 0.25
+    min_evidence_s: float = 0.1
     reacquire_s: float = 2.0
     max_rate_rad_s: float = 8.0
     constraint_min_rating: float = 0.3

@@ -346,7 +346,10 @@ class HeadingEstimator:
                     st.rejected_run = int(np.sum(idx > last_acc[-1]))
                 else:
                     st.rejected_run += int(valid.sum())
-                if st.M is not None and st.rejected_run >= self.reacquire_n:
+                # Restart only a model that never earned trust (it locked onto a disturbance at
+                # the start); a trusted one keeps rejecting: a long disturbance must not become
+                # the field, least of all one that only turns the field's heading.
+                if st.M is not None and st.rejected_run >= self.reacquire_n and not s.trusted:
                     self._events.append(f"{t_now:.2f} s: {s.name}: field model restarted after {st.rejected_run / self.rate_hz:.1f} s of rejected readings")
                     st.reset_data()
                     st.rejected_run = 0

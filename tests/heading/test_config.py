@@ -1,0 +1,64 @@
+"""The [heading] table of a suit file, the stage's artifact and what the body calibration keeps."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ergocap.calibration import BodyCalibration, SegmentCalibration
+from ergocap.errors import ConfigError, InputError
+from ergocap.heading import HeadingConfig, MagnetometerPrior, SensorPrior
+from ergocap.io import load_suit
+from ergocap.rotations import identity
+
+EX = Path(__file__).resolve().parents[2] / "examples"
+
+
+def _suit(tmp_path, extra: str) -> Path:
+    p = tmp_path / "suit.toml"
+    p.write_text('name = "s"\n[vcs]\nsegment = "chest"\n[segments]\nchest = "a"\nright_upper_arm = "b"\n' + extra)
+    return p
+
+
+def test_old_suits_stay_valid_and_the_example_suit_carries_the_default(tmp_path):
+    s = load_suit(_suit(tmp_path, ""))
+    assert s.heading == {} and s.heading_config.method == "none"
+    ex = load_suit(EX / "upperlimb_imu_optical" / "suit.toml").heading_config
+    assert (ex.method, ex.reference, ex.gate, ex.hard_iron_prior_weight_s) == ("magnetometer", "chest", 0.2, 2.0)
+    assert load_suit(EX / "opensense_walking" / "suit.toml").heading_config.method == "none"
+
+
+def test_heading_table_is_parsed_and_checked(tmp_path):
+    s = load_suit(_suit(tmp_path, '[heading]\nmethod = "magnetometer"\ngate = 0.3\ntau_s = inf\nepoch_s = 1\n'))
+    c = s.heading_config
+    assert c.gate == 0.3 and np.isinf(c.tau_s) and c.epoch_s == 1.0 and isinstance(c.epoch_s, float)
+    assert c.to_dict()["tau_s"] == "inf"
+    for bad, msg in (('method = "compass"', "method"), ("gaze = 0.1", "unknown key 'gaze'"), ("gate = -1", "gate"),
+                     ('gate = "x"', "expected a number"), ('reference = "pelvis"', "pelvis"), ('unresolved = "zero"', "unresolved")):
+        with pytest.raises(InputError, match=msg):
+            load_suit(_suit(tmp_path, f"[heading]\n{bad}\n"))
+    with pytest.raises(ConfigError, match="epoch_s"):
+        HeadingConfig(epoch_s=0.0)
+
+
+def test_prior_and_calibration_round_trip(tmp_path):
+    sp = SensorPrior("dev1", np.array([0.1, -0.2, 0.05]), np.diag([100.0, 200.0, 5.0]), 0.93, np.radians(66.0), 3, 12.5)
+    prior = MagnetometerPrior({"right_upper_arm": sp}, "a.u.", ["t1", "t2"], ["t2: right_hand: field 0.6x"])
+    path = tmp_path / "prior.json"
+    prior.save(path)
+    back = MagnetometerPrior.load(path)
+    assert back.sensors["right_upper_arm"].excitation_s == 12.5 and back.excluded == prior.excluded
+    np.testing.assert_array_equal(back.sensors["right_upper_arm"].info, sp.info)
+    assert back.sensors["right_upper_arm"].dip_rad == pytest.approx(sp.dip_rad)
+    with pytest.raises(InputError, match="format"):
+        MagnetometerPrior.from_dict({"format": "x"})
+    cal = BodyCalibration(identity(), {"chest": SegmentCalibration(identity(), "npose")}, warnings=["hand: far"],
+                          heading={"config": HeadingConfig(method="magnetometer").to_dict(), "prior": prior.to_dict()})
+    cal.save(tmp_path / "cal.json")
+    again = BodyCalibration.load(tmp_path / "cal.json")
+    assert again.warnings == ["hand: far"] and again.heading["prior"]["sensors"]["right_upper_arm"]["sensor_id"] == "dev1"
+    # Calibrations written before these fields read as before.
+    d = cal.to_dict()
+    del d["warnings"], d["heading"]
+    old = BodyCalibration.from_dict(d)
+    assert old.warnings == [] and old.heading == {}
