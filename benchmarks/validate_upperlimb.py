@@ -508,6 +508,14 @@ def run(write: bool = True) -> dict:
                     f"{z_elev:.1f}° above the horizontal by its own fusion. ergocap's `vcs.heading = \"elbow_flexion\"` "
                     f"correction on the same data is {'—' if hc is None else f'{hc:+.1f}°'}.",
     }
+    # 4. The heading stage (ergocap.heading): one default configuration, chosen on 01-10, scored on 11-18.
+    from _heading_eval import heading_part
+
+    h_sections, h_figures = heading_part(trials, lags, s_default, s_plain, body)
+    sections.update(h_sections)
+    sections["command"] = ("```\npython benchmarks/validate_upperlimb.py\n```\n\n"
+                           f"Last run: {time.strftime('%Y-%m-%d')}, {time.perf_counter() - t0:.0f} s, data "
+                           f"`{DATA.relative_to(DATA.parents[2]) if len(DATA.parents) > 2 else DATA}`.")
     for k, val in sections.items():
         print(f"\n## {k}\n{val}")
     if write:
@@ -520,7 +528,7 @@ def run(write: bool = True) -> dict:
             text = replace_section(text, k, val)
         DOC.write_text(text)
         print(f"\nwrote {DOC} and {IMG}/validation_*.png")
-    return {"best": best, "results": res, "lags": lags}
+    return {"best": best, "results": res, "lags": lags, "heading": h_figures}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 
 from ..errors import InputError
 from ..io.recording import Recording
-from ..rotations import as_matrix, conjugate, from_axis_angle, multiply
+from ..rotations import as_matrix, conjugate, multiply, rotate
 from .config import HeadingConfig
 from .magnetic import FieldState, dip_rad, field_residual, heading_rad, heading_sd_rad, normal_equations, solve_field
 from .prior import MagnetometerPrior
@@ -40,6 +40,9 @@ __all__ = ["HeadingBlock", "HeadingEstimator", "HeadingResult", "estimate_headin
 
 Array = NDArray[np.float64]
 F = HeadingFlag
+
+
+_IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 
 
 def frame_tag(reference: str) -> str:
@@ -158,6 +161,7 @@ class HeadingEstimator:
         self.constraints = constraints if config.uses_constraints else None
         self._spans = SpanTracker(self.names, config.warn_min_s)
         self._events: list[str] = []
+        self._refresh_model()
 
     # ------------------------------------------------------------------ public API
 
@@ -256,58 +260,71 @@ class HeadingEstimator:
         return out
 
     def _gate(self, q: Array, mag: Array | None, rate: Array) -> tuple[Array, NDArray[np.bool_], NDArray[np.bool_]]:
-        """Rotation matrices and the accepted / rejected magnetometer masks of a piece."""
-        qn = np.where(np.isfinite(q), q, 0.0)
-        qn[..., 0] = np.where(np.all(np.isfinite(q), axis=-1), qn[..., 0], 1.0)
-        R = as_matrix(qn)
+        """Rotation matrices and the accepted / rejected magnetometer masks of a piece.
+
+        Vectorised over samples and sensors (one frame at a time is the live case): every
+        operation is elementwise, so a sample's result does not depend on its block.
+        """
+        fin_q = np.isfinite(q).all(axis=-1)
+        qn = np.where(fin_q[..., None], q, _IDENTITY)
         n = len(q)
         acc = np.zeros((n, self.S), bool)
         rej = np.zeros((n, self.S), bool)
         if mag is None or not self.config.uses_magnetometer:
-            return R, acc, rej
-        valid = (np.all(np.isfinite(q), axis=-1) & np.all(np.isfinite(mag), axis=-1)
-                 & (np.linalg.norm(np.nan_to_num(mag), axis=-1) > 0) & ~(rate > self.config.max_rate_rad_s))
-        for j in range(self.S):
-            st = self.fields[j]
-            v = valid[:, j]
-            if not v.any():
-                continue
-            if st.M is None:
-                acc[:, j] = v
-            else:
-                res = field_residual(R[:, j], np.nan_to_num(mag[:, j]), st.b, st.M)
-                acc[:, j] = v & (res < self.config.gate * np.linalg.norm(st.M))
-            rej[:, j] = v & ~acc[:, j]
-        return R, acc, rej
+            return qn, acc, rej
+        fin_m = np.isfinite(mag).all(axis=-1)
+        m = np.where(fin_m[..., None], mag, 0.0)
+        valid = fin_q & fin_m & (np.einsum("nsi,nsi->ns", m, m) > 0) & ~(rate > self.config.max_rate_rad_s)
+        if not valid.any():
+            return qn, acc, rej
+        have, B, M = self._model
+        if have.any():
+            e = rotate(qn, m - B) - M
+            res2 = np.einsum("nsi,nsi->ns", e, e)
+            lim = (self.config.gate ** 2) * np.einsum("si,si->s", M, M)
+            acc = valid & (~have | (res2 < lim))
+        else:
+            acc = valid.copy()
+        rej = valid & ~acc
+        return qn, acc, rej
 
     def _apply(self, q: Array, acc: NDArray[np.bool_], rej: NDArray[np.bool_]) -> tuple[Array, NDArray[np.uint16], Array]:
         n = len(q)
-        out = q.copy()
         flags = np.zeros((n, self.S), np.uint16)
-        offs = np.zeros((n, self.S))
-        gap = ~np.all(np.isfinite(q), axis=-1)
         flags[acc] |= np.uint16(F.MAG_ACCEPTED)
         flags[rej] |= np.uint16(F.MAG_REJECTED)
+        d = np.zeros(self.S)
+        col = np.zeros(self.S, np.uint16)
+        blank = np.zeros(self.S, bool)
         for j, s in enumerate(self.sensors):
             if j == self.ref:
-                flags[:, j] |= np.uint16(F.REFERENCE)
+                col[j] = F.REFERENCE
                 continue
             if s.trusted:
-                d, f = s.delta, F.CORRECTED
+                d[j], f = s.delta, F.CORRECTED
             elif s.ever_trusted:
-                d, f = s.delta, F.HELD
+                d[j], f = s.delta, F.HELD
             else:
-                d, f = 0.0, F.NO_EVIDENCE
-                if self.config.unresolved == "gap":
-                    out[:, j] = np.nan
+                f = F.NO_EVIDENCE
+                blank[j] = self.config.unresolved == "gap"
             if s.inconsistent:
                 f |= F.FIELD_INCONSISTENT
             if self.constraints is not None and self.constraints.contributes(j):
                 f |= F.CONSTRAINT
-            flags[:, j] |= np.uint16(f)
-            if d != 0.0:
-                out[:, j] = multiply(from_axis_angle([0.0, 0.0, 1.0], d), q[:, j])
-                offs[:, j] = d
+            col[j] = f
+        flags |= col[None, :]
+        turn = d != 0.0
+        if turn.any():
+            rz = np.zeros((self.S, 4))
+            rz[:, 0] = np.cos(0.5 * d)
+            rz[:, 3] = np.sin(0.5 * d)
+            out = np.where(turn[None, :, None], multiply(rz[None], q), q)
+        else:
+            out = q.copy()
+        if blank.any():
+            out[:, blank] = np.nan
+        offs = np.broadcast_to(d, (n, self.S)).copy()
+        gap = ~np.isfinite(q).all(axis=-1)
         flags[gap] |= np.uint16(F.GAP)
         offs[gap] = 0.0
         return out, flags, offs
@@ -317,7 +334,7 @@ class HeadingEstimator:
         self._next_boundary = 2 * nb if 2 * nb < self.K else (nb // self.K + 1) * self.K
 
     def _finish_epoch(self) -> None:
-        R = np.concatenate([p[0] for p in self._pend])
+        R = as_matrix(np.concatenate([p[0] for p in self._pend]))
         m = np.nan_to_num(np.concatenate([p[1] for p in self._pend]))
         acc = np.concatenate([p[2] for p in self._pend])
         rej = np.concatenate([p[3] for p in self._pend])
@@ -363,10 +380,18 @@ class HeadingEstimator:
                 st.accepted_total += int(W)
                 if st.count > 0:
                     st.b, st.M = solve_field(st.N, st.g, s.prior_info, s.prior_b, cfg.hard_iron == "estimate")
+        self._refresh_model()
         self._update_offsets(t_now)
         if self.constraints is not None:
             self.constraints.epoch(self, t_now)
         self._advance_boundary()
+
+    def _refresh_model(self) -> None:
+        """The gate's view of the field models, as arrays over the sensors."""
+        have = np.array([st.M is not None for st in self.fields])
+        B = np.stack([st.b if st.M is not None else np.zeros(3) for st in self.fields])
+        M = np.stack([st.M if st.M is not None else np.zeros(3) for st in self.fields])
+        self._model = (have, B, M)
 
     def _field_check(self, j: int) -> str:
         """Empty if sensor j's field agrees with the reference sensor's; else why not.
@@ -554,7 +579,8 @@ def estimate_headings_offline(
     est = HeadingEstimator(segs, recording.rate_hz, cfg, reference=cfg.reference or suit.vcs_segment, prior=prior)
     q, mag = recording.quat, recording.mag
     rate = est._rates(q, recording.gyr)
-    R, acc0, rej0 = est._gate(q, mag, rate)
+    qn, acc0, rej0 = est._gate(q, mag, rate)
+    R = as_matrix(qn)
     valid = acc0 | rej0
     m = np.nan_to_num(mag)
     acc = np.zeros_like(valid)
