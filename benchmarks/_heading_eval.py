@@ -208,7 +208,7 @@ def section_default(res: dict) -> tuple[str, dict]:
     """The one default configuration on 11-18: every DOF, RMSE / mean offset, floor, sign."""
     rows = []
     tally = {"met": 0, "missed": 0, "n/a": 0}
-    missed, wrong_sign = [], []
+    missed, wrong_sign, wrong_small = [], [], []
     for n, comps in res.items():
         cells = []
         for d in DOFS:
@@ -218,7 +218,8 @@ def section_default(res: dict) -> tuple[str, dict]:
             mark = {"met": " ✓", "missed": " **✗**", "n/a": ""}[st]
             sg = sign_ok(c)
             if sg is False:
-                wrong_sign.append(f"{n}:{SHORT[d]}")
+                big = math.degrees(c.range_optical_rad) > RANGE_FOR_FLOOR_DEG
+                (wrong_sign if big else wrong_small).append(f"{n} {SHORT[d]}")
             cells.append(f"{math.degrees(c.rmse_rad):.2f} / {math.degrees(c.offset_rad):+.0f}{mark}" + (" (sign ✗)" if sg is False else ""))
             if st == "missed":
                 missed.append((n, d, math.degrees(c.rmse_rad)))
@@ -230,11 +231,13 @@ def section_default(res: dict) -> tuple[str, dict]:
         floors + f"; ✓ met, **✗** missed, no mark: a DOF of 11-17 that moved ≤ {RANGE_FOR_FLOOR_DEG:g}° (no floor). "
         f"Cells: RMSE after offset removal / mean offset (IMU − optical). Sign: correlation > 0 wherever the DOF moved "
         f"more than {RANGE_FOR_SIGN_DEG:g}°.",
-        f"**{tally['met']} floors met, {tally['missed']} missed** ({tally['n/a']} cells without a floor); "
-        + ("wrong sign: " + ", ".join(wrong_sign) if wrong_sign else "the sign is right on every DOF that moved more than "
-           f"{RANGE_FOR_SIGN_DEG:g}°") + ".",
+        f"**{tally['met']} floors met, {tally['missed']} missed** ({tally['n/a']} cells without a floor). Sign: "
+        + (f"**wrong** where the DOF moved more than {RANGE_FOR_FLOOR_DEG:g}°: " + ", ".join(wrong_sign) if wrong_sign else
+           f"right on every DOF that moved more than {RANGE_FOR_FLOOR_DEG:g}°")
+        + (f"; wrong where it moved {RANGE_FOR_SIGN_DEG:g}-{RANGE_FOR_FLOOR_DEG:g}° (the correlation of a small cross-talk "
+           "motion): " + ", ".join(wrong_small) if wrong_small else "") + ".",
     ])
-    return txt, {"tally": tally, "missed": missed, "wrong_sign": wrong_sign}
+    return txt, {"tally": tally, "missed": missed, "wrong_sign": wrong_sign, "wrong_sign_small": wrong_small}
 
 
 def section_headings(truth: TriadTruth, runs: list[Run], numbers) -> str:

@@ -86,6 +86,25 @@ def run_pipeline(recording, suit, static_window_s: tuple[float, float] = STATIC_
     return {"body": body, "calibration": cal, "result": res}
 
 
+#: The heading stage on the lower body: the MTw exports carry no magnetometer, so the
+#: evidence is the knee hinge and the 2-DoF ankle (axes from the N-pose calibration); the
+#: MT Manager fusion frames are taken as common otherwise (``unresolved = "raw"``, 5° prior).
+HEADING = {"method": "constraints", "reference": "pelvis", "unresolved": "raw"}
+
+
+def run_heading(recording, suit, base: dict[str, Any]) -> dict[str, Any]:
+    """The same calibration, then the heading stage (constraints) before batch kinematics."""
+    from ergocap.heading import HeadingConfig, estimate_headings
+    from ergocap.heading.constraints import JointConstraints, joint_constraints
+    from ergocap.kinematics import compute_kinematics
+
+    cfg = HeadingConfig.from_table(HEADING)
+    axes = joint_constraints(base["calibration"], list(suit.segments))
+    hr = estimate_headings(recording, suit, cfg, constraints=JointConstraints(axes))
+    res = compute_kinematics(hr.recording, suit, base["calibration"], base["body"])
+    return {"result": res, "heading": hr, "joints": [f"{a.joint} ({a.parent} → {a.child}, {a.kind})" for a in axes]}
+
+
 def _subject_kwargs(suit) -> dict[str, Any]:
     s = suit.subject or {}
     out: dict[str, Any] = {}

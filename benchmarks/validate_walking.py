@@ -37,7 +37,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _common import REPO, emit, machine, run_opensense_peer  # noqa: E402
-from _walking import OPENSENSE_TO_OURS, STATIC_WINDOW_S, load_opensense, load_recording, load_suit, run_pipeline  # noqa: E402
+from _walking import HEADING, OPENSENSE_TO_OURS, STATIC_WINDOW_S, load_opensense, load_recording, load_suit, run_heading, run_pipeline  # noqa: E402
 
 FLOORS_DEG = {"knee": 5.0, "hip": 8.0}
 WALK_FROM_S = 5.0  # the standing start ends; the walking part is reported separately
@@ -73,8 +73,11 @@ def stats(ref: np.ndarray, ours: np.ndarray) -> dict[str, float]:
 def compare(mot: Path | None = None) -> dict:
     rec = load_recording()
     suit = load_suit()
-    res = run_pipeline(rec, suit)["result"]
+    base = run_pipeline(rec, suit)
+    res = base["result"]
     ours = res.angles_table_deg()
+    head = run_heading(rec, suit, base)
+    ours_h = head["result"].angles_table_deg()
     ref = load_opensense(mot)
     n = min(len(ref.time_s), rec.n_samples)
     dt = float(np.max(np.abs(ref.time_s[:n] - (rec.time_s[:n] - rec.time_s[0]))))
@@ -97,6 +100,9 @@ def compare(mot: Path | None = None) -> dict:
         row["walking"] = stats(a[ok & walk], b[ok & walk])
         if row["all"]["r"] <= 0:
             raise SystemExit(f"validate_walking: {col} vs {name}: correlation {row['all']['r']:.2f} <= 0; sign mapping is wrong")
+        bh = ours_h[name][:n]
+        okh = np.isfinite(a) & np.isfinite(bh)
+        row["heading"] = stats(a[okh], bh[okh])
         rows[col] = row
     floors = {}
     for joint, lim in FLOORS_DEG.items():
@@ -117,6 +123,13 @@ def compare(mot: Path | None = None) -> dict:
         "angles": rows,
         "floors": floors,
         "all_floors_met": all(f["met"] for f in floors.values()),
+        "heading": {"config": HEADING, "joints": head["joints"],
+                    "offsets_deg": {k: v for k, v in head["heading"].report.offsets_deg.items()},
+                    "offset_range_deg": {head["heading"].recording.sensor_ids[j]: [float(np.degrees(head["heading"].offset_rad[:, j].min())),
+                                                                                  float(np.degrees(head["heading"].offset_rad[:, j].max()))]
+                                         for j in range(len(head["heading"].recording.sensor_ids))},
+                    "within_current": all(rows[c]["heading"]["rms_deg"] <= rows[c]["all"]["rms_deg"] + 1e-9
+                                          for c in floors)},
         "machine": machine(),
     }
 
@@ -136,6 +149,13 @@ def markdown(out: dict) -> str:
             f"{a['r']:.3f} | {w['rms_deg']:.2f} | {r['lag_samples']:+d} | {r['rms_at_xcorr_lag_deg']:.2f} | "
             f"{lo:.1f} … {hi:.1f} | {fl_txt} |"
         )
+    return "\n".join(lines)
+
+
+def heading_table(out: dict) -> str:
+    lines = ["| OpenSense | RMS without (deg) | RMS with the heading stage (deg) |", "|---|---:|---:|"]
+    for col, r in out["angles"].items():
+        lines.append(f"| `{col}` | {r['all']['rms_deg']:.2f} | {r['heading']['rms_deg']:.2f} |")
     return "\n".join(lines)
 
 
@@ -174,6 +194,20 @@ about 5 s standing, then walking back and forth with turns). Reproduce with
 
 Floors (RMS difference over the whole trial, each side): knee flexion ≤ 5°, hip
 flexion ≤ 8° — **{'all met' if out['all_floors_met'] else 'NOT all met'}**.
+
+**With the heading stage** (`ergocap.heading`, the machinery of the upper limb; here
+`[heading] {', '.join(f'{k} = "{v}"' for k, v in out['heading']['config'].items())}`): the MTw export carries no magnetometer, so the evidence is
+the kinematic constraints of {', '.join(out['heading']['joints'])}, with their axes from the
+same N-pose calibration; the MT Manager fusion frames of the other sensors are taken as
+common (they are: one ENU frame), with a 5° prior for the constrained ones. RMS against
+OpenSense with / without it:
+
+{heading_table(out)}
+
+{'Every knee and hip figure stays within the one without the stage' if out['heading']['within_current'] else 'A knee or hip figure is **worse** than without the stage'}: the constraints find the
+shank and foot frames within a few degrees of the thighs' and shanks' (they share one
+frame already: the corrections stay within {min(v[0] for v in out['heading']['offset_range_deg'].values()):+.1f}…{max(v[1] for v in out['heading']['offset_range_deg'].values()):+.1f}°), so the stage has little to correct
+here; it is the same code path as the upper limb's, exercised on the lower body's joints.
 
 What this does and does not show: both sides start from the same fused orientations of
 the same IMUs and both assume the model's neutral pose during the standing start, so
