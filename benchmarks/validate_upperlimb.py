@@ -176,16 +176,11 @@ def oracle_angles(trial, lag, X: dict) -> dict[str, np.ndarray]:
 
 def triad_normals(trial, lag) -> dict[str, tuple[np.ndarray, float]]:
     """Normal of each marker triad (ST, UA, LA, HA) in its IMU's frame, and the hand-eye RMS."""
-    m = trial.markers.marker
-    from ergocap.rotations import from_matrix
+    from _heading_eval import triad_orientation
+
     out = {}
     for cl, s in (("ST", "chest"), ("UA", "right_upper_arm"), ("LA", "right_forearm"), ("HA", "right_hand")):
-        p1, p2, p3 = m(cl + "1"), m(cl + "2"), m(cl + "3")
-        x = (p2 - p1) / np.linalg.norm(p2 - p1, axis=1, keepdims=True)
-        n = np.cross(p2 - p1, p3 - p1)
-        n /= np.linalg.norm(n, axis=1, keepdims=True)
-        B = from_matrix(np.stack([x, np.cross(n, x), n], -1))
-        h = hand_eye(imu_on_optical(trial, lag, s), B, 1.0 / trial.optical.rate_hz)
+        h = hand_eye(imu_on_optical(trial, lag, s), triad_orientation(trial, cl), 1.0 / trial.optical.rate_hz)
         out[cl] = (rotate(h.q_TRF_BCS, [0.0, 0.0, 1.0]), h.rms_rad)
     return out
 
