@@ -57,8 +57,8 @@ from ergocap.validation.upperlimb import (  # noqa: E402
     trial_lag,
 )
 
-SEGMENTS = ("chest", "right_upper_arm", "right_forearm", "right_hand")
-KIND = {"chest": "chest", "right_upper_arm": "upper_arm", "right_forearm": "forearm", "right_hand": "hand"}
+from _heading_eval import KIND, SEGMENTS  # noqa: E402  (one definition of the suit's segments)
+
 EVAL_TRIALS = tuple(range(11, 19))
 CAL_TRIALS = (1, 2, 3, 4, 5)
 #: Functional trial per movement. Trial 06 is named eFlexCali but its optical record

@@ -42,9 +42,14 @@ def test_loads_with_the_cup(cal, tmp_path):
     assert "50 Hz" in r.output and "120 Hz" in r.output and "gyroscopes" in r.output
     r0 = _loads(cal, tmp_path / "tq0.csv")
     tab0 = read_table_csv(tmp_path / "tq0.csv")
-    # The cup (≈2.9 N in the hand) adds a flexor moment at the elbow in the mean.
-    d = tab["right_elbow_flexion_Nm"] - tab0["right_elbow_flexion_Nm"]
-    assert 0.2 < np.mean(d) < 1.5, np.mean(d)
+    # The cup (≈2.9 N in the hand) adds a moment about the elbow's axes across the forearm.
+    # Which of the two carries it depends on the humerus frame: with the example suit's
+    # heading stage (one earth frame for all IMUs) the N-pose humerus frame, ~45° from the
+    # epicondyle axis on this subject (docs/validation.md, "Heading stage"), reads most of it
+    # as "abduction"; the magnitude is the physical figure.
+    d = np.hypot(np.mean(tab["right_elbow_flexion_Nm"] - tab0["right_elbow_flexion_Nm"]),
+                 np.mean(tab["right_elbow_abduction_Nm"] - tab0["right_elbow_abduction_Nm"]))
+    assert 0.2 < d < 1.5, d
 
 
 def test_loads_wrench_gap_is_stated_and_empty(cal, tmp_path):

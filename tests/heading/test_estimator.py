@@ -42,9 +42,10 @@ def test_offsets_are_recovered_and_flagged(arm):
     assert np.all(res.flags[:, 0] & F.REFERENCE)
     assert np.all(res.flags[50:, 1:] & F.CORRECTED)
     assert res.recording.source["ecs"] == "common:chest" and res.report.frame == "common:chest"
-    # The start has no evidence yet: NaN (unknown heading), flagged, never a raw orientation.
-    assert np.all(np.isnan(res.recording.quat[0, 1:])) and np.all(res.flags[0, 1:] & F.NO_EVIDENCE)
-    assert res.report.warnings == []  # 0.1 s of start-up is below warn_min_s
+    # The first sample closes the first epoch: it is corrected from its own reading (causal),
+    # within the magnetometer noise, and the estimate settles as readings accrue.
+    assert np.all(res.flags[0, 1:] & F.CORRECTED) and np.nanmax(_err(res, arm, after_s=0.0)) < 3.0
+    assert res.report.warnings == []
     np.testing.assert_array_equal(res.recording.quat[:, 0], arm.recording.quat[:, 0])
 
 

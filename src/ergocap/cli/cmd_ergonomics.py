@@ -143,7 +143,7 @@ def assess_cmd(
         suit = load_suit(suit_path)
         cal = BodyCalibration.load(calibration)
         body = _body_for(suit, cal, None, None)
-        rec = _read(trial, suit)
+        rec = _read(trial, suit, heading_prior=(cal.heading or {}).get("prior"))  # the heading stage starts from the session prior
         kin = compute_kinematics(rec, suit, cal, body)
         tq = None
         if wrench is not None and torques is not None:

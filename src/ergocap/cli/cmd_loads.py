@@ -40,7 +40,7 @@ def loads_cmd(
         suit = load_suit(suit_path)
         cal = BodyCalibration.load(calibration)
         body = _body_for(suit, cal, height_m, None)
-        rec = _read(trial, suit)
+        rec = _read(trial, suit, heading_prior=(cal.heading or {}).get("prior"))  # the heading stage starts from the session prior
         kin = compute_kinematics(rec, suit, cal, body)
         config = None
         if mass_kg is not None or inertia != "winter" or cutoff_hz != 6.0 or angular_velocity != "auto":

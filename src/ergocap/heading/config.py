@@ -43,7 +43,8 @@ class HeadingConfig:
         changed). ``None``: the suit's VCS segment.
     epoch_s : float
         The estimate is updated every ``epoch_s`` of data (after a start-up of 1, 2, 4 …
-        samples); each sample is corrected with the estimate from the data before it.
+        samples); each sample is corrected with the estimate of the last epoch closed at or
+        before it (an epoch closes with its last sample): causal, no look-ahead.
     tau_s : float
         Memory of the estimate. ``inf`` (default): the offset is constant over the
         recording, every accepted sample counts equally. A finite value forgets older
@@ -64,11 +65,12 @@ class HeadingConfig:
     dip_tolerance_deg : float
         Same for the dip angle, degrees.
     min_evidence_s : float
-        Accepted magnetometer data a sensor needs before its offset is applied.
+        Accepted magnetometer data a sensor needs before its offset is applied (0: from
+        its first reading that passes the consistency check).
     reacquire_s : float
-        A sensor without trusted evidence whose samples were all rejected for this long
-        restarts its field model from the current data (the first field it locked onto was
-        a disturbance); a trusted sensor keeps its model and rejects.
+        A sensor whose readings were all rejected for this long, and whose model holds less
+        accepted data than that, restarts its field model from the current data (the
+        first field it locked onto was a disturbance); an established model keeps rejecting.
     max_rate_rad_s : float
         Samples rotating faster than this are not used (orientation lag of the fusion and
         sampling skew between magnetometer and quaternion grow with the rate).
@@ -100,7 +102,7 @@ class HeadingConfig:
     hard_iron_prior_weight_s: float = 2.0
     field_tolerance: float = 0.25
     dip_tolerance_deg: float = 15.0
-    min_evidence_s: float = 0.1
+    min_evidence_s: float = 0.0
     reacquire_s: float = 2.0
     max_rate_rad_s: float = 8.0
     constraint_min_rating: float = 0.3

@@ -201,16 +201,28 @@ class HeadingEstimator:
         while i < n:
             stop = min(n, i + self._next_boundary - self.n_seen)
             sl = slice(i, stop)
-            R, acc, rej = self._gate(q[sl], None if mag is None else mag[sl], rate[sl])
-            out_q[sl], flags[sl], offs[sl] = self._apply(q[sl], acc, rej)
-            for j in range(self.S):
-                reasons[j].extend([self.sensors[j].reason] * (stop - i))
-            self._pend.append((R, np.zeros((stop - i, self.S, 3)) if mag is None else mag[sl], acc, rej))
+            # Gate with the state as it is: a sample's gate and contribution never depend on the split.
+            qn, acc, rej = self._gate(q[sl], None if mag is None else mag[sl], rate[sl])
+            self._pend.append((qn, np.zeros((stop - i, self.S, 3)) if mag is None else mag[sl], acc, rej))
             if self.constraints is not None:
                 self.constraints.push(q[sl])
             self.n_seen = self.n_seen + (stop - i)
-            if self.n_seen == self._next_boundary:
+            closes = self.n_seen == self._next_boundary
+            # Every sample but an epoch's last is corrected with the estimate from the epochs
+            # before; the last one closes its epoch first and gets the new estimate (so the
+            # very first sample is corrected with its own reading, and nothing from later).
+            last = stop - 1 if closes else stop
+            if last > i:
+                part = slice(i, last)
+                out_q[part], flags[part], offs[part] = self._apply(q[part], acc[: last - i], rej[: last - i])
+                for j in range(self.S):
+                    reasons[j].extend([self.sensors[j].reason] * (last - i))
+            if closes:
                 self._finish_epoch()
+                k = slice(stop - 1, stop)
+                out_q[k], flags[k], offs[k] = self._apply(q[k], acc[-1:], rej[-1:])
+                for j in range(self.S):
+                    reasons[j].append(self.sensors[j].reason)
             i = stop
         self._spans.feed(time_s, (flags & (F.NO_EVIDENCE | F.HELD)) != 0, reasons)
         return HeadingBlock(time_s, out_q, self.frame, flags, offs)
@@ -260,7 +272,7 @@ class HeadingEstimator:
         return out
 
     def _gate(self, q: Array, mag: Array | None, rate: Array) -> tuple[Array, NDArray[np.bool_], NDArray[np.bool_]]:
-        """Rotation matrices and the accepted / rejected magnetometer masks of a piece.
+        """Orientations with gaps as identity, and the accepted / rejected magnetometer masks of a piece.
 
         Vectorised over samples and sensors (one frame at a time is the live case): every
         operation is elementwise, so a sample's result does not depend on its block.
@@ -363,10 +375,11 @@ class HeadingEstimator:
                     st.rejected_run = int(np.sum(idx > last_acc[-1]))
                 else:
                     st.rejected_run += int(valid.sum())
-                # Restart only a model that never earned trust (it locked onto a disturbance at
-                # the start); a trusted one keeps rejecting: a long disturbance must not become
-                # the field, least of all one that only turns the field's heading.
-                if st.M is not None and st.rejected_run >= self.reacquire_n and not s.trusted:
+                # Restart only a young model (less accepted data than the run of rejections: it
+                # locked onto a disturbance at the start); an established one keeps rejecting:
+                # a long disturbance must not become the field, least of all one that only
+                # turns the field's heading.
+                if st.M is not None and st.rejected_run >= self.reacquire_n and st.accepted_total < self.reacquire_n:
                     self._events.append(f"{t_now:.2f} s: {s.name}: field model restarted after {st.rejected_run / self.rate_hz:.1f} s of rejected readings")
                     st.reset_data()
                     st.rejected_run = 0
@@ -546,11 +559,16 @@ def estimate_headings(
                            constraints=None if constraints is None else constraints.for_recording(segs, recording.rate_hz, cfg))
     blk = est.update(recording.time_s, recording.quat, recording.mag, recording.gyr)
     rep = est.report()
+    return HeadingResult(_in_common_frame(recording, blk.q, rep), blk.flags, blk.offset_rad, rep)
+
+
+def _in_common_frame(recording: Recording, q: Array, rep: HeadingReport) -> Recording:
+    """The recording with corrected orientations, tagged with the stage's frame and report."""
     source = dict(recording.source)
     source["ecs_fusion"] = source.get("ecs")
-    source["ecs"] = blk.frame
+    source["ecs"] = rep.frame
     source["heading"] = rep.to_dict()
-    return HeadingResult(replace(recording, quat=blk.q, source=source), blk.flags, blk.offset_rad, rep)
+    return replace(recording, quat=q, source=source)
 
 
 def estimate_headings_offline(
@@ -606,8 +624,4 @@ def estimate_headings_offline(
     est._spans.feed(recording.time_s, (flags & (F.NO_EVIDENCE | F.HELD)) != 0, reasons)
     rep = est.report()
     rep.method = cfg.method + " (offline)"
-    source = dict(recording.source)
-    source["ecs_fusion"] = source.get("ecs")
-    source["ecs"] = est.frame
-    source["heading"] = rep.to_dict()
-    return HeadingResult(replace(recording, quat=out, source=source), flags, offs, rep)
+    return HeadingResult(_in_common_frame(recording, out, rep), flags, offs, rep)

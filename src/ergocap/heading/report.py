@@ -99,20 +99,9 @@ class HeadingReport:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-JSON form (stored in ``Recording.source["heading"]``)."""
-        def clean(v: Any) -> Any:
-            if isinstance(v, dict):
-                return {str(k): clean(x) for k, x in v.items()}
-            if isinstance(v, (list, tuple)):
-                return [clean(x) for x in v]
-            if isinstance(v, np.ndarray):
-                return clean(v.tolist())
-            if isinstance(v, (float, np.floating)):
-                return None if not np.isfinite(v) else float(v)
-            if isinstance(v, np.integer):
-                return int(v)
-            return v
+        from ..calibration.artifact import _jsonable  # the artifacts' one JSON cleaner (NaN -> null)
 
-        return clean({
+        return _jsonable({
             "method": self.method, "frame": self.frame, "offsets_deg": self.offsets_deg,
             "accepted_fraction": self.accepted_fraction, "warnings": [w.to_dict() for w in self.warnings],
             "details": self.details,
