@@ -161,3 +161,12 @@ def test_a_gap_stays_a_gap_and_does_not_enter_the_estimate(arm):
     assert np.all(np.isnan(res.recording.quat[1000:1100, 2])) and np.all(res.flags[1000:1100, 2] & F.GAP)
     assert not np.any(res.flags[2000:2100, 1] & (F.MAG_ACCEPTED | F.MAG_REJECTED))
     assert np.nanmax(_err(res, arm)) < 0.5
+
+
+def test_for_suit_builds_the_live_estimator_from_sensor_ids(arm):
+    rec = arm.recording
+    est = HeadingEstimator.for_suit(arm.suit, rec.sensor_ids, rec.rate_hz, CFG)
+    blk = est.update(rec.time_s, rec.quat, rec.mag, rec.gyr, acc=None)
+    ref = estimate_headings(rec, arm.suit, CFG)
+    np.testing.assert_array_equal(blk.q, ref.recording.quat)
+    assert blk.frame == "common:chest" and est.report().frame == "common:chest"

@@ -37,6 +37,7 @@ MISSED = {
     (18, "right_elbow_pronation"): "N-pose humerus frame ~45° from the epicondyle axis (25.9° with the triads' headings)",
     (11, "right_elbow_pronation"): "the same humerus frame through 135° of elbow flexion",
     (13, "right_shoulder_flexion"): "flexion to overhead; the optical oracle gets 6.33°",
+    (13, "right_elbow_flexion"): "21° of elbow motion during the overhead flexion; the optical oracle gets 5.79°",
     (14, "right_shoulder_flexion"): "gimbal lock of the ZXY shoulder at 90° abduction",
     (14, "right_shoulder_rotation"): "gimbal lock of the ZXY shoulder at 90° abduction",
     (15, "right_wrist_flexion"): "the hand IMU disagrees with its own triad (16.8° RMS)",

@@ -165,7 +165,32 @@ class HeadingEstimator:
 
     # ------------------------------------------------------------------ public API
 
-    def update(self, time_s: Array, q: Array, mag: Array | None = None, gyr: Array | None = None) -> HeadingBlock:
+    @classmethod
+    def for_suit(
+        cls,
+        suit: Any,
+        sensor_ids: Sequence[str],
+        rate_hz: float,
+        config: HeadingConfig | None = None,
+        prior: MagnetometerPrior | None = None,
+        constraints: Any = None,
+        files: Sequence[str] | None = None,
+    ) -> "HeadingEstimator":
+        """An estimator for a live stream: columns are ``sensor_ids``, matched to segments by the suit.
+
+        ``config`` defaults to the suit's ``[heading]``; ``constraints`` (a
+        :class:`~ergocap.heading.constraints.JointConstraints`) is bound to the columns here.
+        """
+        cfg = config if config is not None else suit.heading_config
+        S = len(sensor_ids)
+        probe = Recording(np.zeros(0), tuple(sensor_ids), np.zeros((0, S, 4)), rate_hz,
+                          source={"files": list(files) if files is not None else [""] * S})
+        segs = _segments_of(probe, suit)
+        bound = None if constraints is None else constraints.for_recording(segs, rate_hz, cfg)
+        return cls(segs, rate_hz, cfg, reference=cfg.reference or suit.vcs_segment, prior=prior, constraints=bound)
+
+    def update(self, time_s: Array, q: Array, mag: Array | None = None, gyr: Array | None = None,
+               acc: Array | None = None) -> HeadingBlock:
         """Correct a block of frames and learn from it.
 
         Parameters
@@ -178,6 +203,10 @@ class HeadingEstimator:
         gyr : numpy.ndarray, shape (n, S, 3), optional
             Gyroscope (rad/s), for the rate limit; without it the rate comes from
             consecutive orientations.
+        acc : numpy.ndarray, shape (n, S, 3), optional
+            Accepted so that a block of frames can be passed whole; not used (the fusion's
+            orientation already gives the vertical, and is steadier than the
+            accelerometer while the limb moves).
 
         Returns
         -------
