@@ -170,3 +170,13 @@ def test_for_suit_builds_the_live_estimator_from_sensor_ids(arm):
     ref = estimate_headings(rec, arm.suit, CFG)
     np.testing.assert_array_equal(blk.q, ref.recording.quat)
     assert blk.frame == "common:chest" and est.report().frame == "common:chest"
+
+
+def test_a_reference_without_readings_yet_leaves_the_others_waiting(arm):
+    rec = arm.recording
+    mag = rec.mag.copy()
+    mag[:150, 0] = np.nan  # the chest's magnetometer starts late
+    res = estimate_headings(replace(rec, mag=mag), arm.suit, CFG)
+    assert np.all(np.isnan(res.recording.quat[:150, 1:])) and np.all(res.flags[:150, 1:] & F.NO_EVIDENCE)
+    assert any("reference sensor chest" in w.reason for w in res.report.warnings)
+    assert np.nanmax(_err(res, arm)) < 0.5

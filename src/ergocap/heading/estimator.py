@@ -492,6 +492,8 @@ class HeadingEstimator:
                 why = "no magnetometer data"
             elif st.M is None or st.count < self.min_count:
                 why = "too few magnetometer readings accepted (disturbance or fast motion)"
+            elif ref_st.M is None:
+                why = ref_why  # nothing to compare the field with yet
             else:
                 why = self._field_check(j)
                 s.inconsistent = bool(why)
