@@ -9,9 +9,11 @@ recording, so live and offline results are the same numbers.
 
 Why the result does not depend on how frames are split into blocks: the estimate changes
 only at fixed sample counts (1, 2, 4 … then every ``epoch_s``), each update uses exactly
-the samples of its epoch, and each sample is corrected with the estimate from the epochs
-before it (causal, no look-ahead). Gating a sample uses the same state, so a sample's
-output and its contribution are fixed when it arrives.
+the samples of its epoch and runs when the epoch's last sample arrives, and each sample is
+corrected with the estimate of the last epoch closed at or before it (causal, no
+look-ahead; the very first sample is corrected from its own reading). Gating a sample uses
+the state before its epoch closes, so a sample's output and its contribution are fixed
+when it arrives.
 
 Per sensor the correction is the heading of its own fusion frame in the reference's,
 ``q_common_TRF = Rz(δ) ⊗ q_ECS_TRF`` with ``δ = ψ(M_ref) − ψ(M)`` from the magnetic
