@@ -184,6 +184,11 @@ def test_cli_subject_axes_into_loads(calibration, tmp_path):
     assert {"right_elbow_flexion_subject_Nm", "right_wrist_deviation_subject_Nm"} <= set(tab)
     ok = np.isfinite(tab["right_elbow_pronation_subject_Nm"])
     assert ok.mean() > 0.9
-    # the pronation axis is within a few degrees of the forearm's long axis: nearly the named column
+    # The functional pronation axis is within a few degrees of the forearm's long axis, so its
+    # moment differs from the named column by at most that angle's share of the elbow moment.
+    ax = a.axes["elbow_pronation"] / np.linalg.norm(a.axes["elbow_pronation"])
+    tilt = np.arccos(abs(ax[2]))
+    assert np.degrees(tilt) < 10.0
     d = tab["right_elbow_pronation_subject_Nm"][ok] - tab["right_elbow_pronation_Nm"][ok]
-    assert np.sqrt(np.mean(d**2)) < 0.5 * np.sqrt(np.mean(tab["right_elbow_pronation_Nm"][ok] ** 2))
+    m = np.sqrt(sum(tab[f"right_elbow_{k}_Nm"][ok] ** 2 for k in ("flexion", "abduction", "pronation")))
+    assert np.all(np.abs(d) <= 2 * np.sin(tilt / 2) * m + 1e-9)  # |a·M − z·M| ≤ |a − z| |M|

@@ -21,7 +21,7 @@ LAYERS: list[set[str]] = [
     {"errors", "frames", "segments", "data"},
     {"rotations"},
     {"io"},
-    {"body", "imu_calibration", "fusion"},
+    {"body", "imu_calibration", "fusion", "heading"},
     {"calibration"},
     {"kinematics"},
     {"loads"},

@@ -61,17 +61,21 @@ def results(trials):
     npose = {"npose": trials[1].imu.window(0.0, 1.0)}
     f = {"elbow_flexion": trials[2].imu, "elbow_pronation": trials[3].imu,
          "wrist_flexion": trials[4].imu, "wrist_deviation": trials[5].imu}
+    # Table 5 variants in the DOTs' own frames (heading method "none"); the example suit's
+    # default heading stage is validated in tests/heading/test_upperlimb_real.py.
+    raw = {"heading": "none"}
     cals = {
-        "N": calibrate(s_plain, npose),
-        "Elbow": calibrate(s_default, npose, {k: f[k] for k in ("elbow_flexion", "elbow_pronation")}),
-        "Wrist": calibrate(s_plain, npose, {k: f[k] for k in ("wrist_flexion", "wrist_deviation")}),
-        "Functional": calibrate(s_default, npose, f),
+        "N": calibrate(s_plain, npose, **raw),
+        "Elbow": calibrate(s_default, npose, {k: f[k] for k in ("elbow_flexion", "elbow_pronation")}, **raw),
+        "Wrist": calibrate(s_plain, npose, {k: f[k] for k in ("wrist_flexion", "wrist_deviation")}, **raw),
+        "Functional": calibrate(s_default, npose, f, **raw),
     }
     # ergocap's heading alignment: every take re-fused from raw acc/gyr/mag (VQF 9D).
     al = {n: replace(t, imu=align_headings(t.imu, "vqf9d")[0]) for n, t in trials.items()}
     npose_al = {"npose": al[1].imu.window(0.0, 1.0)}
     wrist_al = {"wrist_flexion": al[4].imu, "wrist_deviation": al[5].imu}
-    cals_al = {"N ⊕ VQF 9D": calibrate(s_plain, npose_al), "Wrist ⊕ VQF 9D": calibrate(s_plain, npose_al, wrist_al)}
+    al9 = {"heading": "vqf9d_offline"}  # what align_headings(..., "vqf9d") made: the offline filter's frame
+    cals_al = {"N ⊕ VQF 9D": calibrate(s_plain, npose_al, **al9), "Wrist ⊕ VQF 9D": calibrate(s_plain, npose_al, wrist_al, **al9)}
 
     def fn(cal):
         def run(rec):

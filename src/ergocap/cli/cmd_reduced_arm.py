@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 
+from ..calibration.domain import HeadingSpec
 from ..errors import UsageError
 from ._common import console, errors, parse_trial_spec, pipeline
 from .main import app
@@ -30,6 +31,13 @@ def subject_axes_cmd(
              "wrist_flexion": ("forearm", "hand"), "wrist_deviation": ("forearm", "hand")}
     with errors():
         pl = pipeline(suit_path, calibration)
+        # The functional takes get the calibration's heading treatment as in the calibration
+        # itself: a sensor the heading stage cannot resolve in a single-joint movement keeps
+        # its own frame (the axis comes from the motion relative to the proximal segment).
+        spec0 = pl.calibration.domain.heading
+        if "config" in spec0.params:
+            cfg = dict(spec0.params["config"], unresolved="raw")
+            pl.calibration.domain.heading = HeadingSpec(spec0.method, dict(spec0.params, config=cfg))
         trials = {}
         for spec in functional:
             name, path, _ = parse_trial_spec(spec, _MOVES, "--functional")

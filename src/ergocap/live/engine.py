@@ -147,7 +147,7 @@ class LivePipeline:
         self._row_cache: dict[tuple[str, ...], tuple[NDArray[np.int64], NDArray[np.int64], int, Any]] = {}
         self._suit_heading = suit_heading(suit)
         self.worker_models = WorkerModels(self._model_for, self._exposure_for, self._exposure_store,
-                                          self._heading_for, self.segments, self.config.rate_hz)
+                                          self._heading_for, self.segments, self.config.rate_hz, suit)
         probe = self._model_for(self._ident)
         self.angle_names: tuple[str, ...] = probe.angle_names
         self.point_names: tuple[str, ...] = probe.point_names
@@ -516,24 +516,31 @@ class LivePipeline:
                 self.stats.heading_gaps += len(frames)
                 continue
             rows_q: list[Array] = []
+            rows_t: list[float] = []
             rows_f: list[FrameResult | None] = []
+            dt = 1.0 / w.rate_hz if w.rate_hz else 0.0
             for f in frames:
                 if f.late or (w.heading_counter is not None and f.counter <= w.heading_counter):
                     f.q_ECS, f.earth = nanq, w.earth
                     self.stats.heading_gaps += 1
                     continue
                 if w.heading_counter is not None and f.counter > w.heading_counter + 1:
-                    for _ in range(min(f.counter - w.heading_counter - 1, MAX_HEADING_GAP_ROWS)):
+                    # Lost frames reach the filter as gap rows on the sample clock, as a
+                    # recording's missing samples do in the batch path.
+                    for i in range(min(f.counter - w.heading_counter - 1, MAX_HEADING_GAP_ROWS)):
                         rows_q.append(nanq)
+                        rows_t.append(w.heading_time_s + (i + 1) * dt)
                         rows_f.append(None)
                 rows_q.append(f.q_in)
+                rows_t.append(f.sample_time_s)
                 rows_f.append(f)
                 w.heading_counter = f.counter
+                w.heading_time_s = f.sample_time_s
             if not rows_q:
                 continue
             fr = [f if f is not None else _GAP for f in rows_f]
-            out = stream.update(np.stack(rows_q), stack_raw(fr, "acc_TRF", k), stack_raw(fr, "gyr_TRF", k),
-                                stack_raw(fr, "mag_TRF", k))
+            out = stream.update(np.asarray(rows_t), np.stack(rows_q), stack_raw(fr, "acc_TRF", k),
+                                stack_raw(fr, "gyr_TRF", k), stack_raw(fr, "mag_TRF", k))
             earth = w.earth
             for f, q in zip(rows_f, out):
                 if f is not None:
