@@ -384,7 +384,10 @@ def run(write: bool = True) -> dict:
     t0 = time.perf_counter()
     numbers = sorted(set(CAL_TRIALS) | set(EVAL_TRIALS) | {6, 7, 8, 9, 10})
     trials = {n: load_trial(DATA, n) for n in numbers}
-    s_default, s_plain = suit(), suit(vcs_heading=None)
+    s_file = suit()  # with the example's [heading] stage: the heading sections below
+    # The Table 6 variants are defined in the DOTs' own frames (or explicitly re-fused):
+    # their calibrations name no heading method of their own.
+    s_default, s_plain = replace(s_file, heading={}), replace(suit(vcs_heading=None), heading={})
     body = build_body_model(list(s_plain.segments), height_m=float(s_plain.subject.get("height_m", 1.75)))
 
     # 1. Time alignment (calibration-free).
@@ -506,7 +509,7 @@ def run(write: bool = True) -> dict:
     # 4. The heading stage (ergocap.heading): one default configuration, chosen on 01-10, scored on 11-18.
     from _heading_eval import heading_part
 
-    h_sections, h_figures = heading_part(trials, lags, s_default, s_plain, body)
+    h_sections, h_figures = heading_part(trials, lags, s_file, s_plain, body)
     sections.update(h_sections)
     sections["command"] = ("```\npython benchmarks/validate_upperlimb.py\n```\n\n"
                            f"Last run: {time.strftime('%Y-%m-%d')}, {time.perf_counter() - t0:.0f} s, data "

@@ -40,8 +40,9 @@ class EarthFrame:
     ----------
     heading : str
         ``"sensor"``: every sensor's own fusion frame (headings may differ between
-        sensors). Any other value names the heading method that made one frame shared
-        by every sensor of the take (``"vqf9d"``, ``"vqf9d_offline"``, …).
+        sensors). ``"common:<segment>"``: that segment's sensor's fusion frame, into which
+        the heading stage brought every sensor. Any other value names the re-fusion that
+        made one frame shared by every sensor (``"vqf9d"``, ``"vqf9d_offline"``).
     up : str
         Axis convention of the frame's vertical (the suit's ``ecs``: ``ENU``, ``NWU``,
         ``NED``, ``YUP``). Re-fused frames are ENU.
@@ -59,6 +60,8 @@ class EarthFrame:
         """One line for messages: ``"each sensor's own fusion frame (ENU)"``."""
         if not self.shared:
             return f"each sensor's own fusion frame ({self.up})"
+        if self.heading.startswith("common:"):
+            return f"the {self.heading[7:]} sensor's fusion frame, shared by all sensors ({self.up})"
         return f"one frame shared by all sensors, made by heading method {self.heading!r} ({self.up})"
 
     def to_dict(self) -> dict[str, str]:

@@ -114,10 +114,18 @@ class HeadingMethod:
     needs_raw: tuple[str, ...] = ()
     enu: bool = False
 
-    def earth(self, up: str) -> EarthFrame:
-        """The frame this method's output is in (``none`` keeps the sensors' own)."""
+    def earth(self, up: str, params: Mapping[str, Any] | None = None, suit: Any = None) -> EarthFrame:
+        """The frame this method's output is in (``none`` keeps the sensors' own).
+
+        A frame is named by what it is, not by the estimator: the heading stage's methods
+        all make the reference sensor's fusion frame (``"common:<segment>"``), whichever
+        evidence they use; the re-fusions make magnetic-north ENU by their filter."""
         if self.name == "none":
             return EarthFrame("sensor", up)
+        if self.name in STAGE_METHODS:
+            cfg = dict((params or {}).get("config", {}))
+            ref = cfg.get("reference") or getattr(suit, "vcs_segment", None) or "reference"
+            return EarthFrame(f"common:{ref}", up)
         return EarthFrame(self.name, "ENU" if self.enu else up)
 
 
@@ -397,7 +405,7 @@ def prepare(rec: Recording, heading: HeadingSpec, suit: Any, strict: bool = Fals
     up = getattr(suit, "ecs", "ENU") if not isinstance(suit, str) else suit
     m = heading_method(heading.method)
     have = recording_earth(rec, up)
-    target = m.earth(up)
+    target = m.earth(up, heading.params, suit)
     if m.name == "none" or have == target:  # "none" keeps whatever frame the take is in
         return (rec if rec.earth is not None else replace(rec, earth=have)), {}
     if have.shared:

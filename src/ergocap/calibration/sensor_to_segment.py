@@ -45,7 +45,7 @@ from ..rotations import (
 )
 from ..io.suit import ECS_UP
 from .artifact import BodyCalibration, SegmentCalibration
-from .domain import CalibrationDomain, HeadingSpec, prepare, recording_earth, suit_heading
+from .domain import CalibrationDomain, HeadingSpec, heading_method, prepare, recording_earth, suit_heading
 
 __all__ = [
     "POSES",
@@ -624,7 +624,8 @@ def _prepared(rec: Recording, spec: HeadingSpec, suit: Suit) -> Recording:
     A heading method runs over a whole take from its start (VQF needs seconds to settle):
     a window cut before the treatment is refused, one cut after it is used as it is.
     """
-    if "window_s" in rec.source and spec.method != "none" and recording_earth(rec, suit.ecs).heading != spec.method:
+    target = heading_method(spec.method).earth(suit.ecs, spec.params, suit)
+    if "window_s" in rec.source and spec.method != "none" and recording_earth(rec, suit.ecs) != target:
         raise CalibrationError(
             f"{rec.source.get('path', 'trial')}: a window of a take that heading method {spec.method!r} has not "
             "treated; prepare the whole take first (ergocap.calibration.domain.prepare, or ergocap.pipeline.Pipeline."

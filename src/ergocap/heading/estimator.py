@@ -599,13 +599,13 @@ def estimate_headings(
 def _in_common_frame(recording: Recording, q: Array, rep: HeadingReport, cfg: HeadingConfig, suit: Any) -> Recording:
     """The recording with corrected orientations, tagged with the stage's frame and report.
 
-    ``earth`` names the frame by the configured method (the online and the offline
-    estimates are two estimates of the one frame: the reference sensor's fusion frame)."""
+    ``earth`` names the frame: the reference sensor's fusion frame, ``"common:<segment>"``
+    (online, offline and constraint estimates are estimates of that one frame)."""
     source = dict(recording.source)
     source["ecs_fusion"] = source.get("ecs")
     source["ecs"] = rep.frame
     source["heading"] = rep.to_dict()
-    return replace(recording, quat=q, source=source, earth=EarthFrame(cfg.method, getattr(suit, "ecs", "ENU")))
+    return replace(recording, quat=q, source=source, earth=EarthFrame(rep.frame, getattr(suit, "ecs", "ENU")))
 
 
 def estimate_headings_offline(

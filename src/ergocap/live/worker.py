@@ -176,7 +176,8 @@ class WorkerState:
 
         if self.heading_spec is None:
             return None
-        return heading_method(self.heading_spec.method).earth(getattr(self.models.suit, "ecs", "ENU"))
+        suit = self.models.suit
+        return heading_method(self.heading_spec.method).earth(getattr(suit, "ecs", "ENU"), self.heading_spec.params, suit)
 
     # -- exposure ----------------------------------------------------------------------------
     @property

@@ -263,7 +263,7 @@ class Pipeline:
         params = dict(spec.params)
         params["prior"] = prior.to_dict() if prior is not None else None
         spec = HeadingSpec(spec.method, params)
-        earth = heading_method(spec.method).earth(self.suit.ecs)
+        earth = heading_method(spec.method).earth(self.suit.ecs, spec.params, self.suit)
         tag = lambda r: replace(r, earth=earth)  # noqa: E731  (corrected by the stage: in its frame)
         static = {k: (tag(r), st[k][1]) for k, r in zip(st, st_recs)}
         functional = {k: (tag(r), fu[k][1]) for k, r in zip(fu, fu_recs)}
