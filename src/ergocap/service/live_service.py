@@ -291,6 +291,12 @@ class LiveService:
                 d["exposure"] = exp.to_dict()
             d["active_alerts"] = [a["rule"] for a in self.alerts.active(name)]
             d["coverage"] = w.frames / (w.frames + w.frames_lost) if w.frames + w.frames_lost else None
+            if w.heading is not None:  # what the heading method could not correct, by sensor and time span
+                hw = w.heading.warnings()
+                if hw:
+                    d["heading_warnings"] = hw
+            if w.heading_error:
+                d["heading_error"] = w.heading_error
             out[name] = d
         msg = {"type": "frame", "time": time.time(), "workers": out, "source_done": self.source_done}
         if self.cobot_view is not None:  # ergocap.robot.dashboard.cobot_view of a running controller
