@@ -1,0 +1,349 @@
+"""``ergocap knee``: bone frames, the knee PCA model, its validation and prediction (thesis ch. 5).
+
+* ``ergocap knee frames MESH.ply --bone femur|tibia [--partial-mm 80] [--json]``
+* ``ergocap knee train MESH_DIR -o MODEL`` (``<subject>_Femur.ply``, ``<subject>_Tibia.ply``)
+* ``ergocap knee loocv MESH_DIR [--json]``
+* ``ergocap knee predict --model MODEL (--markers MARKERS.csv | --from-mesh FEMUR.ply TIBIA.ply) -o OUT_DIR``
+* ``ergocap knee markers --model MODEL FEMUR.ply TIBIA.ply -o MARKERS.csv`` — virtual skin markers
+* ``ergocap knee misalignment BONES_DIR [--json] [--plot PNG]`` — Table 5 on full bones
+
+Files are in millimetres; everything printed says its unit (``_mm``, ``_deg``). The
+heavy imports (trimesh, scipy) happen inside the commands.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import json
+import re
+from pathlib import Path
+from typing import Any, NoReturn, Optional
+
+import typer
+from rich.markup import escape
+
+from ..errors import ErgocapError, UsageError
+from .main import app, console
+
+__all__ = ["knee_app"]
+
+knee_app = typer.Typer(no_args_is_help=True, add_completion=False,
+                       help="Subject-specific knee: bone frames, PCA shape model from skin markers, LOOCV (thesis ch. 5).")
+app.add_typer(knee_app, name="knee")
+
+
+def _fail(e: Exception) -> NoReturn:
+    """One line on stderr, the error class's exit status (never a traceback)."""
+    console.print(f"[bold red]error:[/] {escape(str(e))}", markup=True, highlight=False)
+    raise typer.Exit(getattr(e, "exit_code", 2))
+
+
+def _mm(x: Any) -> Any:
+    """Metres → millimetres at the edge: every key ending ``_m`` (or ``_m2``) becomes ``_mm`` (``_mm2``)."""
+    import numpy as np
+
+    if isinstance(x, dict):
+        out = {}
+        for k, v in x.items():
+            if isinstance(k, str) and k.endswith("_m"):
+                out[k[:-2] + "_mm"] = (np.asarray(v, float) * 1e3).tolist()
+            elif isinstance(k, str) and k.endswith("_m2"):
+                out[k[:-3] + "_mm2"] = (np.asarray(v, float) * 1e6).tolist()
+            else:
+                out[k] = _mm(v)
+        return out
+    if isinstance(x, (list, tuple)):
+        return [_mm(v) for v in x]
+    return x
+
+
+def _side_of(path: Path, side: Optional[str]) -> str:
+    """``--side`` if given, else from a ``_r``/``_l`` (``_right``/``_left``) suffix of the file name, else right."""
+    if side is not None:
+        return side
+    stem = path.stem.lower()
+    if re.search(r"(_l|_left)$", stem):
+        return "left"
+    return "right"
+
+
+def _hint(text: str):
+    import numpy as np
+
+    axes = {"x": 0, "y": 1, "z": 2}
+    m = re.fullmatch(r"([+-]?)([xyz])", text.strip().lower())
+    if not m:
+        raise UsageError(f"--up {text!r}: expected one of +x, -x, +y, -y, +z, -z")
+    v = np.zeros(3)
+    v[axes[m[2]]] = -1.0 if m[1] == "-" else 1.0
+    return tuple(v)
+
+
+def _select_subjects(all_subjects: tuple[str, ...], spec: Optional[str]) -> Optional[list[str]]:
+    """``--subjects``: comma-separated names, globs (``S0[0-5]?``) or ranges ``FIRST:LAST`` (sorted order)."""
+    if spec is None:
+        return None
+    ordered = sorted(all_subjects)
+    chosen: list[str] = []
+    for part in (p.strip() for p in spec.split(",") if p.strip()):
+        if ":" in part:
+            a, b = part.split(":", 1)
+            if a not in ordered or b not in ordered:
+                raise UsageError(f"--subjects {part!r}: {a if a not in ordered else b} is not a subject of the folder")
+            chosen += ordered[ordered.index(a): ordered.index(b) + 1]
+        else:
+            hits = [s for s in ordered if fnmatch.fnmatchcase(s, part)]
+            if not hits:
+                raise UsageError(f"--subjects {part!r}: matches no subject of the folder")
+            chosen += hits
+    return list(dict.fromkeys(chosen))
+
+
+def _knee_set(folder: Path, subjects: Optional[str]):
+    import re as _re
+
+    from ..knee.mesh_io import load_knee_dir
+
+    names: list[str] = []
+    if folder.is_dir():
+        pat = _re.compile(r"^(.+)_femur\.ply$", _re.IGNORECASE)
+        names = [m[1] for p in folder.iterdir() if (m := pat.match(p.name))]
+    return load_knee_dir(folder, _select_subjects(tuple(names), subjects))
+
+
+@knee_app.command("frames")
+def frames_cmd(
+    mesh: Path = typer.Argument(..., metavar="MESH.ply", help="Bone mesh (mm)."),
+    bone: str = typer.Option(..., "--bone", help="femur or tibia."),
+    partial_mm: Optional[float] = typer.Option(None, "--partial-mm", help="First cut the bone to its distal (femur) / "
+                                               "proximal (tibia) N mm along its principal axis, as a knee MRI holds it."),
+    side: Optional[str] = typer.Option(None, "--side", help="right or left (default: from a _r/_l file suffix, else right)."),
+    femur: Optional[Path] = typer.Option(None, "--femur", help="Tibia only: the femur of the same knee, whose origin "
+                                         "the tibial origin is projected from (Table 2)."),
+    up: str = typer.Option("+z", "--up", help="Roughly proximal axis of the mesh's coordinates (+z in MRI/CT and the SSM)."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON to stdout."),
+) -> None:
+    """Automatic frame of a partial femur or tibia (thesis 5.1, Tables 1-2)."""
+    import numpy as np
+
+    from ..knee.mesh_io import read_mesh
+    from ..knee.partial_frames import femur_partial_frame, tibia_partial_frame
+    from ..knee.slicing import cut_to_knee
+    from ..rotations import from_matrix
+
+    try:
+        if bone not in ("femur", "tibia"):
+            raise UsageError(f"--bone {bone!r}: expected femur or tibia")
+        s = _side_of(mesh, side)
+        hint = _hint(up)
+        m = read_mesh(mesh)
+        if partial_mm is not None:
+            m = cut_to_knee(m, bone, partial_mm * 1e-3, hint)
+        if bone == "femur":
+            res = femur_partial_frame(m, s, proximal_hint=hint)
+        else:
+            fo = None
+            if femur is not None:
+                fm = read_mesh(femur)
+                if partial_mm is not None:
+                    fm = cut_to_knee(fm, "femur", partial_mm * 1e-3, hint)
+                fo = femur_partial_frame(fm, s, proximal_hint=hint).frame.origin
+            res = tibia_partial_frame(m, s, proximal_hint=hint, femur_origin=fo)
+    except ErgocapError as e:
+        _fail(e)
+    d = res.to_dict()
+    fr = res.frame
+    d["frame"]["q_MESH_BONE"] = from_matrix(fr.axes).tolist() if fr.handedness > 0 else None
+    out = {"mesh": str(mesh), "partial_mm": partial_mm, "unit": "mm", **_mm(d)}
+    if as_json:
+        typer.echo(json.dumps(out, indent=2))
+        return
+    o = 1e3 * fr.origin
+    typer.echo(f"{bone} ({s}) {mesh}: origin {o[0]:.2f} {o[1]:.2f} {o[2]:.2f} mm, {int(res.slices.valid.sum())} slices")
+    for k, name in enumerate("xyz"):
+        a = fr.axes[:, k]
+        typer.echo(f"  {name} = ({a[0]:+.4f}, {a[1]:+.4f}, {a[2]:+.4f})")
+    if bone == "femur":
+        for nm, sp in (("lateral", res.lateral_sphere), ("medial", res.medial_sphere)):
+            c = 1e3 * sp.centre
+            typer.echo(f"  {nm} condyle sphere: centre {c[0]:.2f} {c[1]:.2f} {c[2]:.2f} mm, radius {1e3 * sp.radius:.2f} mm "
+                       f"(fit RMS {1e3 * sp.rms:.2f} mm)")
+    else:
+        n = res.mean_plane.normal
+        typer.echo(f"  plateau plane normal ({n[0]:+.4f}, {n[1]:+.4f}, {n[2]:+.4f}), "
+                   f"centroids {np.round(1e3 * res.lateral_centroid, 2).tolist()} / {np.round(1e3 * res.medial_centroid, 2).tolist()} mm")
+
+
+@knee_app.command("train")
+def train_cmd(
+    mesh_dir: Path = typer.Argument(..., metavar="MESH_DIR", help="Folder of <subject>_Femur.ply and <subject>_Tibia.ply (mm)."),
+    output: Path = typer.Option(..., "-o", "--output", metavar="MODEL", help="Model artifact to write (.npz)."),
+    markers: str = typer.Option("knee6", "--markers", help="Marker set: knee6 (epicondyles, tuberosity, posterior shank, "
+                                "tibial condyles) or thesis4 (the thesis's four)."),
+    side: str = typer.Option("right", "--side", help="Side of the training knees."),
+    subjects: Optional[str] = typer.Option(None, "--subjects", help="Only these: names, globs or FIRST:LAST, comma-separated."),
+    noise_mm: float = typer.Option(0.5, "--noise-mm", help="Marker noise the prediction assumes (regularisation), mm."),
+    components: Optional[int] = typer.Option(None, "--components", help="Principal components kept (all by default)."),
+    method: str = typer.Option("map", "--method", help="Score prediction: map (regularised), pinv (Eq. 5-6), min (Eq. 7)."),
+) -> None:
+    """Train the PCA knee model: markers → femur and tibia meshes (thesis 5.5)."""
+    import time
+
+    from ..knee.model import KneeModelConfig, train_knee_model
+
+    try:
+        t0 = time.perf_counter()
+        knees = _knee_set(mesh_dir, subjects)
+        t1 = time.perf_counter()
+        cfg = KneeModelConfig(marker_set=markers, side=side, noise_sd_m=noise_mm * 1e-3, n_components=components,
+                              method=method)
+        # A licence next to the meshes (knee_ssm: GPL-3.0 one folder up) travels with the model.
+        licences = sorted({f.name for d in (mesh_dir, mesh_dir.parent) for f in d.glob("LICENSE*")})
+        model = train_knee_model(knees, cfg, {"folder": str(mesh_dir), "licence_files": licences})
+        t2 = time.perf_counter()
+        model.save(output)
+    except ErgocapError as e:
+        _fail(e)
+    ev = model.pca.explained_ratio
+    console.print(f"read {len(knees.subjects)} knees in {t1 - t0:.2f} s, trained in {t2 - t1:.2f} s; "
+                  f"{len(ev)} components, the first 5 explain {100 * ev[:5].sum():.1f} %")
+    if licences:
+        console.print(f"[yellow]note:[/] the model is derived from meshes under {', '.join(licences)}: "
+                      "distribute it under their terms")
+    typer.echo(f"{output}: {len(knees.subjects)} {side} knees, markers {', '.join(model.marker_names)}, "
+               f"femur {model.n_vertices['femur']} / tibia {model.n_vertices['tibia']} vertices")
+
+
+@knee_app.command("loocv")
+def loocv_cmd(
+    mesh_dir: Path = typer.Argument(..., metavar="MESH_DIR", help="Folder of <subject>_Femur.ply and <subject>_Tibia.ply (mm)."),
+    markers: str = typer.Option("knee6", "--markers", help="Marker set (knee6, thesis4)."),
+    side: str = typer.Option("right", "--side"),
+    subjects: Optional[str] = typer.Option(None, "--subjects", help="Only these: names, globs or FIRST:LAST."),
+    noise_mm: float = typer.Option(0.5, "--noise-mm", help="Marker noise the prediction assumes, mm."),
+    scatter_mm: float = typer.Option(0.0, "--scatter-mm", help="Scatter the test markers: isotropic noise SD, mm."),
+    tissue_sd_mm: float = typer.Option(0.0, "--tissue-sd-mm", help="Scatter the test markers: tissue thickness SD, mm."),
+    palpation_sd_mm: float = typer.Option(0.0, "--palpation-sd-mm", help="Scatter the test markers: tangential SD, mm."),
+    repeats: int = typer.Option(3, "--repeats", help="Draws of the scatter per knee."),
+    seed: int = typer.Option(0, "--seed"),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON to stdout."),
+) -> None:
+    """Leave-one-out cross-validation: vertex RMS of the femur and tibia predicted from markers only."""
+    from rich.progress import Progress
+
+    from ..knee.loocv import Condition, loocv
+    from ..knee.markers import SkinModel
+    from ..knee.model import KneeModelConfig
+
+    try:
+        knees = _knee_set(mesh_dir, subjects)
+        cfg = KneeModelConfig(marker_set=markers, side=side, noise_sd_m=noise_mm * 1e-3)
+        skin = SkinModel(tissue_sd_m=tissue_sd_mm * 1e-3, palpation_sd_m=palpation_sd_mm * 1e-3, noise_sd_m=scatter_mm * 1e-3)
+        conds = [Condition("exact")] + ([] if skin.is_exact else [Condition("scattered", skin)])
+        with Progress(console=console, transient=True) as prog:
+            task = prog.add_task("LOOCV", total=len(knees.subjects))
+            res = loocv(knees, cfg, conds, repeats, seed, progress=lambda i, n: prog.update(task, completed=i))
+    except ErgocapError as e:
+        _fail(e)
+    s = res.summary()
+    out = {"mesh_dir": str(mesh_dir), "marker_set": markers, "assumed_noise_mm": noise_mm,
+           "scatter": {"noise_sd_mm": scatter_mm, "tissue_sd_mm": tissue_sd_mm, "palpation_sd_mm": palpation_sd_mm,
+                       "repeats": repeats, "seed": seed},
+           **s, "per_subject_mm": {subj: {k: (1e3 * v[i].mean(0)).round(3).tolist() for k, v in res.rms_m.items()}
+                                   for i, subj in enumerate(res.subjects)}}
+    if as_json:
+        typer.echo(json.dumps(out, indent=2))
+        return
+    typer.echo(f"LOOCV over {s['n_subjects']} knees, markers {markers} (vertex RMS, mm: median / p90 / max)")
+    rows = [(k, v) for k, v in s["conditions"].items()] + [("mean shape as it stands", s["mean_as_is"]),
+                                                           ("mean shape rigidly on the truth", s["mean_rigid_to_truth"])]
+    for name, v in rows:
+        typer.echo(f"  {name:34s} femur {v['femur']['median_mm']:6.2f} / {v['femur']['p90_mm']:6.2f} / {v['femur']['max_mm']:6.2f}"
+                   f"   tibia {v['tibia']['median_mm']:6.2f} / {v['tibia']['p90_mm']:6.2f} / {v['tibia']['max_mm']:6.2f}")
+
+
+@knee_app.command("predict")
+def predict_cmd(
+    model_path: Path = typer.Option(..., "--model", metavar="MODEL", help="Model artifact (ergocap knee train)."),
+    markers: Optional[Path] = typer.Option(None, "--markers", metavar="MARKERS.csv", help="marker,x_mm,y_mm,z_mm (or x_m)."),
+    from_mesh: Optional[tuple[Path, Path]] = typer.Option(None, "--from-mesh", metavar="FEMUR.ply TIBIA.ply",
+                                                          help="Place the model's markers on these bones as training "
+                                                               "does and predict from those markers alone."),
+    output: Path = typer.Option(..., "-o", "--output", metavar="OUT_DIR", help="Writes femur.ply, tibia.ply (mm), markers.csv."),
+    noise_mm: Optional[float] = typer.Option(None, "--noise-mm", help="Marker noise assumed (default: the model's)."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON to stdout."),
+) -> None:
+    """Femur and tibia meshes from markers, in the markers' frame, with the training vertex order."""
+    import time
+
+    import numpy as np
+
+    from ..knee.loocv import vertex_rms
+    from ..knee.markers import read_markers_csv, write_markers_csv
+    from ..knee.mesh_io import read_mesh, write_mesh
+    from ..knee.model import KneeModel
+
+    truth = None
+    try:
+        if (markers is None) == (from_mesh is None):
+            raise UsageError("give exactly one of --markers MARKERS.csv and --from-mesh FEMUR.ply TIBIA.ply")
+        model = KneeModel.load(model_path)
+        if markers is not None:
+            mk = model.marker_array(read_markers_csv(markers), str(markers))
+            src = str(markers)
+        else:
+            fp, tp = from_mesh
+            truth = {"femur": np.asarray(read_mesh(fp).vertices), "tibia": np.asarray(read_mesh(tp).vertices)}
+            mk = model.markers_on(truth["femur"], truth["tibia"])
+            src = f"{fp} {tp}"
+        t0 = time.perf_counter()
+        pred = model.predict(mk, noise_sd_m=None if noise_mm is None else noise_mm * 1e-3)
+        dt = time.perf_counter() - t0
+        output.mkdir(parents=True, exist_ok=True)
+        write_mesh(output / "femur.ply", pred.femur, model.faces["femur"])
+        write_mesh(output / "tibia.ply", pred.tibia, model.faces["tibia"])
+        write_markers_csv(output / "markers.csv", dict(zip(model.marker_names, mk)), f"markers predicted from ({src})")
+    except ErgocapError as e:
+        _fail(e)
+    out: dict[str, Any] = {"model": str(model_path), "source": src, "output": str(output), "predict_ms": 1e3 * dt,
+                           "marker_fit_rms_mm": 1e3 * pred.marker_fit_rms_m, "files_unit": "mm"}
+    if truth is not None:
+        out["vertex_rms_vs_input_mm"] = {b: float(1e3 * vertex_rms(getattr(pred, b), truth[b])) for b in ("femur", "tibia")}
+    if as_json:
+        typer.echo(json.dumps(out, indent=2))
+        return
+    typer.echo(f"{output}/femur.ply, tibia.ply: predicted from {len(mk)} markers in {1e3 * dt:.1f} ms "
+               f"(markers {1e3 * pred.marker_fit_rms_m:.2f} mm RMS from the model's reference after the rigid fit)")
+    if truth is not None:
+        v = out["vertex_rms_vs_input_mm"]
+        typer.echo(f"vertex RMS against the input bones: femur {v['femur']:.2f} mm, tibia {v['tibia']:.2f} mm")
+
+
+@knee_app.command("markers")
+def markers_cmd(
+    model_path: Path = typer.Option(..., "--model", metavar="MODEL", help="Model artifact (its marker set and landmarks)."),
+    femur: Path = typer.Argument(..., metavar="FEMUR.ply"),
+    tibia: Path = typer.Argument(..., metavar="TIBIA.ply"),
+    output: Path = typer.Option(..., "-o", "--output", metavar="MARKERS.csv"),
+    scatter_mm: float = typer.Option(0.0, "--scatter-mm", help="Isotropic noise SD, mm."),
+    tissue_sd_mm: float = typer.Option(0.0, "--tissue-sd-mm", help="Tissue thickness SD, mm."),
+    palpation_sd_mm: float = typer.Option(0.0, "--palpation-sd-mm", help="Tangential placement SD, mm."),
+    seed: int = typer.Option(0, "--seed"),
+) -> None:
+    """Virtual skin markers on bones with the model's vertex order (the skin model of ergocap.knee.markers)."""
+    import numpy as np
+
+    from ..knee.markers import SkinModel, write_markers_csv
+    from ..knee.mesh_io import read_mesh
+    from ..knee.model import KneeModel
+
+    try:
+        model = KneeModel.load(model_path)
+        skin = SkinModel(tissue_sd_m=tissue_sd_mm * 1e-3, palpation_sd_m=palpation_sd_mm * 1e-3, noise_sd_m=scatter_mm * 1e-3)
+        mk = model.markers_on(read_mesh(femur).vertices, read_mesh(tibia).vertices, None if skin.is_exact else skin,
+                              np.random.default_rng(seed))
+        write_markers_csv(output, dict(zip(model.marker_names, mk)),
+                          f"virtual markers on {femur.name}, {tibia.name}; skin {skin.to_dict()}, seed {seed}")
+    except ErgocapError as e:
+        _fail(e)
+    typer.echo(f"{output}: {', '.join(model.marker_names)}")
