@@ -20,7 +20,7 @@ from ..errors import InputError
 
 __all__ = [
     "MM", "read_mesh", "write_mesh", "vertex_normals", "patch_faces", "patch_normal", "faces_digest", "KneeSet", "load_knee_dir",
-    "BONE_FILE_NAMES",
+    "BONE_FILE_NAMES", "components", "split_tibia_fibula",
 ]
 
 #: Metres per millimetre: the files' unit.
@@ -240,3 +240,42 @@ def load_knee_dir(folder: str | Path, subjects: list[str] | None = None, unit_m:
             verts[bone].append(np.asarray(m.vertices))
             files[bone].append(str(p))
     return KneeSet(tuple(subjects), {b: np.stack(v) for b, v in verts.items()}, faces, files)
+
+
+def components(mesh) -> list:
+    """The connected parts of a mesh, largest surface first (a "tibia" file may hold the fibula too).
+
+    Returns
+    -------
+    list of trimesh.Trimesh
+        Each part with its own compact vertex array (order within it kept).
+    """
+    import trimesh
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    V = np.asarray(mesh.vertices, float)
+    F = np.asarray(mesh.faces)
+    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]]])
+    n, lab = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(len(V), len(V))),
+                                  directed=False)
+    if n == 1:
+        return [mesh]
+    flab = lab[F[:, 0]]
+    parts = []
+    for k in range(n):
+        fk = F[flab == k]
+        if len(fk) == 0:
+            continue
+        used = np.unique(fk)
+        remap = np.full(len(V), -1)
+        remap[used] = np.arange(len(used))
+        parts.append(trimesh.Trimesh(V[used], remap[fk], process=False, validate=False))
+    return sorted(parts, key=lambda m: -float(m.area))
+
+
+def split_tibia_fibula(mesh, min_share: float = 0.05):
+    """The tibia (largest part) and the fibula (next part, if at least ``min_share`` of its area) of a mesh."""
+    parts = components(mesh)
+    fib = parts[1] if len(parts) > 1 and parts[1].area >= min_share * parts[0].area else None
+    return parts[0], fib

@@ -34,7 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import InputError
 from .fitting import Line, Plane, Sphere, fit_line, fit_plane, fit_sphere
 from .frame import Frame, check_side, lateral_direction, unit
-from .mesh_io import vertex_normals
+from .mesh_io import split_tibia_fibula, vertex_normals
 from .slicing import Slices, extent_along, slice_centroids
 
 __all__ = [
@@ -136,15 +136,20 @@ def _transverse_major(points: Array, axis: Array) -> Array:
     return unit(d - (d @ axis) * axis, "transverse major axis")
 
 
-def _robust_sphere(points: Array, normals: Array, weights: Array, band_m: float, iterations: int = 3) -> tuple[Sphere, NDArray[np.bool_]]:
-    """Fit a sphere, then refit on the points near it whose normals point away from its centre."""
+def _robust_sphere(points: Array, normals: Array, weights: Array, band_m: float, iterations: int = 3,
+                   min_radial: float = 0.7) -> tuple[Sphere, NDArray[np.bool_]]:
+    """Fit a sphere, then refit on the points near it whose normals point away from its centre.
+
+    ``min_radial`` is the least cosine between a point's normal and the radius through
+    it; a voxel-step (staircase) segmentation needs it low, its normals are axis-aligned.
+    """
     keep = np.ones(len(points), bool)
     s = fit_sphere(points, weights)
     for _ in range(iterations):
         r = points - s.centre
         d = np.linalg.norm(r, axis=1)
         radial = np.einsum("ij,ij->i", r, normals) / np.maximum(d, 1e-12)
-        new = (np.abs(d - s.radius) < max(band_m, 2.5 * s.rms)) & (radial > 0.7)
+        new = (np.abs(d - s.radius) < max(band_m, 2.5 * s.rms)) & (radial > min_radial)
         if new.sum() < 10 or np.array_equal(new, keep):
             break
         keep = new
@@ -296,7 +301,7 @@ def tibia_partial_frame(mesh, side: str = "right", config: PartialFrameConfig | 
     Parameters
     ----------
     mesh : trimesh.Trimesh
-        Proximal tibia, metres.
+        Proximal tibia, metres. A second connected part (the fibula) is left out.
     side : {"right", "left"}
     config : PartialFrameConfig, optional
     proximal_hint : array_like, shape (3,)
@@ -311,6 +316,7 @@ def tibia_partial_frame(mesh, side: str = "right", config: PartialFrameConfig | 
     """
     cfg = config or PartialFrameConfig()
     check_side(side)
+    mesh, _ = split_tibia_fibula(mesh)  # a fibula in the same file would pull the slice centroids laterally
     ax = _long_axis(mesh, np.asarray(proximal_hint, float), "proximal", cfg, cfg.tibia_slice_start_m)
     L = ax.line.direction
     V = np.asarray(mesh.vertices)
