@@ -4,8 +4,8 @@
   through the slice centroids).
 * :func:`fit_plane` — the total-least-squares plane (tibial plateau, Eq. 8 features).
 * :func:`fit_sphere` — the algebraic (Kåsa) sphere, refined by geometric least squares
-  with scipy (condyle spheres, femoral head). The algebraic fit alone is biased towards
-  small radii on a partial cap, which is exactly what a condyle is.
+  with scipy (condyle spheres, femoral head). The algebraic fit minimises an algebraic,
+  not a geometric, residual, which on a small noisy cap (a condyle) is not the same.
 
 Everything is in the units of the input (metres inside ergocap).
 """

@@ -295,7 +295,7 @@ def _posterior_by_notch(P: Array, ml: Array, ap: Array) -> Array:
 
 def tibia_partial_frame(mesh, side: str = "right", config: PartialFrameConfig | None = None,
                         proximal_hint: ArrayLike = (0.0, 0.0, 1.0),
-                        femur_origin: ArrayLike | None = None) -> TibiaPartialFrame:
+                        femur_origin: ArrayLike | None = None, drop_fibula: bool = True) -> TibiaPartialFrame:
     """Automatic frame of a (partial) proximal tibia (thesis Table 2).
 
     Parameters
@@ -309,6 +309,9 @@ def tibia_partial_frame(mesh, side: str = "right", config: PartialFrameConfig | 
     femur_origin : array_like, shape (3,), optional
         The femoral origin ``O_f``; the tibial origin is its projection on the axis
         (Table 2). Without it, the projection of the plateau midpoint.
+    drop_fibula : bool
+        Keep only the largest connected part of the mesh (a segmentation's tibia file
+        often holds the fibula too).
 
     Returns
     -------
@@ -316,22 +319,28 @@ def tibia_partial_frame(mesh, side: str = "right", config: PartialFrameConfig | 
     """
     cfg = config or PartialFrameConfig()
     check_side(side)
-    mesh, _ = split_tibia_fibula(mesh)  # a fibula in the same file would pull the slice centroids laterally
+    if drop_fibula:  # a fibula in the same file would pull the slice centroids laterally
+        mesh, _ = split_tibia_fibula(mesh)
     ax = _long_axis(mesh, np.asarray(proximal_hint, float), "proximal", cfg, cfg.tibia_slice_start_m)
     L = ax.line.direction
     V = np.asarray(mesh.vertices)
-    N = vertex_normals(V, mesh.faces)
-    W = vertex_areas(V, mesh.faces)
     h = V @ L
     top = h > ax.hi_m - cfg.plateau_depth_m
     ml0 = _transverse_major(V[top], L)
     ap0 = unit(np.cross(L, ml0), "AP direction")
     anterior = -_posterior_by_notch(V[top], ml0, ap0)
     lateral = lateral_direction(anterior, L, side)
-    plateau = top & (N @ L > 0.6)
-    P, w = V[plateau], W[plateau]
+    # The plateau surface: faces near the top that face proximally, weighted by area
+    # (independent of how the surface is triangulated).
+    F = np.asarray(mesh.faces)
+    tri = V[F]
+    fc = tri.mean(1)
+    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    fa = 0.5 * np.linalg.norm(fn, axis=1)
+    plateau = (fc @ L > ax.hi_m - cfg.plateau_depth_m) & (fn @ L > 0.6 * 2 * fa)
+    P, w = fc[plateau], fa[plateau]
     if len(P) < 20:
-        raise InputError(f"tibia: too few upward-facing points on the plateau ({len(P)})")
+        raise InputError(f"tibia: too few upward-facing faces on the plateau ({len(P)})")
     m = (P - P.mean(0)) @ lateral
     split = 0.5 * (m.max() + m.min())
     lat, med = m > split, m <= split

@@ -1,0 +1,76 @@
+"""``ergocap knee`` commands end to end, and their one-line errors."""
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from ergocap.cli.main import app
+
+runner = CliRunner()
+
+
+def _run(*args):
+    return runner.invoke(app, [str(a) for a in args])
+
+
+def test_errors_are_one_line_with_the_class_exit_code(tmp_path):
+    r = _run("knee", "frames", tmp_path / "none.ply", "--bone", "femur")
+    assert r.exit_code == 2 and "does not exist" in r.output and "Traceback" not in r.output
+    r = _run("knee", "predict", "--model", tmp_path / "m.npz", "-o", tmp_path / "o")
+    assert r.exit_code == 5 and "exactly one of --markers" in r.output
+    r = _run("knee", "train", tmp_path, "-o", tmp_path / "m.npz")
+    assert r.exit_code == 2 and "no <subject>_Femur.ply" in r.output
+
+
+def test_frames_of_a_synthetic_femur_in_mm(tmp_path):
+    from ergocap.knee.mesh_io import write_mesh
+
+    from .primitives import synthetic_femur
+
+    b = synthetic_femur("right")
+    write_mesh(tmp_path / "f.ply", b.mesh.vertices, b.mesh.faces)
+    up = b.proximal_hint
+    ax = "+" + "xyz"[int(np.argmax(np.abs(up)))] if up[np.argmax(np.abs(up))] > 0 else "-" + "xyz"[int(np.argmax(np.abs(up)))]
+    r = _run("knee", "frames", tmp_path / "f.ply", "--bone", "femur", "--up", ax, "--json")
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.stdout)
+    assert d["unit"] == "mm"
+    # Default slices start 40 mm up, in the spheres' caps: the origin is still the spheres' midpoint.
+    np.testing.assert_allclose(d["frame"]["origin_mm"], 1e3 * 0.5 * (b.lateral_centre + b.medial_centre), atol=1e-3)
+    assert d["lateral_sphere"]["radius_mm"] == pytest.approx(20.0, abs=1e-3)
+
+
+@pytest.mark.shared_data
+def test_train_predict_markers_on_ssm(ssm_dir, tmp_path):
+    model = tmp_path / "knee.npz"
+    r = _run("knee", "train", ssm_dir, "-o", model, "--subjects", "S001:S012")
+    assert r.exit_code == 0, r.output
+    assert "12 right knees" in r.stdout and "GPL" in r.output  # the licence note, on stderr
+    out = tmp_path / "pred"
+    r = _run("knee", "predict", "--model", model, "--from-mesh", ssm_dir / "S070_Femur.ply", ssm_dir / "S070_Tibia.ply",
+             "-o", out, "--json")
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.stdout)
+    assert d["vertex_rms_vs_input_mm"]["femur"] < 4.0 and d["predict_ms"] < 50
+    import trimesh
+
+    fem = trimesh.load(out / "femur.ply", process=False)
+    ref = trimesh.load(ssm_dir / "S070_Femur.ply", process=False)
+    assert fem.vertices.shape == ref.vertices.shape and np.array_equal(fem.faces, ref.faces)  # training order, mm
+    assert np.sqrt(np.mean(np.sum((fem.vertices - ref.vertices) ** 2, 1))) == pytest.approx(
+        d["vertex_rms_vs_input_mm"]["femur"], rel=1e-3)
+    mk = tmp_path / "m.csv"
+    r = _run("knee", "markers", "--model", model, ssm_dir / "S070_Femur.ply", ssm_dir / "S070_Tibia.ply", "-o", mk)
+    assert r.exit_code == 0, r.output
+    r = _run("knee", "predict", "--model", model, "--markers", mk, "-o", tmp_path / "p2", "--json")
+    assert r.exit_code == 0, r.output
+    fem2 = trimesh.load(tmp_path / "p2" / "femur.ply", process=False)
+    np.testing.assert_allclose(fem2.vertices, fem.vertices, atol=1e-3)  # the same markers, written at 0.1 µm
+    bad = tmp_path / "bad.csv"
+    bad.write_text(mk.read_text().replace("TCM", "XYZ"))
+    r = _run("knee", "predict", "--model", model, "--markers", bad, "-o", tmp_path / "p3")
+    assert r.exit_code == 4 and "missing TCM" in r.output
+    r = _run("knee", "frames", ssm_dir / "S001_Tibia.ply", "--bone", "tibia", "--femur", ssm_dir / "S001_Femur.ply", "--json")
+    assert r.exit_code == 0 and json.loads(r.stdout)["origin_from"] == "femur"
