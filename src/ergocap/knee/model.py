@@ -347,7 +347,9 @@ class KneeModel:
         if h.get("length_unit") != "m":
             raise InputError(f"knee model {p}: length_unit {h.get('length_unit')!r}, expected 'm'")
         c = dict(h["config"])
-        c["frames"] = PartialFrameConfig(**c["frames"])
+        fr = dict(c["frames"])
+        fr["condyle_radius_m"] = tuple(fr.get("condyle_radius_m", PartialFrameConfig().condyle_radius_m))
+        c["frames"] = PartialFrameConfig(**fr)
         lm = dict(c["landmarks"])
         for k in ("tuberosity_band_m", "condyle_band_m"):
             lm[k] = tuple(lm[k])

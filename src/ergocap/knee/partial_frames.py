@@ -71,6 +71,8 @@ class PartialFrameConfig:
         Re-slice normal to the new axis this many times.
     sphere_band_m : float
         Surface points within this distance of a fitted condyle sphere are refitted.
+    condyle_radius_m : tuple of float
+        A condyle sphere outside this range of radii is a failed fit (an error).
     """
 
     slice_step_m: float = 0.002
@@ -83,6 +85,7 @@ class PartialFrameConfig:
     plateau_depth_m: float = 0.015
     axis_iterations: int = 3
     sphere_band_m: float = 0.002
+    condyle_radius_m: tuple[float, float] = (0.008, 0.060)
 
 
 def vertex_areas(vertices: ArrayLike, faces: ArrayLike) -> Array:
@@ -267,6 +270,10 @@ def femur_partial_frame(mesh, side: str = "right", config: PartialFrameConfig | 
         if sel.sum() < 20:
             raise InputError(f"femur: too few points on the {name} condyle ({int(sel.sum())}) to fit a sphere")
         spheres[name], _ = _robust_sphere(P[sel], n[sel], W[region][sel], cfg.sphere_band_m)
+        if not cfg.condyle_radius_m[0] < spheres[name].radius < cfg.condyle_radius_m[1]:
+            raise InputError(f"femur: the {name} condyle sphere has a radius of {1e3 * spheres[name].radius:.0f} mm "
+                             f"(expected {1e3 * cfg.condyle_radius_m[0]:.0f}-{1e3 * cfg.condyle_radius_m[1]:.0f} mm): "
+                             "the condyles are not where the long axis says the distal end is")
     cl, cm = spheres["lateral"].centre, spheres["medial"].centre
     Z = unit(cl - cm, "condyle axis")
     if side == "right":
