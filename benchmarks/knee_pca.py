@@ -115,6 +115,33 @@ def accuracy(knees, quick: bool) -> dict:
     return out
 
 
+def pinv_sweep(knees) -> dict:
+    """Held-out median femur / tibia error of Eq. 5-6 (pseudo-inverse, k components) against the regularised one."""
+    n = len(knees.subjects)
+    n_train = int(round(0.75 * n))
+    train, test = knees.subset(np.arange(n_train)), knees.subset(np.arange(n_train, n))
+    out = {}
+    for ms in ("thesis4", "knee6"):
+        m = train_knee_model(train, KneeModelConfig(marker_set=ms))
+        mk = m.markers_on(test.vertices_m["femur"], test.vertices_m["tibia"])
+        row = {}
+        for k in (2, 4, 6, 8, 12, 20, None):
+            kw = {"method": "map", "noise_sd_m": 0.0001} if k is None else {"method": "pinv", "n_components": k}
+            e = [(vertex_rms(p.femur, test.vertices_m["femur"][i]), vertex_rms(p.tibia, test.vertices_m["tibia"][i]))
+                 for i, p in enumerate(m.predict(x, check_domain=False, **kw) for x in mk)]
+            row["regularised" if k is None else f"pinv k={k}"] = [float(1e3 * v) for v in np.median(e, axis=0)]
+        out[ms] = row
+    return out
+
+
+def pinv_md(sw: dict) -> str:
+    keys = list(next(iter(sw.values())))
+    L = ["| markers | " + " | ".join(keys) + " |", "|---|" + "---|" * len(keys)]
+    for ms, row in sw.items():
+        L.append(f"| {ms} | " + " | ".join(f"{row[k][0]:.2f} / {row[k][1]:.2f}" for k in keys) + " |")
+    return "\n".join(L) + "\n"
+
+
 def subjects_curve(knees, quick: bool) -> dict:
     """Mesh LOOCV median (exact markers) against the number of knees (Fig. 10 for the meshes)."""
     sizes = (9, 10, 11, 20) if quick else (9, 10, 11, 20, 40, 80)
@@ -252,7 +279,7 @@ def _prediction_figure(img: Path, knees) -> str:
 
     norm = colors.Normalize(0.0, 5.0)
     fig = plt.figure(figsize=(12, 6.4))
-    gs = fig.add_gridspec(2, 4, width_ratios=[1.25, 1.25, 1, 1])
+    gs = fig.add_gridspec(2, 4, width_ratios=[1.25, 1.25, 1, 1], hspace=0.35, wspace=0.3)
     marks = 1e3 * mk[i]
     for k, (az, title) in enumerate(((90, "front"), (0, "lateral side"))):
         ax = fig.add_subplot(gs[:, k], projection="3d")
@@ -272,7 +299,7 @@ def _prediction_figure(img: Path, knees) -> str:
         ax.set_xlim(-50, 50)
         ax.set_ylim(-50, 50)
         ax.set_zlim(-120, 80)
-        ax.set_box_aspect((1, 1, 2.0), zoom=1.45)
+        ax.set_box_aspect((1, 1, 2.0), zoom=1.15)
         ax.view_init(4, az)
         ax.set_title(f"predicted, {title}", fontsize=8)
         ax.set_axis_off()
@@ -403,16 +430,17 @@ def main() -> None:
     sp = speed(knees, a.quick)
     acc = accuracy(knees, a.quick)
     curve = subjects_curve(knees, a.quick)
+    sweep = pinv_sweep(knees)
     feats = feature_tables(knees, a.quick)
     model_ev = train_knee_model(knees).pca.explained_ratio
     files = _figures(a.img, acc, curve, feats, knees, model_ev) if a.img else []
     if a.tables:
-        a.tables.write_text(tables_md(sp, acc, curve, feats))
+        a.tables.write_text(tables_md(sp, acc, curve, feats) + "\n" + pinv_md(sweep))
     floor = {ms: {"loocv_exact_mm": acc[ms]["loocv"]["noise 0 mm"], "holdout_exact_mm": acc[ms]["holdout"]["noise 0 mm"],
                   "loocv_0.5mm_mm": acc[ms]["loocv"]["noise 0.5 mm"], "holdout_0.5mm_mm": acc[ms]["holdout"]["noise 0.5 mm"]}
              for ms in acc}
     print(json.dumps({"benchmark": "knee_pca", "machine": machine(), "subjects": subjects or f"{len(knees.subjects)} SSM knees",
-                      "speed": sp, "accuracy": acc, "subjects_curve_mm": curve, "floor": floor,
+                      "speed": sp, "accuracy": acc, "subjects_curve_mm": curve, "pinv_sweep_mm": sweep, "floor": floor,
                       "features_mean_mse": {k: {m: float(np.mean(v)) for m, v in d.items()} for k, d in feats["n9"].items()},
                       "features_all": feats["all"], "figures": files, "wall_s": time.perf_counter() - t0}))
 

@@ -64,13 +64,24 @@ def test_train_predict_markers_on_ssm(ssm_dir, tmp_path):
     mk = tmp_path / "m.csv"
     r = _run("knee", "markers", "--model", model, ssm_dir / "S070_Femur.ply", ssm_dir / "S070_Tibia.ply", "-o", mk)
     assert r.exit_code == 0, r.output
-    r = _run("knee", "predict", "--model", model, "--markers", mk, "-o", tmp_path / "p2", "--json")
+    # The same markers through a CSV (written to 0.1 µm), with the noise --from-mesh assumes.
+    r = _run("knee", "predict", "--model", model, "--markers", mk, "-o", tmp_path / "p2", "--noise-mm", 0.1, "--json")
     assert r.exit_code == 0, r.output
     fem2 = trimesh.load(tmp_path / "p2" / "femur.ply", process=False)
-    np.testing.assert_allclose(fem2.vertices, fem.vertices, atol=1e-3)  # the same markers, written at 0.1 µm
+    np.testing.assert_allclose(fem2.vertices, fem.vertices, atol=1e-3)
     bad = tmp_path / "bad.csv"
     bad.write_text(mk.read_text().replace("TCM", "XYZ"))
     r = _run("knee", "predict", "--model", model, "--markers", bad, "-o", tmp_path / "p3")
     assert r.exit_code == 4 and "missing TCM" in r.output
     r = _run("knee", "frames", ssm_dir / "S001_Tibia.ply", "--bone", "tibia", "--femur", ssm_dir / "S001_Femur.ply", "--json")
     assert r.exit_code == 0 and json.loads(r.stdout)["origin_from"] == "femur"
+
+
+@pytest.mark.shared_data
+def test_misalignment_command_on_the_full_legs(full_dir):
+    r = _run("knee", "misalignment", full_dir, "--json")
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.stdout)
+    assert [x["leg"] for x in d["legs"]] == ["ICL_MRI_r", "JIA_MRI_l", "JIA_MRI_r"]
+    assert all(x["lateral_malleolus_from"] == "fibula" for x in d["legs"])
+    assert 25 < d["mean"]["tibia"]["angle_deg"] < 50 and len(d["mean"]["femur"]["p_AUTO_STD_mm"]) == 3

@@ -5,7 +5,7 @@
 * ``ergocap knee loocv MESH_DIR [--json]``
 * ``ergocap knee predict --model MODEL (--markers MARKERS.csv | --from-mesh FEMUR.ply TIBIA.ply) -o OUT_DIR``
 * ``ergocap knee markers --model MODEL FEMUR.ply TIBIA.ply -o MARKERS.csv`` — virtual skin markers
-* ``ergocap knee misalignment BONES_DIR [--json] [--plot PNG]`` — Table 5 on full bones
+* ``ergocap knee misalignment BONES_DIR [--json]`` — Table 5 on full bones
 
 Files are in millimetres; everything printed says its unit (``_mm``, ``_deg``). The
 heavy imports (trimesh, scipy) happen inside the commands.
@@ -26,6 +26,10 @@ from ..errors import ErgocapError, UsageError
 from .main import app, console
 
 __all__ = ["knee_app"]
+
+#: The noise ``predict --from-mesh`` assumes: its markers are placed exactly, a floor keeps
+#: the regularised prediction away from fitting the markers' last micrometre.
+EXACT_MARKER_NOISE_MM = 0.1
 
 knee_app = typer.Typer(no_args_is_help=True, add_completion=False,
                        help="Subject-specific knee: bone frames, PCA shape model from skin markers, LOOCV (thesis ch. 5).")
@@ -270,7 +274,8 @@ def predict_cmd(
                                                           help="Place the model's markers on these bones as training "
                                                                "does and predict from those markers alone."),
     output: Path = typer.Option(..., "-o", "--output", metavar="OUT_DIR", help="Writes femur.ply, tibia.ply (mm), markers.csv."),
-    noise_mm: Optional[float] = typer.Option(None, "--noise-mm", help="Marker noise assumed (default: the model's)."),
+    noise_mm: Optional[float] = typer.Option(None, "--noise-mm", help="Marker noise assumed, mm (default: the model's "
+                                             "for --markers, 0.1 for --from-mesh, whose markers are exact)."),
     as_json: bool = typer.Option(False, "--json", help="Print JSON to stdout."),
 ) -> None:
     """Femur and tibia meshes from markers, in the markers' frame, with the training vertex order."""
@@ -296,6 +301,8 @@ def predict_cmd(
             truth = {"femur": np.asarray(read_mesh(fp).vertices), "tibia": np.asarray(read_mesh(tp).vertices)}
             mk = model.markers_on(truth["femur"], truth["tibia"])
             src = f"{fp} {tp}"
+            if noise_mm is None:
+                noise_mm = EXACT_MARKER_NOISE_MM
         t0 = time.perf_counter()
         pred = model.predict(mk, noise_sd_m=None if noise_mm is None else noise_mm * 1e-3)
         dt = time.perf_counter() - t0
@@ -347,3 +354,55 @@ def markers_cmd(
     except ErgocapError as e:
         _fail(e)
     typer.echo(f"{output}: {', '.join(model.marker_names)}")
+
+
+@knee_app.command("misalignment")
+def misalignment_cmd(
+    bones_dir: Path = typer.Argument(..., metavar="BONES_DIR", help="Full bones: <leg>_femur_<r|l>.ply with <leg>_tibia_<r|l>.ply "
+                                     "(and optionally <leg>_fibula_<r|l>.ply), mm."),
+    partial_mm: float = typer.Option(100.0, "--partial-mm", help="The knee MRI's share of each bone."),
+    up: str = typer.Option("+z", "--up", help="Roughly proximal axis of the meshes' coordinates."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON to stdout."),
+) -> None:
+    """Misalignment of the automatic frames (cut bones) against the standard ones (full bones), Table 5."""
+    import re as _re
+
+    import numpy as np
+
+    from ..errors import InputError
+    from ..knee.mesh_io import read_mesh
+    from ..knee.misalignment import MisalignmentConfig, leg_misalignment, mean_misalignment
+
+    try:
+        if not bones_dir.is_dir():
+            raise InputError(f"bone folder {bones_dir} does not exist")
+        pat = _re.compile(r"^(?P<leg>.+)_femur_(?P<s>[rl])\.ply$", _re.IGNORECASE)
+        legs = sorted((m["leg"], m["s"].lower(), p) for p in bones_dir.iterdir() if (m := pat.match(p.name)))
+        res = []
+        for leg, s, fp in legs:
+            tp = fp.with_name(f"{leg}_tibia_{s}.ply")
+            if not tp.is_file():
+                continue
+            fib = fp.with_name(f"{leg}_fibula_{s}.ply")
+            r = leg_misalignment(f"{leg}_{s}", read_mesh(fp), read_mesh(tp), "right" if s == "r" else "left",
+                                 read_mesh(fib) if fib.is_file() else None, _hint(up),
+                                 MisalignmentConfig(partial_m=partial_mm * 1e-3))
+            res.append(r)
+        if not res:
+            raise InputError(f"bone folder {bones_dir}: no <leg>_femur_<r|l>.ply with its <leg>_tibia_<r|l>.ply")
+    except ErgocapError as e:
+        _fail(e)
+    rows = [{"leg": r.name, "side": r.side, "lateral_malleolus_from": r.lateral_malleolus_from,
+             "femur": _mm(r.femur.to_dict()), "tibia": _mm(r.tibia.to_dict()),
+             "femur_platonic_mm": 1e3 * r.femur_dp_m, "tibia_platonic_mm": 1e3 * r.tibia_dp_m} for r in res]
+    mean = {b: _mm(mean_misalignment([getattr(r, b) for r in res]).to_dict()) for b in ("femur", "tibia")}
+    if as_json:
+        typer.echo(json.dumps({"bones_dir": str(bones_dir), "partial_mm": partial_mm, "platonic_radius_mm": 50.0,
+                               "legs": rows, "mean": mean}, indent=2))
+        return
+    typer.echo(f"{'leg':16s} {'bone':6s} {'q_AUTO_STD (w, x, y, z)':38s} {'angle °':>8s}  p_AUTO_STD (mm)")
+    for r in rows + [{"leg": "mean", **mean}]:
+        for b in ("femur", "tibia"):
+            q, p = r[b]["q_AUTO_STD"], np.asarray(r[b]["p_AUTO_STD_mm"])
+            typer.echo(f"{r['leg']:16s} {b:6s} ({q[0]:+.4f}, {q[1]:+.4f}, {q[2]:+.4f}, {q[3]:+.4f})   "
+                       f"{r[b]['angle_deg']:8.2f}  ({p[0]:+.2f}, {p[1]:+.2f}, {p[2]:+.2f})")
