@@ -57,16 +57,10 @@ def _wall(fn, repeat: int) -> tuple[float, list[float], object]:
 
 def conditions() -> list[Condition]:
     """The marker conditions; the model is told the per-coordinate noise each amounts to."""
-    out = []
-    for s in NOISE_MM:
-        sk = SkinModel(noise_sd_m=s * 1e-3)
-        out.append(Condition(f"noise {s:g} mm", sk, noise_sd_m=max(s, 0.1) * 1e-3))
-    for name, sk in (("tissue 2 mm + noise 0.5 mm", SkinModel(tissue_sd_m=0.002, noise_sd_m=0.0005)),
-                     ("tissue 2 + palpation 5 + noise 0.5 mm", SkinModel(tissue_sd_m=0.002, palpation_sd_m=0.005,
-                                                                         noise_sd_m=0.0005))):
-        eq = np.sqrt(sk.noise_sd_m**2 + (sk.tissue_sd_m**2 + 2 * sk.palpation_sd_m**2) / 3)
-        out.append(Condition(name, sk, noise_sd_m=float(eq)))
-    return out
+    skins = [(f"noise {s:g} mm", SkinModel(noise_sd_m=s * 1e-3)) for s in NOISE_MM]
+    skins += [("tissue 2 mm + noise 0.5 mm", SkinModel(tissue_sd_m=0.002, noise_sd_m=0.0005)),
+              ("tissue 2 + palpation 5 + noise 0.5 mm", SkinModel(tissue_sd_m=0.002, palpation_sd_m=0.005, noise_sd_m=0.0005))]
+    return [Condition(name, sk, noise_sd_m=sk.equivalent_noise_sd_m()) for name, sk in skins]
 
 
 def speed(knees, quick: bool) -> dict:

@@ -33,6 +33,9 @@ def test_scatter_has_the_stated_spread_along_and_across_the_normal():
         place_markers(p[:1], n[:1], [0.01], sk)
     with pytest.raises(ConfigError):
         SkinModel(noise_sd_m=-1.0)
+    # What the scatter amounts to per coordinate: tissue along one axis, palpation along two.
+    assert sk.equivalent_noise_sd_m() == pytest.approx(np.sqrt((0.002**2 + 2 * 0.004**2) / 3))
+    assert SkinModel().equivalent_noise_sd_m(floor_m=1e-4) == 1e-4
 
 
 def test_marker_csv_round_trip_and_errors(tmp_path):

@@ -224,7 +224,8 @@ def loocv_cmd(
     markers: str = typer.Option("knee6", "--markers", help="Marker set (knee6, thesis4)."),
     side: str = typer.Option("right", "--side"),
     subjects: Optional[str] = typer.Option(None, "--subjects", help="Only these: names, globs or FIRST:LAST."),
-    noise_mm: float = typer.Option(0.5, "--noise-mm", help="Marker noise the prediction assumes, mm."),
+    noise_mm: Optional[float] = typer.Option(None, "--noise-mm", help="Marker noise the prediction assumes, mm "
+                                             "(default: what the markers have, 0.1 for exact ones)."),
     scatter_mm: float = typer.Option(0.0, "--scatter-mm", help="Scatter the test markers: isotropic noise SD, mm."),
     tissue_sd_mm: float = typer.Option(0.0, "--tissue-sd-mm", help="Scatter the test markers: tissue thickness SD, mm."),
     palpation_sd_mm: float = typer.Option(0.0, "--palpation-sd-mm", help="Scatter the test markers: tangential SD, mm."),
@@ -241,16 +242,23 @@ def loocv_cmd(
 
     try:
         knees = _knee_set(mesh_dir, subjects)
-        cfg = KneeModelConfig(marker_set=markers, side=side, noise_sd_m=noise_mm * 1e-3)
+        cfg = KneeModelConfig(marker_set=markers, side=side)
         skin = SkinModel(tissue_sd_m=tissue_sd_mm * 1e-3, palpation_sd_m=palpation_sd_mm * 1e-3, noise_sd_m=scatter_mm * 1e-3)
-        conds = [Condition("exact")] + ([] if skin.is_exact else [Condition("scattered", skin)])
+
+        def told(sk: SkinModel) -> float:
+            return noise_mm * 1e-3 if noise_mm is not None else sk.equivalent_noise_sd_m(EXACT_MARKER_NOISE_MM * 1e-3)
+
+        conds = [Condition("exact", noise_sd_m=told(SkinModel()))]
+        if not skin.is_exact:
+            conds.append(Condition("scattered", skin, noise_sd_m=told(skin)))
         with Progress(console=console, transient=True) as prog:
             task = prog.add_task("LOOCV", total=len(knees.subjects))
             res = loocv(knees, cfg, conds, repeats, seed, progress=lambda i, n: prog.update(task, completed=i))
     except ErgocapError as e:
         _fail(e)
     s = res.summary()
-    out = {"mesh_dir": str(mesh_dir), "marker_set": markers, "assumed_noise_mm": noise_mm,
+    out = {"mesh_dir": str(mesh_dir), "marker_set": markers,
+           "assumed_noise_mm": {c.name: 1e3 * c.noise_sd_m for c in conds},
            "scatter": {"noise_sd_mm": scatter_mm, "tissue_sd_mm": tissue_sd_mm, "palpation_sd_mm": palpation_sd_mm,
                        "repeats": repeats, "seed": seed},
            **s, "per_subject_mm": {subj: {k: (1e3 * v[i].mean(0)).round(3).tolist() for k, v in res.rms_m.items()}

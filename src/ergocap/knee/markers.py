@@ -94,6 +94,12 @@ class SkinModel:
         """True when markers land exactly at their nominal place (training, ``--from-mesh``)."""
         return self.tissue_sd_m == 0 and self.palpation_sd_m == 0 and self.noise_sd_m == 0
 
+    def equivalent_noise_sd_m(self, floor_m: float = 0.0001) -> float:
+        """The per-coordinate SD the scatter amounts to (the noise to tell a prediction):
+        ``sqrt(noise² + (tissue² + 2 palpation²) / 3)``, at least ``floor_m``."""
+        v = self.noise_sd_m**2 + (self.tissue_sd_m**2 + 2.0 * self.palpation_sd_m**2) / 3.0
+        return float(max(np.sqrt(v), floor_m))
+
     def to_dict(self) -> dict[str, float]:
         return asdict(self)
 
