@@ -37,7 +37,7 @@ import trimesh
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import SHARED, machine  # noqa: E402
 
-from ergocap.knee.marker_frames import align_knee, hinge_motion, virtual_leg_markers  # noqa: E402
+from ergocap.knee.marker_frames import align_knee, flexed_leg_markers  # noqa: E402
 from ergocap.knee.mesh_io import load_knee_dir, read_mesh, split_tibia_fibula  # noqa: E402
 from ergocap.knee.misalignment import MisalignmentConfig, leg_misalignment, mean_misalignment, stability  # noqa: E402
 from ergocap.knee.partial_frames import femur_partial_frame  # noqa: E402
@@ -69,17 +69,8 @@ def alignment(legs, res) -> list[dict]:
     for k, ((name, _, side), (fem, tib), r) in enumerate(zip(LEGS, legs, res)):
         others = [x for j, x in enumerate(res) if j != k]
         mf, mt = mean_misalignment([o.femur for o in others]), mean_misalignment([o.tibia for o in others])
-        fs, ts = r.details["femur_standard"], r.details["tibia_standard"]
-        t_only, fib = split_tibia_fibula(tib)
-        fa = r.femur_auto
         for flex in (0.0, 30.0, 60.0):
-            R, t = hinge_motion(fa.origin, np.cross(fa.axes[:, 0], fa.axes[:, 1]), -np.radians(flex))
-            tib_f = trimesh.Trimesh(t_only.vertices @ R.T + t, t_only.faces, process=False)
-            fib_f = trimesh.Trimesh(fib.vertices @ R.T + t, fib.faces, process=False)
-            lm = {"GT": ("femur", fs.greater_trochanter), "KNL": ("femur", fs.lateral_epicondyle),
-                  "KNM": ("femur", fs.medial_epicondyle), "ANL": ("fibula", R @ ts.lateral_malleolus + t),
-                  "ANM": ("tibia", R @ ts.medial_malleolus + t)}
-            mk = virtual_leg_markers(fem, tib_f, lm, fibula=fib_f)
+            mk, R, t, t_only = flexed_leg_markers(r, fem, tib, flex)
             al = align_knee(r.femur_auto, r.tibia_auto, mk, side, mf, mt)
             pf = cut_to_knee(fem, "femur", 0.1).vertices
             pt = cut_to_knee(t_only, "tibia", 0.1).vertices

@@ -1,6 +1,6 @@
 """The knee PCA model on the 80 SSM knees: speed, LOOCV, held-out knees, marker noise, thesis tables.
 
-Speed (medians): reading the 160 PLYs, training on 80 knees against the obvious PCA (a
+Speed (medians of CPU seconds, so a loaded machine counts less): reading the 160 PLYs, training on 80 knees against the obvious PCA (a
 full thin SVD of the same 80 × 39 597 matrix instead of the 80 × 80 Gram matrix), and one
 prediction from markers against the thesis's pseudo-inverse prediction (Eq. 5-6) on the
 same model. Floors: train ≤ 5 s, predict ≤ 50 ms.
@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -32,10 +31,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import SHARED, machine  # noqa: E402
+from _common import SHARED, cpu_time, machine  # noqa: E402
 
 from ergocap.knee.features import FEMUR_CASES, TIBIA_CASES, feature_loocv, knee_features  # noqa: E402
-from ergocap.knee.loocv import Condition, evaluate_model, holdout, loocv, vertex_rms  # noqa: E402
+from ergocap.knee.loocv import Condition, holdout, loocv, vertex_rms  # noqa: E402
 from ergocap.knee.markers import SkinModel  # noqa: E402
 from ergocap.knee.mesh_io import load_knee_dir  # noqa: E402
 from ergocap.knee.model import KneeModelConfig, train_knee_model  # noqa: E402
@@ -44,15 +43,6 @@ from ergocap.knee.thesis_tables import TABLE_10, TABLE_10_PRINTED_MEAN, TABLE_11
 
 SSM = SHARED / "data" / "knee_ssm" / "meshes"
 NOISE_MM = (0.0, 0.25, 0.5, 1.0, 2.0, 3.0)
-
-
-def _wall(fn, repeat: int) -> tuple[float, list[float], object]:
-    times, out = [], None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), times, out
 
 
 def conditions() -> list[Condition]:
@@ -64,22 +54,22 @@ def conditions() -> list[Condition]:
 
 
 def speed(knees, quick: bool) -> dict:
-    t_load, _, _ = _wall(lambda: load_knee_dir(SSM, list(knees.subjects)), 1 if quick else 3)
-    t_train, t_all, model = _wall(lambda: train_knee_model(knees), 2 if quick else 5)
+    t_load, _, _ = cpu_time(lambda: load_knee_dir(SSM, list(knees.subjects)), 1 if quick else 3)
+    t_train, t_all, model = cpu_time(lambda: train_knee_model(knees), 2 if quick else 5)
     # The peer of the PCA step: a thin SVD of the very matrix our Gram eigen-solve diagonalises.
     n = len(knees.subjects)
     mk = model.markers_on(knees.vertices_m["femur"], knees.vertices_m["tibia"])
     X = np.concatenate([mk.reshape(n, -1), knees.vertices_m["femur"].reshape(n, -1), knees.vertices_m["tibia"].reshape(n, -1)], 1)
-    t_gram, _, _ = _wall(lambda: fit_pca(X), 5)
+    t_gram, _, _ = cpu_time(lambda: fit_pca(X), 5)
 
     def svd_pca():
         Xc = X - X.mean(0)
         return np.linalg.svd(Xc, full_matrices=False)
 
-    t_svd, _, _ = _wall(svd_pca, 3)
+    t_svd, _, _ = cpu_time(svd_pca, 3)
     m0 = mk[0]
-    t_pred, _, _ = _wall(lambda: model.predict(m0), 200)
-    t_pinv, _, _ = _wall(lambda: model.predict(m0, method="pinv", n_components=8), 200)
+    t_pred, _, _ = cpu_time(lambda: model.predict(m0), 200)
+    t_pinv, _, _ = cpu_time(lambda: model.predict(m0, method="pinv", n_components=8), 200)
     return {"n_knees": n, "load_s": t_load, "train_s": t_train, "train_runs_s": t_all, "pca_gram_s": t_gram,
             "pca_full_svd_peer_s": t_svd, "predict_ms": 1e3 * t_pred, "predict_pinv_peer_ms": 1e3 * t_pinv,
             "floors": {"train_s": 5.0, "predict_ms": 50.0},
@@ -176,6 +166,15 @@ def feature_tables(knees, quick: bool) -> dict:
     return out
 
 
+def _save(fig, img: Path, name: str, files: list[str]) -> None:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(img / name, dpi=110)
+    plt.close(fig)
+    files.append(name)
+
+
 def _figures(img: Path, acc: dict, curve: dict, feats: dict, knees, model_ev: np.ndarray) -> list[str]:
     import matplotlib
 
@@ -200,10 +199,7 @@ def _figures(img: Path, acc: dict, curve: dict, feats: dict, knees, model_ev: np
         ax.grid(alpha=0.3)
     axs[0].set_ylabel("median vertex RMS (mm)")
     axs[1].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(img / "knee_noise.png", dpi=110)
-    plt.close(fig)
-    files.append("knee_noise.png")
+    _save(fig, img, "knee_noise.png", files)
     # Fig. 9: variance explained.
     fig, axs = plt.subplots(1, 3, figsize=(11, 3.4))
     for ax, (title, ev) in zip(axs, (("mesh model, 80 knees", model_ev),
@@ -217,10 +213,7 @@ def _figures(img: Path, acc: dict, curve: dict, feats: dict, knees, model_ev: np
         ax.set_xlabel("principal component")
     axs[0].set_ylabel("variance explained (%)")
     axs[0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(img / "knee_variance.png", dpi=110)
-    plt.close(fig)
-    files.append("knee_variance.png")
+    _save(fig, img, "knee_variance.png", files)
     # Fig. 10: error against the number of knees.
     fig, axs = plt.subplots(1, 2, figsize=(10, 3.6))
     ks = sorted(feats["curve"], key=int)
@@ -241,10 +234,7 @@ def _figures(img: Path, acc: dict, curve: dict, feats: dict, knees, model_ev: np
     axs[1].legend(fontsize=8)
     for ax in axs:
         ax.grid(alpha=0.3, which="both")
-    fig.tight_layout()
-    fig.savefig(img / "knee_subjects.png", dpi=110)
-    plt.close(fig)
-    files.append("knee_subjects.png")
+    _save(fig, img, "knee_subjects.png", files)
     files.append(_prediction_figure(img, knees))
     return files
 

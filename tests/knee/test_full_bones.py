@@ -2,12 +2,10 @@
 
 import numpy as np
 import pytest
-import trimesh
 
 from ergocap.errors import InputError
 from ergocap.knee.full_frames import femur_standard_frame
-from ergocap.knee.marker_frames import align_knee, hinge_motion, virtual_leg_markers
-from ergocap.knee.mesh_io import split_tibia_fibula
+from ergocap.knee.marker_frames import align_knee, flexed_leg_markers
 from ergocap.knee.misalignment import apply_misalignment, mean_misalignment
 from ergocap.knee.slicing import cut_to_knee
 
@@ -60,16 +58,7 @@ def test_marker_alignment_recovers_the_knee_flexion(legs, flexion_deg):
     leg, fem, tib = legs[0]
     others = [x[0] for x in legs[1:]]
     mf, mt = mean_misalignment([o.femur for o in others]), mean_misalignment([o.tibia for o in others])
-    fs, ts = leg.details["femur_standard"], leg.details["tibia_standard"]
-    t_only, fib = split_tibia_fibula(tib)
-    fa = leg.femur_auto
-    R, t = hinge_motion(fa.origin, np.cross(fa.axes[:, 0], fa.axes[:, 1]), -np.radians(flexion_deg))
-    tib_f = trimesh.Trimesh(t_only.vertices @ R.T + t, t_only.faces, process=False)
-    fib_f = trimesh.Trimesh(fib.vertices @ R.T + t, fib.faces, process=False)
-    lm = {"GT": ("femur", fs.greater_trochanter), "KNL": ("femur", fs.lateral_epicondyle),
-          "KNM": ("femur", fs.medial_epicondyle), "ANL": ("fibula", R @ ts.lateral_malleolus + t),
-          "ANM": ("tibia", R @ ts.medial_malleolus + t)}
-    mk = virtual_leg_markers(fem, tib_f, lm, fibula=fib_f)
+    mk, _, _, _ = flexed_leg_markers(leg, fem, tib, flexion_deg)
     al = align_knee(leg.femur_auto, leg.tibia_auto, mk, leg.side, mf, mt)
     assert abs(al.flexion_deg - flexion_deg) < 8.0
     part = cut_to_knee(fem, "femur", 0.1).vertices

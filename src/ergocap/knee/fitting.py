@@ -70,6 +70,15 @@ def _weights(weights: ArrayLike | None, n: int) -> Array:
     return w / w.sum()
 
 
+def _centred_svd(points: ArrayLike, weights: ArrayLike | None, least: int, what: str):
+    """Points, weights, weighted centroid and the SVD of the weighted, centred points."""
+    p = _points(points, least, what)
+    w = _weights(weights, len(p))
+    c = w @ p
+    _, s, vt = np.linalg.svd((p - c) * np.sqrt(w)[:, None], full_matrices=False)
+    return p, w, c, s, vt
+
+
 def fit_line(points: ArrayLike, weights: ArrayLike | None = None) -> Line:
     """Best-fit line through points (principal direction of the centred points).
 
@@ -83,10 +92,7 @@ def fit_line(points: ArrayLike, weights: ArrayLike | None = None) -> Line:
     Line
         ``direction`` is a unit vector with an arbitrary sign (callers orient it).
     """
-    p = _points(points, 2, "line fit")
-    w = _weights(weights, len(p))
-    c = w @ p
-    _, _, vt = np.linalg.svd((p - c) * np.sqrt(w)[:, None], full_matrices=False)
+    p, w, c, _, vt = _centred_svd(points, weights, 2, "line fit")
     d = vt[0]
     r = (p - c) - np.outer((p - c) @ d, d)
     return Line(c, d, float(np.sqrt(w @ np.sum(r * r, axis=1))))
@@ -105,10 +111,7 @@ def fit_plane(points: ArrayLike, weights: ArrayLike | None = None) -> Plane:
     Plane
         ``normal`` has an arbitrary sign (callers orient it).
     """
-    p = _points(points, 3, "plane fit")
-    w = _weights(weights, len(p))
-    c = w @ p
-    _, s, vt = np.linalg.svd((p - c) * np.sqrt(w)[:, None], full_matrices=False)
+    p, w, c, s, vt = _centred_svd(points, weights, 3, "plane fit")
     if s[1] <= 1e-12 * max(s[0], 1e-300):
         raise InputError("plane fit: the points are collinear")
     n = vt[2]

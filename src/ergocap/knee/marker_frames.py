@@ -33,7 +33,7 @@ from .mesh_io import patch_faces, patch_normal
 from .misalignment import Misalignment, apply_misalignment, invert_misalignment
 
 __all__ = ["LEG_MARKERS", "femur_marker_frame", "tibia_marker_frame", "virtual_leg_markers", "KneeAlignment",
-           "align_knee", "hinge_motion"]
+           "align_knee", "hinge_motion", "flexed_leg_markers"]
 
 Array = NDArray[np.float64]
 
@@ -180,3 +180,45 @@ def align_knee(femur_auto: Frame, tibia_auto: Frame, markers: dict[str, ArrayLik
     res = minimize_scalar(cost, bounds=(a, b), method="bounded", options={"xatol": 1e-6})
     Rt, tt = placed(float(res.x))
     return KneeAlignment(Rf, tf, Rt, tt, float(np.degrees(res.x)), float(res.fun), mf, mt)
+
+
+def flexed_leg_markers(leg, femur, tibia, flexion_deg: float, skin: SkinModel | None = None,
+                       rng: np.random.Generator | None = None):
+    """Skin markers on a full leg whose tibia (and fibula) is flexed about the femur's condyle axis.
+
+    The test case of :func:`align_knee` with a known answer: the hinge is the one the
+    alignment searches (``Z_f`` through ``O_f`` of the automatic femur frame).
+
+    Parameters
+    ----------
+    leg : ergocap.knee.misalignment.LegMisalignment
+        The leg's frames and landmarks (its ``details`` hold the standard frames).
+    femur, tibia : trimesh.Trimesh
+        The full bones (the tibia file with its fibula).
+    flexion_deg : float
+    skin : SkinModel, optional
+    rng : numpy.random.Generator, optional
+
+    Returns
+    -------
+    markers : dict
+        GT, KNL, KNM, ANL, ANM (m).
+    R, t : rigid motion of the tibia (MRI → flexed)
+    tibia_only : trimesh.Trimesh
+        The tibia without its fibula, unmoved.
+    """
+    import trimesh
+
+    from .mesh_io import split_tibia_fibula
+
+    fs, ts = leg.details["femur_standard"], leg.details["tibia_standard"]
+    t_only, fib = split_tibia_fibula(tibia)
+    fa = leg.femur_auto
+    R, t = hinge_motion(fa.origin, np.cross(fa.axes[:, 0], fa.axes[:, 1]), -np.radians(flexion_deg))
+    tib_f = trimesh.Trimesh(t_only.vertices @ R.T + t, t_only.faces, process=False)
+    fib_f = trimesh.Trimesh(fib.vertices @ R.T + t, fib.faces, process=False) if fib is not None else None
+    lm = {"GT": ("femur", fs.greater_trochanter), "KNL": ("femur", fs.lateral_epicondyle),
+          "KNM": ("femur", fs.medial_epicondyle),
+          "ANL": ("fibula" if fib_f is not None else "tibia", R @ ts.lateral_malleolus + t),
+          "ANM": ("tibia", R @ ts.medial_malleolus + t)}
+    return virtual_leg_markers(femur, tib_f, lm, skin, rng, fibula=fib_f), R, t, t_only

@@ -25,7 +25,6 @@ from __future__ import annotations
 import csv
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -212,7 +211,3 @@ def write_markers_csv(path: str | Path, markers: dict[str, ArrayLike], comment: 
         lines.append(f"{k},{x[0]:.4f},{x[1]:.4f},{x[2]:.4f}")
     p.write_text("\n".join(lines) + "\n")
 
-
-def markers_to_dict(names: list[str], positions: ArrayLike) -> dict[str, Any]:
-    """``{name: [x, y, z]}`` (metres) for JSON."""
-    return {n: np.asarray(x, float).tolist() for n, x in zip(names, positions)}
