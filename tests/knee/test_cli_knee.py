@@ -73,6 +73,10 @@ def test_train_predict_markers_on_ssm(ssm_dir, tmp_path):
     bad.write_text(mk.read_text().replace("TCM", "XYZ"))
     r = _run("knee", "predict", "--model", model, "--markers", bad, "-o", tmp_path / "p3")
     assert r.exit_code == 4 and "missing TCM" in r.output
+    # A femur given as the tibia (another topology): refused, one line.
+    r = _run("knee", "predict", "--model", model, "--from-mesh", ssm_dir / "S070_Femur.ply", ssm_dir / "S070_Femur.ply",
+             "-o", tmp_path / "p4")
+    assert r.exit_code == 4 and "another connectivity than the model's tibia" in r.output
     r = _run("knee", "frames", ssm_dir / "S001_Tibia.ply", "--bone", "tibia", "--femur", ssm_dir / "S001_Femur.ply", "--json")
     assert r.exit_code == 0 and json.loads(r.stdout)["origin_from"] == "femur"
 

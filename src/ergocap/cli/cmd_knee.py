@@ -306,7 +306,10 @@ def predict_cmd(
             src = str(markers)
         else:
             fp, tp = from_mesh
-            truth = {"femur": np.asarray(read_mesh(fp).vertices), "tibia": np.asarray(read_mesh(tp).vertices)}
+            meshes = {"femur": read_mesh(fp), "tibia": read_mesh(tp)}
+            for b, path in (("femur", fp), ("tibia", tp)):
+                model.check_topology(b, meshes[b].faces, str(path))
+            truth = {b: np.asarray(m.vertices) for b, m in meshes.items()}
             mk = model.markers_on(truth["femur"], truth["tibia"])
             src = f"{fp} {tp}"
             if noise_mm is None:
@@ -355,8 +358,10 @@ def markers_cmd(
     try:
         model = KneeModel.load(model_path)
         skin = SkinModel(tissue_sd_m=tissue_sd_mm * 1e-3, palpation_sd_m=palpation_sd_mm * 1e-3, noise_sd_m=scatter_mm * 1e-3)
-        mk = model.markers_on(read_mesh(femur).vertices, read_mesh(tibia).vertices, None if skin.is_exact else skin,
-                              np.random.default_rng(seed))
+        fm, tm = read_mesh(femur), read_mesh(tibia)
+        model.check_topology("femur", fm.faces, str(femur))
+        model.check_topology("tibia", tm.faces, str(tibia))
+        mk = model.markers_on(fm.vertices, tm.vertices, None if skin.is_exact else skin, np.random.default_rng(seed))
         write_markers_csv(output, dict(zip(model.marker_names, mk)),
                           f"virtual markers on {femur.name}, {tibia.name}; skin {skin.to_dict()}, seed {seed}")
     except ErgocapError as e:

@@ -58,7 +58,7 @@ def read_mesh(path: str | Path, unit_m: float = MM):
     try:
         m = trimesh.load(p, process=False, validate=False)
         if isinstance(m, trimesh.Scene):  # OBJ/GLB with several parts: one mesh of them all
-            m = m.to_geometry()
+            m = trimesh.util.concatenate(list(m.geometry.values()))
     except Exception as e:  # trimesh raises many kinds on a bad file
         raise InputError(f"mesh {p}: cannot read it as a triangle mesh ({type(e).__name__}: {e})") from None
     if not isinstance(m, trimesh.Trimesh) or len(m.faces) == 0:

@@ -167,6 +167,20 @@ class KneeModel:
         nf = 3 * self._nv["femur"]
         return slice(0, nm), slice(nm, nm + nf), slice(nm + nf, None)
 
+    def check_topology(self, bone: str, faces: ArrayLike, where: str) -> None:
+        """Refuse a mesh whose faces are not the model's for ``bone`` (no vertex correspondence).
+
+        Raises
+        ------
+        CalibrationError
+        """
+        f = np.asarray(faces)
+        if f.shape != self.faces[bone].shape or not np.array_equal(f, self.faces[bone]):
+            raise CalibrationError(
+                f"{where}: {len(f)} faces with another connectivity than the model's {bone} "
+                f"({len(self.faces[bone])} faces, {self._nv[bone]} vertices): the model's domain is meshes with its "
+                "training vertex order")
+
     # -- markers ---------------------------------------------------------------------
     def markers_on(self, femur_m: ArrayLike, tibia_m: ArrayLike, skin: SkinModel | None = None,
                    rng: np.random.Generator | None = None) -> Array:
