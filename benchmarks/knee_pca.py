@@ -133,7 +133,7 @@ def subjects_curve(knees, quick: bool) -> dict:
     for k in sizes:
         if k > len(knees.subjects):
             continue
-        r = loocv(knees.subset(np.arange(k)), KneeModelConfig(), [Condition("exact")])
+        r = loocv(knees.subset(np.arange(k)), KneeModelConfig(), [Condition("exact", noise_sd_m=1e-4)])
         res[k] = _med(r.rms_m["exact"])
     return res
 
