@@ -26,7 +26,7 @@ LAYERS: list[set[str]] = [
     {"kinematics"},
     {"loads"},
     {"ergonomics"},
-    {"validation", "live", "muscles"},
+    {"validation", "live", "muscles", "knee"},
     {"pipeline"},
     {"service"},
     {"robot"},
