@@ -158,7 +158,8 @@ def solve(model: KinematicsModel, q_ECS_TRF: Array) -> tuple[Array, Array, Array
     q_VCS_BCS = multiply(multiply(model.q_VCS_ECS, q), model.q_TRF_BCS)
     # Eq. 14 for every joint at once, then each joint's change of axes on the vector part.
     qj = multiply(conjugate(q_VCS_BCS[:, model._jp]), q_VCS_BCS[:, model._jc])
-    qj[..., 1:] = np.einsum("jab,njb->nja", model._jB, qj[..., 1:])
+    # (J, 3, 3) @ (N, J, 3, 1): a batched matrix product (BLAS), several times faster than einsum.
+    qj[..., 1:] = np.matmul(model._jB, qj[..., 1:, None])[..., 0]
     eul = np.empty(qj.shape[:-1] + (3,))
     for seq, js in model._seq_groups:
         eul[:, js] = as_euler(qj[:, js], seq)
@@ -168,7 +169,7 @@ def solve(model: KinematicsModel, q_ECS_TRF: Array) -> tuple[Array, Array, Array
     gap = ~np.isfinite(rotated[..., 0])  # (N, K): a sensor gap must not leak into other chains
     if gap.any():
         rotated = np.where(gap[..., None], 0.0, rotated)
-    origin = np.einsum("kj,njd->nkd", model._path, rotated)
+    origin = np.matmul(model._path, rotated)  # (K, K) @ (N, K, 3): sums along each path
     if gap.any():
         origin[(gap.astype(float) @ model._path.T) > 0] = np.nan
     seg = model._point_seg
