@@ -75,10 +75,18 @@ def test_assess_gaps_and_torques(tmp_path):
     with pytest.raises(ValueError, match="gaps over 20 %"):
         assess(*_angles(gap=0.3), task, trial="synthetic")
     # torques: a stand-in loads result on the same clock gives the force multiplier (Eq. 11)
-    tq = {"time_s": t, "names": ["right_elbow_y_Nm"], "torques_Nm": np.full((t.size, 1), 0.3 * 22.0),
-          "limits_Nm": {"right_elbow_y": 22.0}}
+    # (its external-wrench part 30 % of the limit, the whole moment 50 %: the arm's weight is the rest)
+    tq = {"time_s": t, "names": ["right_elbow_y_Nm"], "torques_Nm": np.full((t.size, 1), 0.5 * 22.0),
+          "external_Nm": np.full((t.size, 1), 0.3 * 22.0), "limits_Nm": {"right_elbow_y": 22.0}}
     ass = assess(t, names, a, task, trial="synthetic", torques=tq)
     assert ass.ocra["right"].multipliers["force_multiplier"] == pytest.approx(0.35)
+    axes = ass.summary()["torques"]["axes"]["right_elbow_y"]
+    assert axes["external"]["mean_abs_Nm"] == pytest.approx(6.6) and axes["body"]["mean_abs_Nm"] == pytest.approx(4.4)
+    # thesis 3.4.4's reading, the whole moment: 50 % of the limit -> the peak rule
+    total = task_from_dict(dict(tomllib.loads(TASK), force_from_torques="total"), "task.toml")
+    assert assess(t, names, a, total, torques=tq).ocra["right"].multipliers["force_multiplier"] == pytest.approx(0.01)
+    with pytest.raises(ValueError, match="external-wrench part"):
+        assess(t, names, a, task, torques={k: v for k, v in tq.items() if k != "external_Nm"})
     assert ass.ocra["right"].sources["force_multiplier"].startswith("recording")
     write_html(ass, tmp_path / "r.html")
     assert "Joint torques against their limits" in (tmp_path / "r.html").read_text()

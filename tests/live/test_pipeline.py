@@ -293,9 +293,10 @@ def test_live_calibration_reports_missing_steps(setup):
 
 
 def test_parity_loads_and_ocra_with_a_synthetic_wrench(setup):
-    """The drinking trial with a synthetic 0.9 kg cup (the bundled cup wrench x3, one F/T
+    """The drinking trial with a synthetic 3 kg load (the bundled cup wrench x10, one F/T
     sample per frame) through the live loads and OCRA stages gives the batch path's joint
-    moments, %MVC (force share), Table 12 force multiplier and Table 8 posture multiplier."""
+    moments (and their external-wrench part), %MVC (force share of the external part),
+    Table 12 force multiplier and Table 8 posture multiplier."""
     from ergocap.ergonomics.ocra import ForceExposure, PostureConfig, PostureExposure, mvc_from_torques
     from ergocap.live.alerts import AlertEngine, rules_from_dicts
     from ergocap.live import LoadsSettings, LoadsStage, OcraStage
@@ -306,7 +307,7 @@ def test_parity_loads_and_ocra_with_a_synthetic_wrench(setup):
     pose = read_ft_pose(EX / "cup_pose.toml")
     cup = read_wrench_csv(EX / "cup_wrench.csv")
     t = rec.time_s
-    wrench = 3.0 * np.stack([np.interp(t - t[0], cup.time_s, cup.wrench[:, i]) for i in range(6)], axis=1)
+    wrench = 10.0 * np.stack([np.interp(t - t[0], cup.time_s, cup.wrench[:, i]) for i in range(6)], axis=1)
     loads = LoadsStage(body, LoadsSettings(worker="w1", mass_kg=75.0), pose)
     ocra = OcraStage(loads=loads)
     pl = _pipeline(setup, score_stages=[loads, *default_score_stages(), ocra])
@@ -323,8 +324,12 @@ def test_parity_loads_and_ocra_with_a_synthetic_wrench(setup):
     ref = compute_loads(batch, body, LoadsConfig(mass_kg=75.0), WrenchSeries(t, wrench), pose, rec, suit, cal)
     assert loads.names == ref.names
     np.testing.assert_allclose(_stack(out, "torques_Nm"), ref.torques_Nm, atol=1e-9, rtol=0)
-    # Force share per frame (%MVC, Eq. 11) and the running force exposure.
-    ref_mvc, _ = mvc_from_torques(ref.torques_Nm, ref.names, loads.limits, "right")
+    np.testing.assert_allclose(_stack(out, "torques_external_Nm"), ref.external_torques_Nm, atol=1e-9, rtol=0)
+    # Eq. 12 is linear in the wrench: the rest is the arm's own weight and motion (no wrench).
+    ref0 = compute_loads(batch, body, LoadsConfig(mass_kg=75.0), None, pose, rec, suit, cal)
+    np.testing.assert_allclose(ref.body_torques_Nm, ref0.torques_Nm, atol=1e-9, rtol=0)
+    # Force share per frame (%MVC, Eq. 11, of the external part) and the running force exposure.
+    ref_mvc, _ = mvc_from_torques(ref.external_torques_Nm, ref.names, loads.limits, "right")
     np.testing.assert_allclose([f.scores["mvc_pct:right"] for f in out], ref_mvc, atol=1e-9, rtol=0)
     fe = ForceExposure()
     fe.update(ref_mvc)

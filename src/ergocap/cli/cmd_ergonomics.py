@@ -77,6 +77,9 @@ def assess_cmd(
     wrench: Optional[Path] = typer.Option(None, "--wrench", help="Hand F/T sensor CSV: joint torques by Newton-Euler."),
     ft_pose: Optional[Path] = typer.Option(None, "--ft-pose", help="F/T sensor pose relative to the hand (TOML), with --wrench."),
     torques: Optional[Path] = typer.Option(None, "--torques", help="Joint torques CSV (ergocap loads output) instead of --wrench."),
+    external_torques: Optional[Path] = typer.Option(None, "--external-torques", help="With --torques: their part due "
+                                                    "to the external wrench (ergocap loads --external), which the force "
+                                                    "multiplier uses."),
     torque_limits: Optional[Path] = typer.Option(None, "--torque-limits", help="TOML of joint-torque limits (N·m) by torque name."),
     summary: Optional[Path] = typer.Option(None, "--json", help="Also write the summary as JSON."),
     live: bool = typer.Option(False, "--live", help="Run the take frame by frame through the live service's path "
@@ -101,7 +104,9 @@ def assess_cmd(
 
             _report_live(run)
         else:
-            tq = _torques_from_csv(torques) if torques is not None else None
+            if external_torques is not None and torques is None:
+                raise UsageError("--external-torques goes with --torques")
+            tq = _torques_from_csv(torques, external_torques) if torques is not None else None
             ass = p.assess(rec, wrench, tq, torque_limits, trial=trial.name)
         if ass.torques is not None:
             for n in ass.torques.get("notes", []) or []:
@@ -117,7 +122,7 @@ def assess_cmd(
         console.print(f"  {d}")
 
 
-def _torques_from_csv(path: Path) -> dict[str, Any]:
+def _torques_from_csv(path: Path, external: Optional[Path] = None) -> dict[str, Any]:
     from ..io.table import read_table_csv
 
     tab = read_table_csv(path)
@@ -126,4 +131,14 @@ def _torques_from_csv(path: Path) -> dict[str, Any]:
     names = [k for k in tab if k.endswith("_Nm")]
     if not names:
         raise InputError(f"{path}: no <side>_<joint>_<axis>_Nm column")
-    return {"time_s": tab["time_s"], "names": names, "torques_Nm": np.stack([tab[k] for k in names], axis=1)}
+    out = {"time_s": tab["time_s"], "names": names, "torques_Nm": np.stack([tab[k] for k in names], axis=1),
+           "external_Nm": None}
+    if external is not None:
+        ext = read_table_csv(external)
+        missing = [k for k in ["time_s", *names] if k not in ext]
+        if missing:
+            raise InputError(f"{external}: missing columns {missing} of {path}")
+        if ext["time_s"].shape != tab["time_s"].shape or not np.allclose(ext["time_s"], tab["time_s"]):
+            raise InputError(f"{external}: its time_s differs from {path}'s (the two files of one ergocap loads run)")
+        out["external_Nm"] = np.stack([ext[k] for k in names], axis=1)
+    return out

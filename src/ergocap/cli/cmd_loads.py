@@ -24,6 +24,8 @@ def loads_cmd(
                                           "Without it: the arms' own weight and motion only."),
     ft_pose: Optional[Path] = typer.Option(None, "--ft-pose", help="POSE.toml: sensor pose on the hand(s) and each hand's share."),
     forces: Optional[Path] = typer.Option(None, "--forces", help="Also write the joint reaction forces (N, distal BCS)."),
+    external: Optional[Path] = typer.Option(None, "--external", help="Also write the part of the moments due to the "
+                                            "wrench alone (same columns; the rest is the arm's own weight and motion)."),
     mass_kg: Optional[float] = typer.Option(None, "--mass-kg", help="Body mass (default: [subject] mass_kg of the suit)."),
     height_m: Optional[float] = typer.Option(None, "--height-m", help="Override the stature of the calibration."),
     inertia: str = typer.Option("winter", "--inertia", help="winter (thesis), deleva_male, deleva_female."),
@@ -41,6 +43,12 @@ def loads_cmd(
         write_table_csv(output, res.table())
         if forces is not None:
             write_table_csv(forces, res.forces_table())
+        if external is not None:
+            if wrench is None:
+                from ..errors import UsageError
+
+                raise UsageError("--external needs --wrench (without a wrench the moments have no external part)")
+            write_table_csv(external, res.table("external"))
     from rich.markup import escape
 
     for n in res.notes:

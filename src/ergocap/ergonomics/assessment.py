@@ -21,7 +21,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import ConfigError, InputError
-from .ocra import ForceExposure, PostureConfig, PostureExposure, compute_ocra, detect_cycles, mvc_from_torques, ocra_checklist
+from .ocra import (ForceExposure, PostureConfig, PostureExposure, compute_ocra, detect_cycles, mvc_from_torques,
+                   ocra_checklist, torque_part_summary, torques_for_force)
 from .ocra_tables import get_tables
 from .reba import RebaConfig, reba_scores
 from .rula import RulaConfig, rula_scores
@@ -61,7 +62,9 @@ class Assessment:
         Side → per-frame result.
     cycles : dict
     torques : dict or None
-        ``{"time_s", "names", "torques_Nm", "limits_Nm", "mvc_pct": {limb: (N,)}}``.
+        ``{"time_s", "names", "torques_Nm", "external_Nm" (or None), "limits_Nm", "force_from",
+        "mvc_pct": {limb: (N,)}}``: the whole moments, their external-wrench part, which of
+        the two the %MVC came from (the task's ``force_from_torques``).
     notes : list of str
     """
 
@@ -121,8 +124,11 @@ class Assessment:
             "cycles": self.cycles, "notes": self.notes,
         }
         if self.torques is not None:
-            out["torques"] = {"limits_Nm": self.torques["limits_Nm"],
-                              "mean_mvc_pct": {k: float(np.nanmean(v)) for k, v in self.torques["mvc_pct"].items()}}
+            tq = self.torques
+            out["torques"] = {"limits_Nm": tq["limits_Nm"], "force_from": tq.get("force_from", "total"),
+                              "mean_mvc_pct": {k: float(np.nanmean(v)) for k, v in tq["mvc_pct"].items()},
+                              "axes": torque_part_summary(tq["names"], tq["torques_Nm"], tq.get("external_Nm"),
+                                                          tq["limits_Nm"])}
         return out
 
 
@@ -142,9 +148,11 @@ def assess(time_s: NDArray[np.float64], angle_names: Sequence[str], angles_rad: 
     trial : str
         Label for the report.
     torques : mapping, optional
-        ``{"time_s": (N,), "names": [...], "torques_Nm": (N, J), "limits_Nm": {name: limit}}``
-        on the same clock as the angles; gives the force multiplier (Eq. 11) of limbs whose
-        task entry has no force_multiplier.
+        ``{"time_s": (N,), "names": [...], "torques_Nm": (N, J), "external_Nm": (N, J),
+        "limits_Nm": {name: limit}}`` on the same clock as the angles; gives the force
+        multiplier (Eq. 11) of limbs whose task entry has no force_multiplier, from the
+        part the task's ``force_from_torques`` names (``external_Nm``, the external
+        wrench's moments, by default; see :func:`~ergocap.ergonomics.ocra.torques_for_force`).
     rula_config, reba_config : mapping, optional
         Fields of :class:`RulaConfig` / :class:`RebaConfig` (side excluded).
     max_gap_share : float
@@ -170,9 +178,11 @@ def assess(time_s: NDArray[np.float64], angle_names: Sequence[str], angles_rad: 
         if tt.shape != t.shape or np.nanmax(np.abs(tt - t)) > 0.5 * float(np.median(np.diff(t))):
             raise InputError(f"{trial}: the torques are not on the angles' clock "
                              f"({tt.size} vs {t.size} samples); resample them first")
+        used = torques_for_force(torques["torques_Nm"], torques.get("external_Nm"), task.force_from_torques,
+                                 trial or "torques")
         for limb in ("right", "left"):
             try:
-                m, _ = mvc_from_torques(torques["torques_Nm"], torques["names"], torques["limits_Nm"], limb)
+                m, _ = mvc_from_torques(used, torques["names"], torques["limits_Nm"], limb)
             except ConfigError:  # no torque of this limb has a limit: its force is not measured
                 continue
             fe = ForceExposure(tb, task.force_interpolation)
@@ -188,6 +198,7 @@ def assess(time_s: NDArray[np.float64], angle_names: Sequence[str], angles_rad: 
     if torques is not None:
         tq = dict(torques)
         tq["mvc_pct"] = mvc
+        tq["force_from"] = task.force_from_torques
     return assessment_from_stages(trial, task, t, names, a, posture, force, rula, reba, tq, max_gap_share)
 
 
@@ -246,6 +257,8 @@ def assessment_from_stages(trial: str, task: TaskFile, time_s: NDArray[np.float6
         if fe.gap_frames:
             limb_notes.setdefault(limb, []).append(
                 f"{limb}: {100 * fe.gap_frames / (fe.frames + fe.gap_frames):.1f} % torque frames with gaps left out of %MVC")
+    if torques is not None and force:
+        notes.append(_force_basis_note(torques))
     cols = [i for i, n in enumerate(names) if n.split("_")[1] in ("shoulder", "elbow", "wrist")]
     cyc = detect_cycles(t, a[:, cols] if cols else a)
     cyc["task_cycle_time_s"] = measured.cycle_time_s
@@ -270,3 +283,20 @@ def assessment_from_stages(trial: str, task: TaskFile, time_s: NDArray[np.float6
             notes.append(f"RULA/REBA {side}: not measured, scored as neutral (0°): {', '.join(assumed)}")
     return Assessment(trial, task.source, tb.version, t, names, a, ocra, posture_res, checklist, dict(rula), dict(reba),
                       cyc, None if torques is None else dict(torques), notes)
+
+
+def _force_basis_note(torques: Mapping[str, Any]) -> str:
+    """What the measured force level stands on, in words (the report's note)."""
+    if torques.get("force_from", "total") == "total":
+        return ("force level: the whole joint moments (the arm's own weight and motion included) over the EN 1005-3 "
+                "joint-torque limits, the worst axis per frame (thesis Eq. 11, force_from_torques = 'total')")
+    parts = torque_part_summary(torques["names"], torques["torques_Nm"], torques.get("external_Nm"),
+                                torques["limits_Nm"])
+    body = max(((v["body"]["peak_abs_Nm"], k) for k, v in parts.items() if "body" in v
+                and np.isfinite(v["body"]["peak_abs_Nm"])), default=None)
+    txt = ("force level: the joint moments of the external load at the hand over the EN 1005-3 joint-torque limits "
+           "(the moments a basic force limit F_B at the hand produces), the worst axis per frame (thesis Eq. 11)")
+    if body is not None:
+        txt += (f"; the arm's own weight and motion (up to {body[0]:.1f} N·m, {body[1].replace('_', ' ')}) are "
+                "shown apart: F_B is a force exerted at the hand, and raised arms are scored by the posture multiplier")
+    return txt

@@ -31,7 +31,7 @@ from .ocra_tables import OcraTables, PostureMovement, get_tables
 
 __all__ = [
     "force_multiplier", "force_multiplier_from_borg", "mvc_from_actions", "mvc_from_activity",
-    "mvc_from_torques", "ForceExposure", "PostureConfig", "PostureExposure", "PostureResult",
+    "mvc_from_torques", "torques_for_force", "ForceExposure", "PostureConfig", "PostureExposure", "PostureResult",
     "schedule_multiplier", "risk_band", "repetitiveness_multiplier", "additional_multiplier",
     "recovery_multiplier", "duration_multiplier", "detect_cycles", "compute_ocra", "ocra_checklist",
     "LimbOcra",
@@ -166,6 +166,73 @@ def mvc_from_torques(torques_Nm: ArrayLike, names: Sequence[str], limits_Nm: Map
         out = 100.0 * np.max(np.where(np.isnan(r), -np.inf, r), axis=1)
     out[~np.isfinite(out)] = np.nan
     return out, used
+
+
+def torques_for_force(total_Nm: ArrayLike, external_Nm: ArrayLike | None, part: str, where: str = "torques") -> Array:
+    """The joint torques whose share of the limits is the force level (``force_from_torques``).
+
+    Parameters
+    ----------
+    total_Nm : array_like, shape (N, J)
+        Whole Newton-Euler joint moments.
+    external_Nm : array_like, shape (N, J), or None
+        Their part due to the external wrench alone (:attr:`ergocap.loads.LoadsResult.external_torques_Nm`).
+    part : {"external", "total"}
+        ``external`` (default of task files): the EN 1005-3 limits of Table 14 are the joint
+        moments of a force F_B at the hand of a massless arm, so the external wrench's
+        moments are what they bound; the arm's own weight is not in F_B (the strength tests
+        behind it carried the arm too). ``total``: thesis 3.4.4's reading (Eq. 11 on the
+        whole moment), which scores an empty hand held forward as a heavy load.
+    where : str
+        Names the input in errors.
+
+    Raises
+    ------
+    InputError
+        ``external`` asked for torques given without their external part.
+    """
+    if part == "total":
+        return np.asarray(total_Nm, float)
+    if part != "external":
+        raise ConfigError(f"force_from_torques = {part!r}: expected 'external' or 'total'")
+    if external_Nm is None:
+        raise InputError(f"{where}: the joint torques come without their external-wrench part, which the force "
+                         "multiplier uses (force_from_torques = 'external'); compute them from a wrench "
+                         "(--wrench, or ergocap loads --external), or set force_from_torques = 'total' in the task file")
+    return np.asarray(external_Nm, float)
+
+
+def torque_part_summary(names: Sequence[str], total_Nm: ArrayLike, external_Nm: ArrayLike | None,
+                        limits_Nm: Mapping[str, float]) -> dict[str, dict[str, Any]]:
+    """Mean and peak |torque| of each limited axis, for the whole moment and its two parts.
+
+    Returns
+    -------
+    dict
+        ``{name: {"limit_Nm", "total": {"mean_abs_Nm", "peak_abs_Nm"}, "external": {...}, "body": {...}}}``
+        (``external``/``body`` absent without an external part); ``body`` is the arm's own
+        weight and motion (total − external).
+    """
+    T = np.asarray(total_Nm, float)
+    E = None if external_Nm is None else np.asarray(external_Nm, float)
+    lim = {k[:-3] if k.endswith("_Nm") else k: abs(float(v)) for k, v in limits_Nm.items()}
+    out: dict[str, dict[str, Any]] = {}
+
+    def stats(x: Array) -> dict[str, float]:
+        ok = np.isfinite(x)
+        return {"mean_abs_Nm": float(np.mean(np.abs(x[ok]))) if ok.any() else float("nan"),
+                "peak_abs_Nm": float(np.max(np.abs(x[ok]))) if ok.any() else float("nan")}
+
+    for j, n in enumerate(names):
+        key = n[:-3] if n.endswith("_Nm") else n
+        if key not in lim:
+            continue
+        row: dict[str, Any] = {"limit_Nm": lim[key], "total": stats(T[:, j])}
+        if E is not None:
+            row["external"] = stats(E[:, j])
+            row["body"] = stats(T[:, j] - E[:, j])
+        out[key] = row
+    return out
 
 
 @dataclass

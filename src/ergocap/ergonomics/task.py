@@ -5,6 +5,7 @@ Every key is checked: an unknown key, a wrong type or an impossible value raises
 
     table_version = "iso11228-3:2007"        # or "ocra-updated:2008"
     force_interpolation = "linear"           # or "column" (optional)
+    force_from_torques = "external"          # or "total": which joint torques become %MVC (docs/ergonomics.md)
     [shift]
     hours_without_adequate_recovery = 4      # or recovery_multiplier = 0.6
     duration_min = 480                       # optional: checks the tasks fit the shift
@@ -31,7 +32,8 @@ from ..errors import ConfigError
 from ..io.files import read_toml_file
 from .ocra_tables import TABLES
 
-__all__ = ["LimbTask", "OcraTask", "Shift", "TaskFile", "load_task", "task_from_dict", "MIN_ACTION_S"]
+__all__ = ["LimbTask", "OcraTask", "Shift", "TaskFile", "load_task", "task_from_dict", "MIN_ACTION_S",
+           "FORCE_FROM_TORQUES"]
 
 #: Shortest duration of one technical action accepted (s): more actions than
 #: ``cycle_time_s / MIN_ACTION_S`` in a cycle cannot be performed (240 per minute, far
@@ -101,18 +103,32 @@ class Shift:
     duration_min: float | None = None
 
 
+#: Which part of the joint torques a recording's %MVC is computed from (``force_from_torques``):
+#: ``external`` — the moments of the external wrench at the hand alone, against the EN 1005-3
+#: limits derived for a force at the hand (the default; the arm's own weight is reported
+#: beside it); ``total`` — the whole Newton-Euler moment, as thesis 3.4.4 did.
+FORCE_FROM_TORQUES = ("external", "total")
+
+
 @dataclass
 class TaskFile:
-    """A parsed OCRA task file."""
+    """A parsed OCRA task file.
+
+    Attributes
+    ----------
+    force_from_torques : {"external", "total"}
+        See :data:`FORCE_FROM_TORQUES`.
+    """
 
     table_version: str
     shift: Shift
     tasks: list[OcraTask]
     force_interpolation: str = "linear"
     source: str = ""
+    force_from_torques: str = "external"
 
 
-_TOP = {"table_version", "force_interpolation", "shift", "tasks"}
+_TOP = {"table_version", "force_interpolation", "force_from_torques", "shift", "tasks"}
 _SHIFT = {"hours_without_adequate_recovery", "recovery_multiplier", "duration_multiplier", "duration_min"}
 _TASK = {"name", "net_duration_min", "cycle_time_s", "right", "left"}
 _MULTS = ("force_multiplier", "posture_multiplier", "repetitiveness_multiplier", "additional_multiplier")
@@ -199,6 +215,9 @@ def task_from_dict(d: Mapping[str, Any], source: str = "<task>") -> TaskFile:
     interp = d.get("force_interpolation", "linear")
     if interp not in ("linear", "column"):
         raise c.err("force_interpolation", f"must be 'linear' or 'column', got {interp!r}")
+    fft = d.get("force_from_torques", "external")
+    if fft not in FORCE_FROM_TORQUES:
+        raise c.err("force_from_torques", f"must be one of {', '.join(map(repr, FORCE_FROM_TORQUES))}, got {fft!r}")
     sd = c.keys(d.get("shift", {}), _SHIFT, "[shift]")
     shift = Shift(
         hours_without_adequate_recovery=c.num(sd, "hours_without_adequate_recovery", "[shift]", 0.0, 8.0),
@@ -234,7 +253,7 @@ def task_from_dict(d: Mapping[str, Any], source: str = "<task>") -> TaskFile:
     if shift.duration_min is not None and total > shift.duration_min:
         raise c.err("[[tasks]]", f"net durations add up to {total:g} min, more than [shift] duration_min "
                                  f"= {shift.duration_min:g}")
-    return TaskFile(ver, shift, tasks, interp, source)
+    return TaskFile(ver, shift, tasks, interp, source, fft)
 
 
 def load_task(path: str | Path) -> TaskFile:

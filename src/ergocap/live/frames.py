@@ -56,6 +56,8 @@ class FrameResult:
         reads all three; the loads stage rotates the gyroscope into each BCS).
     torques_Nm : numpy.ndarray (J,) or None
         Joint moments from the loads stage (``LoadsStage.names`` order).
+    torques_external_Nm : numpy.ndarray (J,) or None
+        Their part due to the external wrench alone (the rest is the arm's own weight and motion).
     """
 
     worker: str
@@ -78,6 +80,7 @@ class FrameResult:
     gyr_TRF: Array | None = None
     mag_TRF: Array | None = None
     torques_Nm: Array | None = None
+    torques_external_Nm: Array | None = None
 
 
 @dataclass

@@ -5,12 +5,14 @@
 the Newton-Euler kernel) on its frames as they come, with the wrench of an F/T stream
 held per worker (:class:`WrenchHold`). A frame's moments are known half a filter window
 (0.17 s at 100-120 Hz) after it arrived; they are written onto that frame
-(``torques_Nm``, ``mvc_pct:<side>``, ``torque_share:<side>_<joint>``: the batch values),
-and the newest shares are also put on the current frame, which is what torque rules
-watch. Against the EN 1005-3 joint-torque limits
+(``torques_Nm``, ``torques_external_Nm``, ``mvc_pct:<side>``, ``torque_share:<side>_<joint>``:
+the batch values), and the newest shares are also put on the current frame, which is
+what torque rules watch. Against the EN 1005-3 joint-torque limits
 (:func:`ergocap.ergonomics.en1005_3.joint_torque_limits`): ``torque_share`` is the
 largest ``|τ| / limit`` of the joint's axes, ``mvc_pct`` thesis Eq. 11
-(:func:`ergocap.ergonomics.ocra.mvc_from_torques`).
+(:func:`ergocap.ergonomics.ocra.mvc_from_torques`), both of the part of the moments the
+task's ``force_from_torques`` names (:func:`ergocap.ergonomics.ocra.torques_for_force`:
+the external wrench's moments by default, as ``assess`` does).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from numpy.typing import NDArray
 from ..body.model import SEGMENTS, BodyModel
 from ..errors import ConfigError
 from ..ergonomics.en1005_3 import joint_torque_limits
-from ..ergonomics.ocra import mvc_from_torques
+from ..ergonomics.ocra import mvc_from_torques, torques_for_force
 from ..loads import LoadsConfig, LoadsStream, build_loads_model, default_ft_pose, read_ft_pose
 from ..rotations import conjugate, rotate
 
@@ -153,13 +155,16 @@ class LoadsStage:
         :func:`~ergocap.loads.default_ft_pose`).
     config : LoadsConfig, optional
         The pipeline's loads configuration (:meth:`ergocap.pipeline.Pipeline.live` passes it).
+    force_from : {"external", "total"}
+        Which part of the moments the shares and %MVC are of (the task's ``force_from_torques``).
     """
 
     name = "loads"
 
     def __init__(self, body: BodyModel, settings: LoadsSettings, ft_pose: Any = None,
-                 config: LoadsConfig | None = None) -> None:
+                 config: LoadsConfig | None = None, force_from: str = "external") -> None:
         self.body = body
+        self.force_from = force_from
         self.settings = settings
         # The batch path's configuration when the pipeline gives it (mass, inertia model,
         # filter, angular-velocity source); else the [loads] table's mass and cut-off.
@@ -237,28 +242,29 @@ class LoadsStage:
         done = None
         if not len(rows):
             return None
-        tq = rows.torques_Nm
+        tq, ext = rows.torques_Nm, rows.external_Nm
         frames = [s.pending.popleft() for _ in range(len(rows))]
         keep = [i for i, f in enumerate(frames) if f is not None]
         if not keep:
             return None
         frames = [frames[i] for i in keep]
-        tq = tq[keep]
-        self._score(frames, tq)
+        self._score(frames, tq[keep], ext[keep])
         done = frames[-1]
         return done
 
-    def _score(self, frames: Sequence[Any], tq: Array) -> None:
-        mvc = {s: mvc_from_torques(tq, self.names, self.limits, s)[0] for s in self.sides}
+    def _score(self, frames: Sequence[Any], tq: Array, ext: Array) -> None:
+        used = torques_for_force(tq, ext, self.force_from, "live loads")
+        mvc = {s: mvc_from_torques(used, self.names, self.limits, s)[0] for s in self.sides}
         shares = {}
         with np.errstate(invalid="ignore"):
             for k, (cols, lim) in self.joint_cols.items():
-                r = np.abs(tq[:, cols]) / lim
+                r = np.abs(used[:, cols]) / lim
                 v = r.max(axis=1)
                 v[~np.isfinite(r).all(axis=1)] = np.nan  # a gap in any axis: not covered
                 shares[self.share_keys[k]] = v
         for i, f in enumerate(frames):
             f.torques_Nm = tq[i]
+            f.torques_external_Nm = ext[i]
             sc = f.scores
             for side, key in self.mvc_keys.items():
                 sc[key] = float(mvc[side][i])

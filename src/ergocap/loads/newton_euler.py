@@ -32,7 +32,7 @@ feeds it the derivatives of the kinematics block by block, and the batch path
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -47,7 +47,7 @@ from .stream import LoadsStream, savgol_window
 from .wrench import FtPose, HandMount, Resampled, WrenchSeries, resample_wrench
 
 __all__ = ["JOINT_AXES", "GRAVITY_M_S2", "LoadsConfig", "LoadsModel", "LoadsResult", "build_loads_model", "solve",
-           "compute_loads", "loads_for_trial", "default_ft_pose", "com_positions"]
+           "external_model", "compute_loads", "loads_for_trial", "default_ft_pose", "com_positions"]
 
 Array = NDArray[np.float64]
 
@@ -194,6 +194,20 @@ def build_loads_model(body: BodyModel, config: LoadsConfig, ft_pose: FtPose | No
                       ft_pose.sign if ft_pose is not None else 1.0, np.array([0.0, 0.0, -config.gravity_m_s2]))
 
 
+def external_model(model: LoadsModel) -> LoadsModel:
+    """The same chains with massless segments: :func:`solve` on it gives the part of each
+    joint moment due to the external wrench alone.
+
+    Eq. 12 is linear in the distal wrench, so a joint moment is the sum of two parts:
+    the external wrench carried to the joint (this model) and the segments' own weight
+    and motion (the full model minus this one). The ergonomics stage sets the first
+    against the EN 1005-3 limits, which were derived for a force at the hand
+    (``docs/ergonomics.md``).
+    """
+    limbs = tuple(replace(lb, mass=np.zeros_like(lb.mass), inertia=np.zeros_like(lb.inertia)) for lb in model.limbs)
+    return replace(model, limbs=limbs)
+
+
 def _cross(a: Array, b: Array) -> Array:
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
@@ -280,6 +294,10 @@ class LoadsResult:
     notes : list of str
         How the inputs were obtained (angular-velocity source, filter, wrench resampling).
     source : dict
+    external_torques_Nm : numpy.ndarray, shape (N, J), or None
+        The part of ``torques_Nm`` due to the external wrench alone (the wrench carried
+        to each joint by :func:`external_model`); None without a wrench. The rest,
+        :attr:`body_torques_Nm`, is the arm's own weight and motion.
     """
 
     time_s: Array
@@ -289,6 +307,14 @@ class LoadsResult:
     forces_N: Array
     notes: list[str] = field(default_factory=list)
     source: dict[str, Any] = field(default_factory=dict)
+    external_torques_Nm: Array | None = None
+
+    @property
+    def body_torques_Nm(self) -> Array:
+        """The part of the moments due to the segments' own weight and motion (total − external)."""
+        if self.external_torques_Nm is None:
+            return self.torques_Nm
+        return self.torques_Nm - self.external_torques_Nm
 
     def torque(self, name: str) -> Array:
         """One moment series by column name."""
@@ -297,9 +323,23 @@ class LoadsResult:
         except ValueError:
             raise KeyError(f"no torque {name!r}; available: {list(self.names)}") from None
 
-    def table(self) -> dict[str, Array]:
-        """``{"time_s": …, "<side>_<joint>_<axis>_Nm": …}`` for a CSV writer."""
-        return {"time_s": self.time_s, **{n: self.torques_Nm[:, i] for i, n in enumerate(self.names)}}
+    def table(self, part: str = "total") -> dict[str, Array]:
+        """``{"time_s": …, "<side>_<joint>_<axis>_Nm": …}`` for a CSV writer.
+
+        Parameters
+        ----------
+        part : {"total", "external", "body"}
+            The whole moment, the external wrench's part, or the arm's own weight and motion.
+        """
+        if part == "total":
+            tq = self.torques_Nm
+        elif part in ("external", "body"):
+            if self.external_torques_Nm is None:
+                raise InputError(f"no {part} part of the moments: they were computed without a wrench")
+            tq = self.external_torques_Nm if part == "external" else self.body_torques_Nm
+        else:
+            raise ValueError(f"part = {part!r}: expected total, external or body")
+        return {"time_s": self.time_s, **{n: tq[:, i] for i, n in enumerate(self.names)}}
 
     def forces_table(self) -> dict[str, Array]:
         """``{"time_s": …, "<side>_<joint>_<x|y|z>_N": …}``."""
@@ -411,15 +451,19 @@ def compute_loads(kinematics, body: BodyModel, config: LoadsConfig, wrench: Wren
     stream = LoadsStream(model, rate, config.cutoff_hz, use_gyr=gyr is not None, with_wrench=ws is not None)
     n = t.size
     tq = np.empty((n, len(model.names)))
+    ext = np.empty((n, len(model.names)))
     fq = np.empty((n, len(model.force_names)))
     for a in range(0, n, chunk_frames):
         b = min(n, a + chunk_frames)
         r = stream.update(qv[a:b], com[a:b], None if gyr is None else gyr[a:b], None if ws is None else ws[a:b])
-        tq[r.start:r.start + len(r)], fq[r.start:r.start + len(r)] = r.torques_Nm, r.forces_N
+        sl = slice(r.start, r.start + len(r))
+        tq[sl], fq[sl], ext[sl] = r.torques_Nm, r.forces_N, r.external_Nm
     r = stream.finish()
-    tq[r.start:r.start + len(r)], fq[r.start:r.start + len(r)] = r.torques_Nm, r.forces_N
+    sl = slice(r.start, r.start + len(r))
+    tq[sl], fq[sl], ext[sl] = r.torques_Nm, r.forces_N, r.external_Nm
     return LoadsResult(t.copy(), model.names, tq, model.force_names, fq, notes,
-                       {"inertia_model": config.inertia_model, "mass_kg": config.mass_kg, **dict(kinematics.source)})
+                       {"inertia_model": config.inertia_model, "mass_kg": config.mass_kg, **dict(kinematics.source)},
+                       ext if ws is not None else None)
 
 
 def loads_for_trial(recording: Recording, suit, calibration, body: BodyModel, kinematics, wrench_path=None,

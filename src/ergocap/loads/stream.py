@@ -47,14 +47,18 @@ def savgol_window(rate_hz: float, cutoff_hz: float, polyorder: int = POLYORDER) 
 
 
 class LoadsRows:
-    """Moments of a run of consecutive frames: rows ``start .. start + len - 1`` of the stream."""
+    """Moments of a run of consecutive frames: rows ``start .. start + len - 1`` of the stream.
 
-    __slots__ = ("start", "torques_Nm", "forces_N")
+    ``external_Nm`` is the part of ``torques_Nm`` due to the external wrench alone
+    (zeros without a wrench; NaN wherever ``torques_Nm`` is)."""
 
-    def __init__(self, start: int, torques_Nm: Array, forces_N: Array) -> None:
+    __slots__ = ("start", "torques_Nm", "forces_N", "external_Nm")
+
+    def __init__(self, start: int, torques_Nm: Array, forces_N: Array, external_Nm: Array | None = None) -> None:
         self.start = start
         self.torques_Nm = torques_Nm
         self.forces_N = forces_N
+        self.external_Nm = np.zeros_like(torques_Nm) if external_Nm is None else external_Nm
 
     def __len__(self) -> int:
         return int(self.torques_Nm.shape[0])
@@ -98,6 +102,7 @@ class LoadsStream:
         self._last_raw: Array | None = None
         self._parity = np.zeros(k, dtype=bool)
         self._coeffs: dict[tuple[int, int, int], Array] = {}
+        self._external = None  # the massless model (external wrench part), built on first use
 
     def _c(self, window: int, deriv: int, pos: int | None) -> Array:
         key = (window, deriv, -1 if pos is None else pos)
@@ -134,9 +139,10 @@ class LoadsStream:
         return out.reshape((out.shape[0],) + X.shape[1:])
 
     def _moments(self, Q: Array, C: Array, G: Array, W: Array, rows: Array, window: int, pos: int | None) -> tuple[
-            Array, Array]:
-        """Moments of buffer rows ``rows`` from the buffer slices that hold their fits."""
-        from .newton_euler import solve  # the kernel (imported late: newton_euler imports this module)
+            Array, Array, Array]:
+        """Moments, forces and the external wrench's part of the moments of buffer rows
+        ``rows`` from the buffer slices that hold their fits."""
+        from .newton_euler import external_model, solve  # the kernel (imported late: newton_euler imports this module)
 
         if self.use_gyr:
             omega, alpha = self._fit(G, window, 0, pos), self._fit(G, window, 1, pos)
@@ -145,7 +151,17 @@ class LoadsStream:
             omega = 2.0 * multiply(qs, self._fit(Q, window, 1, pos))[..., 1:]
             alpha = 2.0 * multiply(qs, self._fit(Q, window, 2, pos))[..., 1:]
         acc = self._fit(C, window, 2, pos)
-        return solve(self.model, Q[rows], omega, alpha, acc, W[rows] if self.with_wrench else None)
+        wr = W[rows] if self.with_wrench else None
+        tq, fq = solve(self.model, Q[rows], omega, alpha, acc, wr)
+        if wr is None:
+            ext = np.where(np.isnan(tq), np.nan, 0.0)
+        else:
+            # The same kernel on massless segments: the wrench carried to each joint (the
+            # same inputs, so its gaps are the total's).
+            if self._external is None:
+                self._external = external_model(self.model)
+            ext = solve(self._external, Q[rows], omega, alpha, acc, wr)[0]
+        return tq, fq, ext
 
     def update(self, q_VCS_BCS: Array, com_VCS: Array, gyr_BCS: Array | None = None,
                wrench: Array | None = None) -> LoadsRows:
@@ -210,8 +226,8 @@ class LoadsStream:
         w = self.window if n >= self.window else (n if n % 2 else n - 1)
         if n < POLYORDER + 2 or w <= POLYORDER:
             self.rows_out = n
-            return LoadsRows(start, np.full((n - start, len(self.model.names)), np.nan),
-                             np.full((n - start, len(self.model.force_names)), np.nan))
+            nan = np.full((n - start, len(self.model.names)), np.nan)
+            return LoadsRows(start, nan, np.full((n - start, len(self.model.force_names)), np.nan), nan.copy())
         out = []
         h = w // 2
         if n < self.window:  # nothing went out yet: the whole short take, as the batch filter does
@@ -229,7 +245,8 @@ class LoadsStream:
         self.rows_out = n
         return self._rows(start, out)
 
-    def _rows(self, start: int, parts: list[tuple[Array, Array]]) -> LoadsRows:
+    def _rows(self, start: int, parts: list[tuple[Array, Array, Array]]) -> LoadsRows:
         if not parts:
             return LoadsRows(start, np.zeros((0, len(self.model.names))), np.zeros((0, len(self.model.force_names))))
-        return LoadsRows(start, np.concatenate([t for t, _ in parts]), np.concatenate([f for _, f in parts]))
+        return LoadsRows(start, np.concatenate([t for t, _, _ in parts]), np.concatenate([f for _, f, _ in parts]),
+                         np.concatenate([e for _, _, e in parts]))

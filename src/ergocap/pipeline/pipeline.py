@@ -292,7 +292,8 @@ class Pipeline:
         tq = None
         if wrench is not None:
             res = self.loads(rec, wrench, kin)
-            tq = {"time_s": res.time_s, "names": list(res.names), "torques_Nm": res.torques_Nm, "notes": res.notes}
+            tq = {"time_s": res.time_s, "names": list(res.names), "torques_Nm": res.torques_Nm,
+                  "external_Nm": res.external_torques_Nm, "notes": res.notes}
         elif torques is not None:
             tq = dict(torques)
         if tq is not None:
@@ -351,7 +352,8 @@ class Pipeline:
         if loads is not None:
             # The loads stage takes the pipeline's configuration (mass, inertia, filter), not a second default.
             pose = self.ft_pose if (self.ft_pose is not None and not loads.ft_pose) else None
-            loads_stage = LoadsStage(self.body, loads, pose, self.loads_config)
+            loads_stage = LoadsStage(self.body, loads, pose, self.loads_config,
+                                     force_from=self.task.force_from_torques if self.task is not None else "external")
             stages.append(loads_stage)
         stages += default_score_stages(collect=collect)
         oc = self.ocra_stage_options()

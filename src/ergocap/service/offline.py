@@ -134,7 +134,8 @@ class OfflineRun:
         tq = self._stack("torques_Nm", (len(st.names),))
         return LoadsResult(self.recording.time_s.copy(), st.names, tq, st.model.force_names,
                            np.full((len(self.frames), len(st.model.force_names)), np.nan),
-                           ["joint moments from the live loads stage (ergocap.live.loads_stage)"])
+                           ["joint moments from the live loads stage (ergocap.live.loads_stage)"],
+                           external_torques_Nm=self._stack("torques_external_Nm", (len(st.names),)))
 
     def assessment(self, torque_limits: str | Path | None = None, trial: str | None = None) -> Any:
         """The assessment from the live stages' state (OCRA posture/force, RULA/REBA per side)."""
@@ -157,8 +158,9 @@ class OfflineRun:
         if self.service.loads_stage is not None:
             res = self.loads()
             tq = {"time_s": res.time_s, "names": list(res.names), "torques_Nm": res.torques_Nm,
-                  "limits_Nm": pl.torque_limits(res.names, torque_limits),
-                  "mvc_pct": {side: self._mvc(side) for side in limbs}}
+                  "external_Nm": res.external_torques_Nm, "limits_Nm": pl.torque_limits(res.names, torque_limits),
+                  "mvc_pct": {side: self._mvc(side) for side in limbs},
+                  "force_from": pl.task.force_from_torques}
             force = {side: st[1] for side, st in limbs.items() if st[1].frames or st[1].gap_frames}
         label = trial or Path(str(self.recording.source.get("path", "recording"))).name
         return assessment_from_stages(label, pl.task, kin.time_s, kin.angle_names, kin.angles_rad, posture, force,
