@@ -96,7 +96,7 @@ def test_rules_file_errors_name_the_rule(tmp_path):
     p = tmp_path / "rules.toml"
     p.write_text('[[rule]]\nid = "a"\nkind = "posture"\nangle = "trunk_flexion"\nabove_deg = 45\nfor_s = 2\n')
     (r,) = load_rules(p)
-    assert r.threshold == 45 and r.for_s == 2 and "trunk_flexion" in r.describe()
+    assert r.threshold == 45 and r.for_s == 2 and r.describe() == "Trunk flexion above 45° for more than 2 s"  # words, not keys
     p.write_text('[[rule]]\nid = "a"\nkind = "posture"\nangle = "trunk_flexion"\n')
     with pytest.raises(ValueError, match=r"rule\[0\] \(a\): missing 'above_deg'"):
         load_rules(p)

@@ -32,6 +32,7 @@ def serve(
     port: int = typer.Option(8000, "--port", help="HTTP port."),
     token: Optional[str] = typer.Option(None, "--token", help="Bearer token (default $ERGOCAP_TOKEN, else a random one, printed)."),
     rules: Optional[Path] = typer.Option(None, "--rules", help="Warning rules, TOML or JSON."),
+    task: Optional[Path] = typer.Option(None, "--task", help="OCRA task file (TOML): the running OCRA index per limb."),
     config: Optional[Path] = typer.Option(None, "--config", help="Pipeline settings and posture zones, TOML or JSON."),
     mqtt: Optional[str] = typer.Option(None, "--mqtt", help="HOST:PORT of an MQTT broker for the warnings."),
     mqtt_prefix: str = typer.Option("ergocap", "--mqtt-prefix", help="Topic prefix: PREFIX/WORKER/alerts."),
@@ -44,7 +45,7 @@ def serve(
 
     tok = token or os.environ.get("ERGOCAP_TOKEN")
     settings = ServiceSettings(suit=suit, source=source, calibration=calibration, record=record, host=host, port=port,
-                               token=tok, rules=rules, pipeline_config=config, mqtt=mqtt, mqtt_prefix=mqtt_prefix,
+                               token=tok, rules=rules, task=task, pipeline_config=config, mqtt=mqtt, mqtt_prefix=mqtt_prefix,
                                lsl_markers=lsl_markers, height_m=height_m, ft=ft)
     with errors():
         application = create_app(settings)

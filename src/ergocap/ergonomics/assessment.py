@@ -262,7 +262,16 @@ def assessment_from_stages(trial: str, task: TaskFile, time_s: NDArray[np.float6
     cols = [i for i, n in enumerate(names) if n.split("_")[1] in ("shoulder", "elbow", "wrist")]
     cyc = detect_cycles(t, a[:, cols] if cols else a)
     cyc["task_cycle_time_s"] = measured.cycle_time_s
-    if cyc["period_s"] is None:
+    if measured.cycle_time_s is None:  # cycle_time_s = "measured": the detected period sets the frequency
+        if cyc["period_s"] is None:
+            raise InputError(f"{trial}: the task's cycle_time_s is 'measured' but no repeating cycle was found in the "
+                             f"recording (autocorrelation {cyc['strength']:.2f} < 0.3): give the cycle time in seconds")
+        task = task.with_cycle_time(measured.name, cyc["period_s"])
+        measured = task.tasks[0]
+        cyc["measured"] = True
+        notes.append(f"cycle time measured from the recording: {cyc['period_s']:.2f} s ({cyc['n_cycles']} cycles, "
+                     f"autocorrelation {cyc['strength']:.2f}); the action frequency follows from it")
+    elif cyc["period_s"] is None:
         notes.append(f"no repeating cycle found in the recording; the task's cycle time {measured.cycle_time_s:g} s is "
                      "used unchecked")
     else:

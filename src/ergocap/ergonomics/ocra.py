@@ -617,8 +617,9 @@ def detect_cycles(time_s: ArrayLike, signals: ArrayLike, min_period_s: float = 1
     """Estimate the work-cycle period of a recording from joint-angle signals.
 
     The standardised signals' autocorrelations are averaged (gaps filled by the mean so
-    they add nothing); the period is the lag of the highest peak after the first zero
-    crossing, within ``[min_period_s, max_period_s]``.
+    they add nothing); the period is the lag of the first peak after the first zero
+    crossing that reaches 90 % of the highest one (the fundamental, not a multiple),
+    within ``[min_period_s, max_period_s]``.
 
     Parameters
     ----------
@@ -664,7 +665,10 @@ def detect_cycles(time_s: ArrayLike, signals: ArrayLike, min_period_s: float = 1
     peaks = np.flatnonzero((seg[1:-1] > seg[:-2]) & (seg[1:-1] >= seg[2:])) + 1
     if peaks.size == 0:
         return {"period_s": None, "n_cycles": 0, "strength": 0.0}
-    best = peaks[np.argmax(seg[peaks])]
+    # The fundamental, not a multiple: the earliest peak nearly as high as the highest (an
+    # unbiased autocorrelation can peak a little higher at two periods than at one).
+    top = float(np.max(seg[peaks]))
+    best = int(peaks[np.flatnonzero(seg[peaks] >= top - 0.1 * abs(top))[0]])
     strength = float(seg[best])
     if strength < 0.3:
         return {"period_s": None, "n_cycles": 0, "strength": max(strength, 0.0)}
@@ -744,6 +748,7 @@ def compute_ocra(task: "TaskFile", posture: Mapping[str, PostureResult] | None =
     tb = get_tables(task.table_version)
     kf = tb.kf.value
     mname = measured_task or task.tasks[0].name
+    _need_cycle_times(task)
     if mname not in [t.name for t in task.tasks]:
         raise ConfigError(f"measured task {mname!r} is not in {task.source}")
     posture, force = posture or {}, force or {}
@@ -852,6 +857,13 @@ def compute_ocra(task: "TaskFile", posture: Mapping[str, PostureResult] | None =
     return out
 
 
+def _need_cycle_times(task: "TaskFile") -> None:
+    for t in task.tasks:
+        if t.cycle_time_s is None:
+            raise ConfigError(f"{task.source}: task {t.name!r}: cycle_time_s = 'measured' needs a recording whose cycle "
+                              "is detected (ergocap assess), or a cycle time in seconds")
+
+
 def _interp_score(x: float, table: Sequence[tuple[float, float]]) -> float:
     xs = np.array([a for a, _ in table])
     ys = np.array([b for _, b in table])
@@ -875,6 +887,7 @@ def ocra_checklist(task: "TaskFile", posture: Mapping[str, PostureResult] | None
     """
     tb = get_tables(task.table_version)
     ck = tb.checklist.value
+    _need_cycle_times(task)
     out: dict[str, dict[str, Any]] = {}
     total_min = sum(t.net_duration_min for t in task.tasks)
     for limb in LIMBS:

@@ -12,7 +12,7 @@ Every key is checked: an unknown key, a wrong type or an impossible value raises
     [[tasks]]
     name = "assembly"
     net_duration_min = 440
-    cycle_time_s = 30
+    cycle_time_s = 30                        # or "measured": the period detected in the recording
     [tasks.right]                            # and/or [tasks.left]
     technical_actions = 20
     force_multiplier = 0.65                  # or borg = 2, or mvc_pct = 20, or a recording
@@ -85,11 +85,18 @@ class LimbTask:
 
 @dataclass
 class OcraTask:
-    """One repetitive task of the shift."""
+    """One repetitive task of the shift.
+
+    Attributes
+    ----------
+    cycle_time_s : float or None
+        None for ``cycle_time_s = "measured"``: the recording's detected period sets it
+        (:meth:`TaskFile.with_cycle_time`), so the action frequency is the one measured.
+    """
 
     name: str
     net_duration_min: float
-    cycle_time_s: float
+    cycle_time_s: float | None
     limbs: dict[str, LimbTask]
 
 
@@ -126,6 +133,35 @@ class TaskFile:
     force_interpolation: str = "linear"
     source: str = ""
     force_from_torques: str = "external"
+
+    def with_cycle_time(self, task_name: str, cycle_time_s: float) -> "TaskFile":
+        """A copy in which task ``task_name`` has this cycle time (a measured one).
+
+        Raises
+        ------
+        ConfigError
+            An unknown task, a cycle time that is not positive, or one too short for the
+            task's technical actions.
+        """
+        import copy
+
+        out = copy.deepcopy(self)
+        t = next((t for t in out.tasks if t.name == task_name), None)
+        if t is None:
+            raise ConfigError(f"{self.source}: no task {task_name!r}")
+        if not (math.isfinite(cycle_time_s) and cycle_time_s > 0):
+            raise ConfigError(f"{self.source}: task {task_name!r}: cycle time {cycle_time_s!r} s must be positive")
+        for side, lt in t.limbs.items():
+            if lt.technical_actions * MIN_ACTION_S > cycle_time_s:
+                raise ConfigError(f"{self.source}: task {task_name!r}.{side}: {lt.technical_actions} technical actions do "
+                                  f"not fit the measured {cycle_time_s:.2f} s cycle")
+        t.cycle_time_s = float(cycle_time_s)
+        return out
+
+    @property
+    def measured_cycle(self) -> bool:
+        """Whether the first task's cycle time is to be measured from the recording."""
+        return self.tasks[0].cycle_time_s is None
 
 
 _TOP = {"table_version", "force_interpolation", "force_from_torques", "shift", "tasks"}
@@ -169,7 +205,7 @@ class _Ctx:
         return v
 
 
-def _limb(c: _Ctx, d: Any, where: str, cycle_time_s: float) -> LimbTask:
+def _limb(c: _Ctx, d: Any, where: str, cycle_time_s: float | None) -> LimbTask:
     d = c.keys(d, _LIMB, where)
     if "technical_actions" not in d:
         raise c.err(where, "missing required key 'technical_actions'")
@@ -178,7 +214,7 @@ def _limb(c: _Ctx, d: Any, where: str, cycle_time_s: float) -> LimbTask:
         raise c.err(f"{where}.technical_actions", f"expected a whole number, got {na!r}")
     if na < 1:
         raise c.err(f"{where}.technical_actions", f"must be >= 1, got {na}")
-    if na * MIN_ACTION_S > cycle_time_s:
+    if cycle_time_s is not None and na * MIN_ACTION_S > cycle_time_s:
         raise c.err(f"{where}.technical_actions",
                     f"{na} actions do not fit a {cycle_time_s:g} s cycle (at most {int(cycle_time_s / MIN_ACTION_S)}: "
                     f"a technical action takes at least {MIN_ACTION_S} s)")
@@ -241,8 +277,14 @@ def task_from_dict(d: Mapping[str, Any], source: str = "<task>") -> TaskFile:
             raise c.err(f"{where}.name", f"expected a non-empty string, got {name!r}")
         where = f"[[tasks]] #{i + 1} ({name})"  # noqa: F841 - same label as above once validated
         dur = c.num(t, "net_duration_min", where, 0.0, 24 * 60.0, lo_open=True, required=True)
-        ct = c.num(t, "cycle_time_s", where, 0.0, None, lo_open=True, required=True)
-        assert dur is not None and ct is not None
+        if t.get("cycle_time_s") == "measured":
+            if i > 0:
+                raise c.err(f"{where}.cycle_time_s", "only the first task (the one the recording shows) can be "
+                                                     "'measured'; give the others in seconds")
+            ct = None
+        else:
+            ct = c.num(t, "cycle_time_s", where, 0.0, None, lo_open=True, required=True)
+        assert dur is not None
         limbs = {s: _limb(c, t[s], f"{where}.{s}", ct) for s in ("right", "left") if s in t}
         if not limbs:
             raise c.err(where, "needs a [tasks.right] and/or [tasks.left] table")

@@ -40,6 +40,16 @@ back (with optional hysteresis). Rules come from TOML or JSON::
     score = "ocra_pom:right"
     below = 0.7                      # the multipliers fall as exposure gets worse
 
+    [[rule]]
+    id = "right_ocra_index"
+    kind = "band"                    # a running figure's band: raised on entering a band,
+    score = "ocra_index:right"       # raised again (new severity) on changing band, cleared
+    bands = [2.2, 3.5]               # below the first bound
+    names = ["yellow", "red"]
+    severities = ["warning", "danger"]
+    min_time_s = 20                  # judged after this much time with the figure
+    message = "{label}: {band} band ({value:.1f})"
+
 Sinks deliver every raise and clear: the dashboard (the service's WebSocket hub),
 MQTT (:class:`MqttSink`, paho-mqtt), an LSL marker stream (:class:`LslMarkerSink`,
 pylsl) and the recorder.
@@ -59,6 +69,7 @@ from ..io.files import read_json_file
 from ..errors import ConfigError
 from ..io.files import read_mapping_file
 from .frames import FrameResult
+from .labels import label
 from .worker import WorkerState
 
 __all__ = ["Rule", "Alert", "AlertEngine", "AlertSink", "MqttSink", "LslMarkerSink", "load_rules", "rules_from_dicts",
@@ -66,7 +77,7 @@ __all__ = ["Rule", "Alert", "AlertEngine", "AlertSink", "MqttSink", "LslMarkerSi
 
 log = logging.getLogger(__name__)
 
-KINDS = ("posture", "torque", "exposure", "score")
+KINDS = ("posture", "torque", "exposure", "score", "band")
 
 
 @dataclass(frozen=True)
@@ -95,8 +106,13 @@ class Rule:
     severity : str
         ``"warning"`` or ``"danger"`` (the dashboard's colour and sound).
     message : str
+        Fixed text, or a template with ``{label}`` (the figure in words), ``{value}``, ``{band}``.
     below : bool
         Score rules: the warning is for values *below* the threshold (OCRA multipliers).
+    bands : tuple of float
+        Band rules: increasing bounds; a value above the k-th is in band k (0: none).
+    band_names, severities : tuple of str
+        Band rules: name and severity of each band above the first bound.
     """
 
     id: str
@@ -111,19 +127,30 @@ class Rule:
     severity: str = "warning"
     message: str = ""
     below: bool = False
+    bands: tuple[float, ...] = ()
+    band_names: tuple[str, ...] = ()
+    severities: tuple[str, ...] = ()
 
-    def describe(self) -> str:
-        """A one-line human description used when the rule gives no message."""
+    def describe(self, value: float | None = None, level: int = 0) -> str:
+        """The warning's text: the rule's message (a template may use ``{label}``, ``{value}``,
+        ``{band}``), else a description of the rule in words."""
+        name = label(self.target)
+        band = self.band_names[level - 1] if self.kind == "band" and 0 < level <= len(self.band_names) else ""
         if self.message:
-            return self.message
+            try:
+                return self.message.format(label=name, value=float("nan") if value is None else value, band=band)
+            except (KeyError, IndexError, ValueError):
+                return self.message
         if self.kind == "posture":
-            a = "|" + self.target + "|" if self.absolute else self.target
+            a = f"{name} (either way)" if self.absolute else name
             return f"{a} above {self.threshold:g}° for more than {self.for_s:g} s"
         if self.kind == "torque":
-            return f"{self.target} torque above {100 * self.threshold:g}% of its limit for more than {self.for_s:g} s"
+            return f"{label('torque_share:' + self.target)} above {100 * self.threshold:g} % of its limit for more than {self.for_s:g} s"
         if self.kind == "exposure":
-            return f"{self.target} beyond {self.beyond_deg:g}° for more than {100 * self.threshold:g}% of the time"
-        return (f"{self.target} {'below' if self.below else 'above'} {self.threshold:g} "
+            return f"{name} beyond {self.beyond_deg:g}° for more than {100 * self.threshold:g} % of the time"
+        if self.kind == "band":
+            return f"{name}: {band}" if band else f"{name}: back below {self.bands[0]:g}"
+        return (f"{name} {'below' if self.below else 'above'} {self.threshold:g} "
                 f"for more than {self.for_s:g} s")
 
 
@@ -145,6 +172,9 @@ def rules_from_dicts(items: Iterable[Mapping[str, Any]], where: str = "rules") -
                 target, thr = str(r["joint"]), float(r["share"])
             elif kind == "exposure":
                 target, thr = str(r["angle"]), float(r["max_share"])
+            elif kind == "band":
+                target = str(r["score"])
+                thr = float(r["bands"][0])
             else:
                 target = str(r["score"])
                 if "below" in r and "above" in r:
@@ -163,10 +193,11 @@ def rules_from_dicts(items: Iterable[Mapping[str, Any]], where: str = "rules") -
                 severity=str(r.get("severity", "warning")),
                 message=str(r.get("message", "")),
                 below=kind == "score" and "below" in r,
+                **(_band_fields(r, w) if kind == "band" else {}),
             )
         except KeyError as e:
             need = {"posture": "angle, above_deg", "torque": "joint, share", "exposure": "angle, beyond_deg, max_share",
-                    "score": "score, above (or below)"}[kind]
+                    "score": "score, above (or below)", "band": "score, bands"}[kind]
             raise ConfigError(f"{w}: missing {e.args[0]!r}; a {kind} rule needs {need}") from None
         except (TypeError, ValueError) as e:
             raise ConfigError(f"{w}: {e}") from None
@@ -174,11 +205,24 @@ def rules_from_dicts(items: Iterable[Mapping[str, Any]], where: str = "rules") -
             raise ConfigError(f"{w}: an exposure rule needs beyond_deg (the posture threshold in degrees)")
         if rule.id in seen:
             raise ConfigError(f"{w}: duplicate rule id {rule.id!r}")
-        if rule.severity not in ("info", "warning", "danger"):
-            raise ConfigError(f"{w}: severity = {rule.severity!r}: expected info, warning or danger")
+        for sev in (rule.severity, *rule.severities):
+            if sev not in ("info", "warning", "danger"):
+                raise ConfigError(f"{w}: severity = {sev!r}: expected info, warning or danger")
         seen.add(rule.id)
         out.append(rule)
     return out
+
+
+def _band_fields(r: Mapping[str, Any], w: str) -> dict[str, Any]:
+    """The band rule's bounds, names and severities (defaults: "band 1", …; warning then danger)."""
+    bands = tuple(float(x) for x in r["bands"])
+    if not bands or list(bands) != sorted(set(bands)):
+        raise ConfigError(f"{w}: bands must be increasing numbers, got {r['bands']!r}")
+    names = tuple(str(x) for x in r.get("names", [f"band {i + 1}" for i in range(len(bands))]))
+    sev = tuple(str(x) for x in r.get("severities", ["warning"] * (len(bands) - 1) + ["danger"]))
+    if len(names) != len(bands) or len(sev) != len(bands):
+        raise ConfigError(f"{w}: give one name and one severity per band ({len(bands)} bands)")
+    return {"bands": bands, "band_names": names, "severities": sev}
 
 
 def load_rules(path: str | Path) -> list[Rule]:
@@ -192,21 +236,36 @@ def load_rules(path: str | Path) -> list[Rule]:
     return rules_from_dicts(items, where=str(p))
 
 
-#: Rules used when none are configured: sustained arm elevation and trunk flexion.
-DEFAULT_RULES: tuple[Rule, ...] = tuple(
-    rules_from_dicts(
-        [
-            {"id": "right_shoulder_flexion_sustained", "kind": "posture", "angle": "right_shoulder_flexion",
-             "above_deg": 60, "for_s": 3},
-            {"id": "left_shoulder_flexion_sustained", "kind": "posture", "angle": "left_shoulder_flexion",
-             "above_deg": 60, "for_s": 3},
-            {"id": "trunk_flexion_sustained", "kind": "posture", "angle": "trunk_flexion", "above_deg": 45, "for_s": 3},
-            {"id": "right_shoulder_exposure", "kind": "exposure", "angle": "right_shoulder_flexion", "beyond_deg": 60,
-             "max_share": 0.3, "min_time_s": 30},
-        ],
-        where="default rules",
-    )
-)
+def _default_rules() -> list[dict[str, Any]]:
+    """Sustained arm elevation and trunk flexion; and the bands of the running OCRA index
+    (ISO 11228-3: > 2.2 yellow, > 3.5 red) and of every body region's light."""
+    rules: list[dict[str, Any]] = [
+        {"id": "right_shoulder_flexion_sustained", "kind": "posture", "angle": "right_shoulder_flexion",
+         "above_deg": 60, "for_s": 3},
+        {"id": "left_shoulder_flexion_sustained", "kind": "posture", "angle": "left_shoulder_flexion",
+         "above_deg": 60, "for_s": 3},
+        {"id": "trunk_flexion_sustained", "kind": "posture", "angle": "trunk_flexion", "above_deg": 45, "for_s": 3},
+        {"id": "right_shoulder_exposure", "kind": "exposure", "angle": "right_shoulder_flexion", "beyond_deg": 60,
+         "max_share": 0.3, "min_time_s": 30},
+    ]
+    for side in ("right", "left"):
+        rules.append({"id": f"{side}_ocra_index", "kind": "band", "score": f"ocra_index:{side}", "bands": [2.2, 3.5],
+                      "names": ["yellow", "red"], "severities": ["warning", "danger"], "min_time_s": MIN_BAND_TIME_S,
+                      "message": "{label}: {band} band ({value:.1f}; ISO 11228-3: above 2.2 yellow, above 3.5 red)"})
+    for region in [f"{s}_{j}" for s in ("right", "left") for j in ("shoulder", "elbow", "wrist", "hand")] + ["trunk",
+                                                                                                          "neck"]:
+        rules.append({"id": f"{region}_posture", "kind": "band", "score": f"region:{region}", "bands": [0.5, 1.5],
+                      "names": ["yellow", "red"], "severities": ["warning", "danger"], "min_time_s": MIN_BAND_TIME_S,
+                      "message": "{label}: {band} (time in awkward postures)"})
+    return rules
+
+
+#: Time with a running figure before its band rule judges it (s): a share of a few
+#: seconds says little about a shift.
+MIN_BAND_TIME_S = 20.0
+
+#: Rules used when none are configured (:func:`_default_rules`).
+DEFAULT_RULES: tuple[Rule, ...] = tuple(rules_from_dicts(_default_rules(), where="default rules"))
 
 
 @dataclass
@@ -227,6 +286,16 @@ class Alert:
         Sender time since which the figure has been beyond the threshold.
     wall_time : float
         ``time.time()`` at the change (for MQTT/LSL consumers).
+    id : int
+        Sequence number of this alert in the service (a consumer that receives one alert
+        twice — in the dashboard's history and live — shows it once).
+    episode : int
+        ``id`` of the raise that opened this warning: every later change of the same
+        warning (a new band, the clear) carries it, so a list shows one line per episode.
+    label : str
+        What the rule watches, in words (``"Right arm: OCRA index (running)"``).
+    band : str
+        Band rules: the band entered (``""`` otherwise, and when cleared).
     """
 
     rule: str
@@ -240,6 +309,10 @@ class Alert:
     sample_time_s: float
     since_s: float
     wall_time: float = 0.0
+    id: int = 0
+    episode: int = 0
+    label: str = ""
+    band: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready (NaN → None)."""
@@ -259,13 +332,16 @@ class AlertSink(Protocol):
 
 
 class _RuleState:
-    __slots__ = ("since", "active", "beyond", "covered")
+    __slots__ = ("since", "active", "beyond", "covered", "level", "cand", "episode")
 
     def __init__(self) -> None:
         self.since: float | None = None
         self.active = False
         self.beyond = 0
         self.covered = 0
+        self.level = 0  # band rules: the band raised (0: none)
+        self.cand = 0  # band rules: the band the figure is in, waiting for for_s
+        self.episode = 0
 
 
 class AlertEngine:
@@ -294,6 +370,7 @@ class AlertEngine:
         self._state: dict[tuple[str, str], _RuleState] = {}
         self._compiled: dict[int, tuple[tuple[str, ...], list[tuple[Rule, int]]]] = {}
         self.sink_errors = 0
+        self._seq = 0
 
     def _compile(self, angle_names: tuple[str, ...]) -> list[tuple[Rule, int]]:
         # Keyed by identity (one tuple per kinematics model), the tuple kept with the result.
@@ -311,11 +388,14 @@ class AlertEngine:
         return c
 
     def active(self, worker: str | None = None) -> list[dict[str, Any]]:
-        """Currently raised warnings."""
+        """Currently raised warnings (with the episode id and severity of their latest raise)."""
         out = []
+        sev = {a.episode: a for a in self.recent if a.state == "raised"}
         for (w, rid), s in self._state.items():
             if s.active and (worker is None or w == worker):
-                out.append({"worker": w, "rule": rid, "since_s": s.since})
+                a = sev.get(s.episode)
+                out.append({"worker": w, "rule": rid, "since_s": s.since, "episode": s.episode,
+                            "severity": a.severity if a else "warning", "message": a.message if a else rid})
         return out
 
     def evaluate(self, worker: WorkerState, frames: Sequence[FrameResult]) -> list[Alert]:
@@ -339,6 +419,11 @@ class AlertEngine:
                 st = self._state.get((worker.name, r.id))
                 if st is None:
                     st = self._state[(worker.name, r.id)] = _RuleState()
+                if r.kind == "band":
+                    a = self._band(r, st, f, worker, rate, t)
+                    if a is not None:
+                        out.append(a)
+                    continue
                 if r.kind == "exposure":
                     v = f.angles_rad[col]
                     if v == v:  # not NaN: a covered frame
@@ -368,16 +453,41 @@ class AlertEngine:
                     dur_ok = st.since is not None and t - st.since >= r.for_s - 1e-9
                 if not st.active and beyond and dur_ok:
                     st.active = True
-                    out.append(self._alert(r, worker.name, "raised", value, t, st.since if st.since is not None else t))
+                    out.append(self._alert(r, worker.name, "raised", value, t,
+                                           st.since if st.since is not None else t, st))
                 elif st.active and clear:
                     st.active = False
-                    out.append(self._alert(r, worker.name, "cleared", value, t, st.since if st.since is not None else t))
+                    out.append(self._alert(r, worker.name, "cleared", value, t,
+                                           st.since if st.since is not None else t, st))
                     st.since = None
                 elif not beyond and not st.active:
                     st.since = None
         for a in out:
             self._deliver(a)
         return out
+
+    def _band(self, r: Rule, st: _RuleState, f: FrameResult, w: WorkerState, rate: float, t: float) -> Alert | None:
+        """Advance a band rule by one frame; the alert of a change of band, if any."""
+        value = self._value(r, -1, f, w)
+        if value is None or value != value:
+            return None  # no figure (yet): nothing to judge, the state is kept
+        st.covered += 1
+        if not (rate == rate) or st.covered / rate < r.min_time_s:
+            return None
+        level = sum(1 for b in r.bands if value > b)
+        if level == st.level:
+            st.cand = level
+            return None
+        if level != st.cand or st.since is None:
+            st.cand, st.since = level, t
+        if t - st.since < r.for_s - 1e-9:
+            return None
+        prev, st.level = st.level, level
+        if level == 0:
+            st.active = False
+            return self._alert(r, w.name, "cleared", value, t, st.since, st, level=0, threshold=r.bands[prev - 1])
+        st.active = True
+        return self._alert(r, w.name, "raised", value, t, st.since, st, level=level, new_episode=prev == 0)
 
     @staticmethod
     def _value(r: Rule, col: int, f: FrameResult, w: WorkerState) -> float | None:
@@ -388,9 +498,18 @@ class AlertEngine:
             return f.scores.get(f"torque_share:{r.target}")
         return f.scores.get(r.target, w.scores_running.get(r.target))
 
-    def _alert(self, r: Rule, worker: str, state: str, value: float, t: float, since: float) -> Alert:
-        return Alert(r.id, worker, state, r.kind, r.severity, r.describe(), float(value), r.threshold, float(t),
-                     float(since), self.clock())
+    def _alert(self, r: Rule, worker: str, state: str, value: float, t: float, since: float, st: _RuleState,
+               level: int = 0, threshold: float | None = None, new_episode: bool | None = None) -> Alert:
+        """An alert; a raise from the inactive state opens an episode, every later change carries its id."""
+        self._seq += 1
+        if new_episode if new_episode is not None else state == "raised":
+            st.episode = self._seq
+        band_rule = r.kind == "band" and level > 0
+        sev = r.severities[level - 1] if band_rule else r.severity
+        thr = r.bands[level - 1] if band_rule else (threshold if threshold is not None else r.threshold)
+        band = r.band_names[level - 1] if band_rule else ""
+        return Alert(r.id, worker, state, r.kind, sev, r.describe(value, level), float(value), float(thr), float(t),
+                     float(since), self.clock(), self._seq, st.episode, label(r.target), band)
 
     def _deliver(self, a: Alert) -> None:
         self.recent.append(a)

@@ -358,7 +358,7 @@ class Pipeline:
         stages += default_score_stages(collect=collect)
         oc = self.ocra_stage_options()
         ocra_stage = OcraStage(chunk_frames=int(oc.get("chunk_frames", 100)), tables_version=oc.get("tables_version"),
-                               interpolation=str(oc.get("interpolation", "linear")), loads=loads_stage)
+                               interpolation=str(oc.get("interpolation", "linear")), loads=loads_stage, task=self.task)
         stages.append(ocra_stage)
         engine = LivePipeline(self.suit, self.body, self.calibration, self.live_config, sensor_segments=sensor_segments,
                               score_stages=stages, clock=clock or time.monotonic)

@@ -68,7 +68,8 @@ class LiveService:
         self.token = settings.resolved_token()
         #: The pipeline the service runs live: built from the settings' files unless given.
         self.spec = pipeline if pipeline is not None else Pipeline.from_files(
-            settings.suit, settings.calibration, height_m=settings.height_m, live_config=settings.pipeline_config)
+            settings.suit, settings.calibration, height_m=settings.height_m, live_config=settings.pipeline_config,
+            task=settings.task)
         self.suit = self.spec.suit
         self.body = self.spec.body
         config = self.spec.live_config

@@ -31,6 +31,8 @@ class ServiceSettings:
         Bearer token; ``ERGOCAP_TOKEN`` when None; a random one is made (and logged) if neither.
     rules : Path, optional
         Warning rules (TOML/JSON); default :data:`~ergocap.live.alerts.DEFAULT_RULES`.
+    task : Path, optional
+        OCRA task file: with it, the running OCRA index per limb (and its warnings).
     pipeline_config : Path, optional
         Zones and pipeline settings (TOML/JSON).
     mqtt : str, optional
@@ -63,6 +65,7 @@ class ServiceSettings:
     port: int = 8000
     token: str | None = None
     rules: Path | None = None
+    task: Path | None = None
     pipeline_config: Path | None = None
     mqtt: str | None = None
     mqtt_prefix: str = "ergocap"
