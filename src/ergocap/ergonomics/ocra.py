@@ -643,8 +643,13 @@ def detect_cycles(time_s: ArrayLike, signals: ArrayLike, min_period_s: float = 1
     if n < 8:
         return {"period_s": None, "n_cycles": 0, "strength": 0.0}
     dt = float(np.median(np.diff(t)))
-    mu = np.nanmean(x, axis=0)
-    sd = np.nanstd(x, axis=0)
+    seen = np.isfinite(x).any(axis=0)
+    if not seen.any():  # every signal a gap: nothing to detect
+        return {"period_s": None, "n_cycles": 0, "strength": 0.0}
+    mu = np.full(x.shape[1], np.nan)
+    sd = np.full(x.shape[1], np.nan)
+    mu[seen] = np.nanmean(x[:, seen], axis=0)
+    sd[seen] = np.nanstd(x[:, seen], axis=0)
     keep = np.isfinite(sd) & (sd > 1e-9)
     if not keep.any():
         return {"period_s": None, "n_cycles": 0, "strength": 0.0}

@@ -57,6 +57,15 @@ class ZoneSpec:
         n0 = sum(1 for b in self.bounds_deg if b <= 0.0)
         return [abs(i - n0) for i in range(len(self.bounds_deg) + 1)]
 
+    def names(self) -> list[str]:
+        """The zones in words, e.g. ``["below 20°", "20° to 60°", "60° or more"]`` (``"…either way"``
+        for an absolute zone)."""
+        b = [f"{x:g}°".replace("-", "−") for x in self.bounds_deg]
+        if not b:
+            return ["any angle"]
+        out = [f"below {b[0]}"] + [f"{b[i]} to {b[i + 1]}" for i in range(len(b) - 1)] + [f"{b[-1]} or more"]
+        return [f"{n} either way" for n in out] if self.absolute else out
+
     def labels(self) -> list[str]:
         """Human-readable zone names, e.g. ``["<20", "20-60", ">=60"]``."""
         b = [f"{x:g}" for x in self.bounds_deg]

@@ -23,6 +23,7 @@ from ..io.jsonable import finite_or_none, jsonable
 from ..live.alerts import DEFAULT_RULES, Alert, AlertEngine, CallbackSink, Rule, load_rules
 from ..live.calibration import CalibrationSession
 from ..live.frames import FrameResult
+from ..live.labels import label, labels_for
 from ..live.loads_stage import LoadsSettings
 from ..live.types import Source
 from ..pipeline import Pipeline
@@ -257,7 +258,8 @@ class LiveService:
 
     # -- dashboard push ------------------------------------------------------------------------
     def model_info(self) -> dict[str, Any]:
-        """Static description for the dashboard."""
+        """Static description for the dashboard: the skeleton, the zones, the rules, and every
+        figure's label in words (:mod:`ergocap.live.labels`)."""
         p = self.pipeline
         return {
             "suit": self.suit.name,
@@ -265,13 +267,28 @@ class LiveService:
             "angle_names": list(p.angle_names),
             "point_names": list(p.point_names),
             "bones": [list(b) for b in p.bones],
-            "zones": [{"angle": z.angle, "bounds_deg": list(z.bounds_deg), "absolute": z.absolute, "labels": z.labels(),
-                       "levels": z.zone_levels(), "source": z.source}
+            "zones": [{"angle": z.angle, "label": label(z.angle), "bounds_deg": list(z.bounds_deg), "absolute": z.absolute,
+                       "labels": z.labels(), "names": z.names(), "levels": z.zone_levels(), "source": z.source}
                       for z in p.config.zones if z.angle in p.angle_names],
-            "rules": [{"id": r.id, "kind": r.kind, "target": r.target, "threshold": r.threshold, "for_s": r.for_s,
-                       "severity": r.severity, "message": r.describe()} for r in self.alerts.rules],
+            "rules": [{"id": r.id, "kind": r.kind, "target": r.target, "label": label(r.target), "threshold": r.threshold,
+                       "for_s": r.for_s, "severity": r.severity, "message": r.describe()} for r in self.alerts.rules],
+            "labels": labels_for([*p.angle_names, *self._score_keys()]),
+            "task": str(self.spec.task.source) if self.spec.task is not None else None,
             "display_hz": self.settings.display_hz,
         }
+
+    def _score_keys(self) -> list[str]:
+        """Every score key the stages can write for this suit's arms (for their labels)."""
+        sides = [s for s in ("right", "left") if any(n.startswith(s + "_") for n in self.pipeline.angle_names)]
+        keys = ["cycle_period_s", "region:trunk", "region:neck"]
+        for m in ("rula", "reba"):
+            keys += [m, f"{m}_max", f"{m}_mean", f"{m}_high_share", f"{m}_uncovered_s", *(f"{m}:{s}" for s in sides)]
+        for s in sides:
+            keys += [f"{k}:{s}" for k in ("ocra_index", "ocra_band", "ocra_pom", "ocra_fom", "ocra_mvc_mean",
+                                          "ocra_frequency", "mvc_pct")]
+            keys += [f"region:{s}_{j}" for j in ("shoulder", "elbow", "wrist", "hand")]
+            keys += [f"torque_share:{s}_{j}" for j in ("shoulder", "elbow", "wrist")]
+        return keys
 
     def display_frame(self) -> dict[str, Any]:
         """Compact state of every worker for one dashboard update."""
@@ -290,7 +307,15 @@ class LiveService:
             exp = w.exposure()
             if exp is not None:
                 d["exposure"] = exp.to_dict()
-            d["active_alerts"] = [a["rule"] for a in self.alerts.active(name)]
+            d["active_alerts"] = [{k: a[k] for k in ("rule", "episode", "severity", "message")}
+                                  for a in self.alerts.active(name)]
+            oc = w.ocra or {}
+            if oc:
+                d["ocra"] = {"regions": {k: {x: v[x] for x in ("label", "level", "light", "why")}
+                                         for k, v in oc.get("regions", {}).items()},
+                             "index": {side: {"ocra_index": v["ocra_index"], "risk_band": v["risk_band"]}
+                                       for side, v in (oc.get("index") or {}).items() if isinstance(v, dict)},
+                             "index_error": (oc.get("index") or {}).get("error")}
             d["coverage"] = w.frames / (w.frames + w.frames_lost) if w.frames + w.frames_lost else None
             out[name] = d
         msg = {"type": "frame", "time": time.time(), "workers": out, "source_done": self.source_done}
