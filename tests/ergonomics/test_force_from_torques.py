@@ -20,7 +20,6 @@ from ergocap.ergonomics.en1005_3 import ACTIVITIES, joint_torque_limits, table14
 from ergocap.loads import FtPose, HandMount, LoadsConfig, build_loads_model, solve
 from ergocap.loads.newton_euler import external_model
 from ergocap.loads.wrench import WrenchSeries, read_wrench_csv
-from ergocap.pipeline import Pipeline
 from ergocap.rotations import as_matrix, from_axis_angle
 
 EX = Path(__file__).resolve().parents[2] / "examples" / "upperlimb_imu_optical"
@@ -78,15 +77,6 @@ def test_the_two_parts_add_up_and_the_external_part_ignores_the_arm():
     heavy = build_loads_model(build_body_model(ARM, 1.75), LoadsConfig(mass_kg=140.0, inertia_model="deleva_male"),
                               FtPose((model.limbs[0].mount,), 1.0, "t"))
     np.testing.assert_allclose(solve(external_model(heavy), q, w, al, acc, wr)[0], external, atol=1e-12)
-
-
-@pytest.fixture(scope="module")
-def drinking():
-    p = Pipeline.from_files(EX / "suit.toml", task=EX / "drinking_task.toml", ft_pose=EX / "cup_pose.toml")
-    p.calibrate({"npose": (T / "01_N_cali", (0.0, 1.0))},
-                {"elbow_flexion": T / "02_eFlexCali", "elbow_pronation": T / "03_eProCali",
-                 "wrist_flexion": T / "04_wFlexCali", "wrist_deviation": T / "05_wDevCali"})
-    return p, p.read(T / "18_drinking")
 
 
 def test_a_cup_stays_light_and_heavier_loads_score_worse(drinking):

@@ -25,6 +25,7 @@ from .ocra import (ForceExposure, PostureConfig, PostureExposure, compute_ocra, 
                    ocra_checklist, torque_part_summary, torques_for_force)
 from .ocra_tables import get_tables
 from .reba import RebaConfig, reba_scores
+from .regions import AxialExposure, region_lights
 from .rula import RulaConfig, rula_scores
 from .task import TaskFile
 
@@ -66,6 +67,8 @@ class Assessment:
         "mvc_pct": {limb: (N,)}}``: the whole moments, their external-wrench part, which of
         the two the %MVC came from (the task's ``force_from_torques``).
     notes : list of str
+    regions : dict
+        Body region → its traffic light (:func:`~ergocap.ergonomics.regions.region_lights`).
     """
 
     trial: str
@@ -82,6 +85,17 @@ class Assessment:
     cycles: dict[str, Any]
     torques: dict[str, Any] | None
     notes: list[str] = field(default_factory=list)
+    regions: dict[str, Any] = field(default_factory=dict)
+
+    def not_measured(self) -> dict[str, list[str]]:
+        """What the verdict does not rest on, in words: ``{"regions": [...], "scored_neutral": [...],
+        "taken_as_absent": [...]}`` (body regions without angles, the RULA/REBA parts scored as
+        neutral, the OCRA postures not measured and so taken as absent)."""
+        regions = [v["label"] + (f" ({v['why']})" if v.get("why") else "") for v in self.regions.values()
+                   if v["level"] is None]
+        neutral = sorted({n for side in self.rula for n in set(self.rula[side].assumed) | set(self.reba[side].assumed)})
+        absent = [f"{limb}: {m}" for limb, pr in self.posture.items() for m in pr.missing]
+        return {"regions": regions, "scored_neutral": [n.replace("_", " ") for n in neutral], "taken_as_absent": absent}
 
     def verdict(self) -> tuple[str, list[str]]:
         """Traffic light (the worst OCRA 3-band class of the limbs) and what drives it."""
@@ -122,6 +136,7 @@ class Assessment:
             "rula": {k: v.summary() for k, v in self.rula.items()},
             "reba": {k: v.summary() for k, v in self.reba.items()},
             "cycles": self.cycles, "notes": self.notes,
+            "regions": self.regions, "not_measured": self.not_measured(),
         }
         if self.torques is not None:
             tq = self.torques
@@ -289,16 +304,20 @@ def assessment_from_stages(trial: str, task: TaskFile, time_s: NDArray[np.float6
     for side in rula:
         assumed = sorted(set(rula[side].assumed) | set(reba[side].assumed))
         if assumed:
-            notes.append(f"RULA/REBA {side}: not measured, scored as neutral (0°): {', '.join(assumed)}")
+            notes.append(f"RULA/REBA {side} side: not measured, scored as neutral (0°): "
+                         f"{', '.join(n.replace('_', ' ') for n in assumed)}")
+    axial = AxialExposure(names)
+    axial.update(a)
+    regions = region_lights(posture_res, axial, tb)
     return Assessment(trial, task.source, tb.version, t, names, a, ocra, posture_res, checklist, dict(rula), dict(reba),
-                      cyc, None if torques is None else dict(torques), notes)
+                      cyc, None if torques is None else dict(torques), notes, regions)
 
 
 def _force_basis_note(torques: Mapping[str, Any]) -> str:
     """What the measured force level stands on, in words (the report's note)."""
     if torques.get("force_from", "total") == "total":
         return ("force level: the whole joint moments (the arm's own weight and motion included) over the EN 1005-3 "
-                "joint-torque limits, the worst axis per frame (thesis Eq. 11, force_from_torques = 'total')")
+                "joint-torque limits, the worst axis per frame (thesis Eq. 11; the task file asks for the whole moment)")
     parts = torque_part_summary(torques["names"], torques["torques_Nm"], torques.get("external_Nm"),
                                 torques["limits_Nm"])
     body = max(((v["body"]["peak_abs_Nm"], k) for k, v in parts.items() if "body" in v

@@ -23,11 +23,20 @@ import numpy as np
 
 __all__ = [
     "Activity", "ACTIVITIES", "Z_FB", "fb_n", "m_v", "m_f", "m_d", "ForceAssessment", "assess_force", "risk_zone",
-    "ARM_WORK_POSTURE", "THESIS_TABLE14", "THESIS_AXES", "THESIS_SIGN", "table14", "joint_torque_limits", "TABLE14_STATURE_M",
+    "ARM_WORK_POSTURE", "THESIS_TABLE14", "FB_SOURCE", "TORQUE_SOURCE", "THESIS_AXES", "THESIS_SIGN", "table14", "joint_torque_limits", "TABLE14_STATURE_M",
 ]
 
 #: -z of the 30th percentile of the standard normal (see the module docstring).
 Z_FB = 0.5244
+
+#: Provenance of the tables of this module, for reports: ``(source, confidence tag)``.
+FB_SOURCE = ("EN 1005-3:2002+A1:2008 Table 1, basic force limits F_B for professional use (15th percentile of "
+             "the adult working population), as printed in the thesis (Table 9) with the female reference mean and SD; "
+             "F_B recomputed from them by thesis Eq. 4-7", "A-")
+TORQUE_SOURCE = ("derived, thesis 3.4.1 (Table 14): the joint moments of F_B at the fingertip of a massless arm in "
+                 "the arm-work posture (upper arm hanging, elbow at 90°, forearm and hand forward), with Drillis & "
+                 "Contini segment lengths (1966) for the stature; per axis the smallest magnitude over the activities. "
+                 "Not a limit printed in any standard", "B")
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,7 @@ from ..errors import ConfigError
 
 __all__ = ["LiftingTask", "lifting_index", "load_lifting_tasks", "FM_TABLE", "SOURCE"]
 
-SOURCE = "Revised NIOSH lifting equation, NIOSH Pub. 94-110 (rev. 9/2021); ergonomics_tables.md §4 [A]"
+SOURCE = "Revised NIOSH lifting equation, Waters et al. 1993; NIOSH Pub. 94-110 (rev. 9/2021, public domain)"
 LC_KG = 23.0
 
 _FM_F = (0.2, 0.5, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15)

@@ -39,6 +39,8 @@ __all__ = [
 
 Array = NDArray[np.float64]
 LIMBS = ("right", "left")
+#: How the force table was read, in words.
+_HOW = {"linear": "interpolated between the table's columns", "column": "the table's column at or below it"}
 
 
 # --------------------------------------------------------------------------- force
@@ -289,7 +291,7 @@ class ForceExposure:
             return pk["multiplier"], (f"peak rule: {100 * self.peak_share:.1f} % of the time above "
                                       f"{pk['mvc_pct']:.0f} %MVC (>= {100 * pk['share']:.0f} %)")
         return (force_multiplier(self.mean_pct, self.tables, self.interpolation),
-                f"mean {self.mean_pct:.2f} %MVC, Table 12 ({self.interpolation})")
+                f"mean force level {self.mean_pct:.2f} % ({_HOW[self.interpolation]})")
 
 
 # --------------------------------------------------------------------------- posture
@@ -796,10 +798,10 @@ def compute_ocra(task: "TaskFile", posture: Mapping[str, PostureResult] | None =
                 tsrc["force_multiplier"] = f"recording: {how}; {tb.force.cite()}"
             elif lt.mvc_pct is not None:
                 fom = force_multiplier(lt.mvc_pct, tb, task.force_interpolation)
-                tsrc["force_multiplier"] = f"mvc_pct {lt.mvc_pct:g} %, Table 12 ({task.force_interpolation}); {tb.force.cite()}"
+                tsrc["force_multiplier"] = f"force level {lt.mvc_pct:g} % of MVC (task file; {_HOW[task.force_interpolation]}); {tb.force.cite()}"
             elif lt.borg is not None:
                 fom = force_multiplier_from_borg(lt.borg, tb, task.force_interpolation)
-                tsrc["force_multiplier"] = f"Borg CR-10 {lt.borg:g}, Table 12 ({task.force_interpolation}); {tb.force.cite()}"
+                tsrc["force_multiplier"] = f"Borg CR-10 rating {lt.borg:g} (task file; {_HOW[task.force_interpolation]}); {tb.force.cite()}"
             else:
                 raise ConfigError(f"{where}: no force information: give force_multiplier, mvc_pct or borg, "
                                  "or a recording with joint torques (--wrench) or muscle activity")
@@ -907,7 +909,7 @@ def ocra_checklist(task: "TaskFile", posture: Mapping[str, PostureResult] | None
             force_s = ck["force_moderate"][-1][1]  # moderate force through the cycle
         elif lt.borg is not None and lt.borg >= 5:
             force_s = 24.0
-            notes.append("Borg >= 5 through the cycle: strong-force item at its top (> 10 %) [C]")
+            notes.append("Borg >= 5 through the cycle: strong-force item at its top (> 10 % of the cycle; a recalled score, see the appendix)")
         else:
             force_s = 0.0
             if lt.borg is None:

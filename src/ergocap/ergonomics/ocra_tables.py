@@ -1,7 +1,8 @@
 """Versioned OCRA tables (ISO 11228-3:2007 Annex C / EN 1005-5 and the updated OCRA method).
 
-Every table carries its source and a confidence tag, as in
-``shared/reference/ergonomics_tables.md`` §1:
+Every table ships here with its source and a confidence tag (the report prints both in
+its appendix, :func:`ergocap.ergonomics.report.write_html`; the body cites the short
+source and the appendix entry):
 
 - ``A``  seen verbatim in a public source and consistent with the thesis or a second source;
 - ``A-`` numbers agree with the thesis, the rule text is public, the numbers were not seen;
@@ -23,7 +24,22 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["Tagged", "PostureMovement", "OcraTables", "TABLES", "DEFAULT_VERSION", "get_tables"]
+__all__ = ["Tagged", "PostureMovement", "OcraTables", "TABLES", "DEFAULT_VERSION", "get_tables", "CONFIDENCE", "THESIS"]
+
+
+#: What each confidence tag means, in words (the report's appendix).
+CONFIDENCE = {
+    "A": "checked: the numbers appear in a public source and agree with the thesis or a second source",
+    "A-": "the numbers agree with the thesis and the rule is public; the numbers themselves were not seen in a "
+          "public copy of the standard",
+    "B": "the structure is public; the numbers come from the method's literature: check them against the "
+         "standard before relying on them",
+    "C": "recalled from the method's literature, low certainty: check them against the source before relying on them",
+}
+
+#: The thesis the methods come from.
+THESIS = ("G. Avallone, Preventing workers' musculoskeletal disorders with wearable inertial sensors: ergonomics "
+          "and modelling of physical human-robot interactions, PhD thesis, Università di Bologna, 2023")
 
 
 @dataclass(frozen=True)
@@ -34,17 +50,32 @@ class Tagged:
     ----------
     value : Any
     source : str
+        Full provenance (public sources, the standard, the thesis).
     confidence : str
-        ``"A"``, ``"A-"``, ``"B"`` or ``"C"`` (see the module docstring).
+        ``"A"``, ``"A-"``, ``"B"`` or ``"C"`` (see the module docstring, :data:`CONFIDENCE`).
+    short : str
+        Short citation for a report's body (default: ``source``).
+    ref : str
+        The report appendix entry that prints the table (``"A.1"``).
+    title : str
+        What the table is, for the appendix.
     """
 
     value: Any
     source: str
     confidence: str
+    short: str = ""
+    ref: str = ""
+    title: str = ""
 
     def cite(self) -> str:
-        """``"<source> [<confidence>]"`` for reports."""
-        return f"{self.source} [{self.confidence}]"
+        """Short citation and appendix entry, for a report's body (``"ISO 11228-3:2007 Annex C, appendix A.1"``)."""
+        s = self.short or self.source
+        return f"{s}, appendix {self.ref}" if self.ref else s
+
+    def provenance(self) -> str:
+        """Full source and what its confidence tag means, for the appendix."""
+        return f"{self.source}. Confidence {self.confidence}: {CONFIDENCE.get(self.confidence, '')}"
 
 
 @dataclass(frozen=True)
@@ -113,8 +144,8 @@ class OcraTables:
 
 _EPM = ("epmresearch.org, The OCRA index method "
         "(http://www.epmresearch.org/html/ocra-en/C-how_to_apply_the_OCRA_index-criteria_and_methods/the_OCRA_index_method.htm)")
-_THESIS_T12 = "thesis Table 12 (ISO 11228-3 [29]); " + _EPM
-_TABLES_MD = "shared/reference/ergonomics_tables.md"
+_ISO = "ISO 11228-3:2007 Annex C / EN 1005-5:2007"
+_THESIS_T12 = f"{_ISO} (force multiplier table; thesis Table 12); {_EPM}; {THESIS}"
 
 _FORCE = Tagged(
     {
@@ -124,8 +155,9 @@ _FORCE = Tagged(
         # Peak rule: peaks above 50 %MVC (Borg >= 5) for about 10 % of the cycle -> 0.01.
         "peak": {"mvc_pct": 50.0, "share": 0.10, "multiplier": 0.01},
     },
-    _THESIS_T12 + f"; {_TABLES_MD} §1.2",
-    "A-",
+    _THESIS_T12 + ". Linear interpolation between the columns is allowed by the method; the peak rule (FoM 0.01 "
+    "when the level exceeds 50 % for about 10 % of the cycle) is from the same page",
+    "A-", f"{_ISO}, force multiplier", "A.1", "Force multiplier FoM against the force level",
 )
 
 # Thesis Table 8: the first group (supination, wrist flexion/extension, hook/palmar grip)
@@ -136,16 +168,16 @@ _ISO_SCHEDULES = Tagged(
         "early": ((0.0, ">=", 1.0), (0.25, ">=", 0.70), (0.50, ">", 0.60), (0.80, ">", 0.50)),
         "late": ((0.0, ">=", 1.0), (0.50, ">", 0.70), (0.80, ">", 0.60)),
     },
-    "thesis Table 8 (ISO 11228-3:2007 [29]); shoulder on the first schedule: " + f"{_TABLES_MD} §1.3",
-    "B",
+    f"{_ISO} (posture multiplier, thesis Table 8); the shoulder on the first schedule; {THESIS}",
+    "B", f"{_ISO}, posture multiplier", "A.3", "Posture multiplier PoM against the share of the cycle",
 )
 _UPDATED_SCHEDULES = Tagged(
     {
         "early": ((0.0, ">=", 1.0), (0.25, ">=", 0.70), (0.50, ">", 0.60), (0.80, ">", 0.50)),
         "late": ((0.0, ">=", 1.0), (0.25, ">=", 0.70), (0.50, ">", 0.60), (0.80, ">", 0.50)),
     },
-    f"{_TABLES_MD} §1.3 (2007 update: one schedule for every joint); " + _EPM,
-    "B",
+    f"Occhipinti & Colombini 2007 update (one schedule for every joint), Ergonomics 50:1727; {_EPM}",
+    "B", "updated OCRA, posture multiplier", "A.3", "Posture multiplier PoM against the share of the cycle",
 )
 
 
@@ -168,30 +200,32 @@ def _movements(late: str) -> tuple[PostureMovement, ...]:
     )
 
 
-_THRESH_SRC = "thesis Table 8 and 3.1.1; shoulder thresholds " + f"{_TABLES_MD} §1.3"
+_THRESH_SRC = (f"{_ISO} (awkward postures; thesis Table 8 and 3.1.1); shoulder flexion >= 80°, abduction >= 45°, "
+               f"extension >= 20° from the OCRA manuals (Occhipinti & Colombini); {THESIS}")
 
 _RISK3 = Tagged(
     ((2.2, "green"), (3.5, "yellow"), (float("inf"), "red")),
-    "ISO 11228-3:2007 / EN 1005-5 bands; thesis 3.1.1 (<= 2.2 no risk, 2.3-3.5 low, > 3.5 high); "
-    f"{_TABLES_MD} §1.8",
-    "A",
+    f"{_ISO} risk bands (<= 2.2 acceptable, 2.3-3.5 borderline, > 3.5 not acceptable); thesis 3.1.1",
+    "A", f"{_ISO}, risk bands", "A.7", "OCRA risk bands",
 )
 _RISK5 = Tagged(
     ((2.2, "green"), (3.5, "yellow"), (4.5, "light_red"), (9.0, "red"), (float("inf"), "purple")),
-    f"ISO/TR 12295:2014; Colombini & Occhipinti 2017; {_TABLES_MD} §1.8",
-    "B",
+    "ISO/TR 12295:2014; Colombini & Occhipinti 2017 (five bands)",
+    "B", "ISO/TR 12295:2014, five bands", "A.7", "OCRA risk bands (five-band reading)",
 )
 _RECOVERY = Tagged(
     (1.00, 0.90, 0.80, 0.70, 0.60, 0.45, 0.25, 0.10, 0.00),
-    f"OCRA index recovery multiplier, {_TABLES_MD} §1.6 (values match the thesis); IBV FAQ id=12",
-    "A-",
+    f"{_ISO} recovery multiplier (values as in the thesis); concept: IBV, Ergo/IBV FAQ id=12; adequate recovery = "
+    "a work:recovery ratio of at least 5:1 within each hour",
+    "A-", f"{_ISO}, recovery multiplier", "A.5", "Recovery multiplier RcM against the hours without adequate recovery",
 )
 _ADDITIONAL = Tagged(
     ((0.0, ">=", 1.00), (0.25, ">=", 0.95), (0.50, ">", 0.90), (0.80, ">", 0.80)),
-    f"{_TABLES_MD} §1.5",
-    "B",
+    f"{_ISO} additional-factors multiplier; {_EPM}",
+    "B", f"{_ISO}, additional factors", "A.4", "Additional-factors multiplier AdM against the share of the cycle",
 )
-_KF = Tagged(30.0, f"{_EPM}; msdprevention.com ('base frequency of 30 actions per minute'); thesis Eq. 3", "A")
+_KF = Tagged(30.0, f"{_ISO}; {_EPM}; msdprevention.com ('base frequency of 30 actions per minute'); thesis Eq. 3", "A",
+             f"{_ISO}, constant of frequency", "A.8", "Reference frequency kf (actions per minute)")
 
 # Revised OCRA checklist item scores (§1.9); only what the index inputs can feed.
 _CHECKLIST = Tagged(
@@ -206,9 +240,10 @@ _CHECKLIST = Tagged(
         "duration": ((120.0, 0.5), (240.0, 0.75), (481.0, 1.0), (float("inf"), 1.5)),
         "bands": ((7.5, "green"), (11.0, "yellow"), (14.0, "light_red"), (22.5, "red"), (float("inf"), "purple")),
     },
-    "revised OCRA checklist: Colombini et al., Med Lav 2011;102; Regione Lombardia Tabella B.8 "
-    f"(recovery row [A]); {_TABLES_MD} §1.9 (item scores [B/C], duration [C])",
-    "B",
+    "revised OCRA checklist: Colombini et al., Med Lav 2011;102; Regione Lombardia guidelines, Tabella B.8 (recovery "
+    "multipliers, seen verbatim); item scores from the OCRA checklist manuals (epmresearch.org); the strong-force "
+    "and duration items are recalled values",
+    "B", "revised OCRA checklist (Colombini et al. 2011)", "A.9", "OCRA checklist item scores",
 )
 
 TABLES: dict[str, OcraTables] = {
@@ -217,20 +252,22 @@ TABLES: dict[str, OcraTables] = {
         title="ISO 11228-3:2007 Annex C / EN 1005-5:2007",
         kf=_KF,
         force=_FORCE,
-        posture_movements=Tagged(_movements("late"), _THRESH_SRC, "B"),
+        posture_movements=Tagged(_movements("late"), _THRESH_SRC, "B", f"{_ISO}, awkward postures", "A.3",
+                                 "Awkward postures and movements"),
         posture_schedules=_ISO_SCHEDULES,
         repetitiveness=Tagged(
             # same actions for >= 50 % of the cycle, or a cycle of 15 s or less -> 0.7
             {"rules": ((0.50, 15.0, 0.70),), "default": 1.0},
-            f"thesis 3.1.1 (ReM); {_TABLES_MD} §1.4",
-            "A-",
+            f"{_ISO} repetitiveness multiplier (0.7 when the same actions fill half the cycle or more, or the cycle "
+            "is 15 s or shorter); thesis 3.1.1",
+            "A-", f"{_ISO}, repetitiveness multiplier", "A.2", "Repetitiveness multiplier ReM",
         ),
         additional=_ADDITIONAL,
         recovery=_RECOVERY,
         duration=Tagged(
             ((120.0, 2.0), (240.0, 1.5), (481.0, 1.0), (float("inf"), 0.5)),
-            f"ISO 11228-3:2007 / EN 1005-5 coarse duration table, {_TABLES_MD} §1.7",
-            "B",
+            f"{_ISO} duration multiplier (coarse table)",
+            "B", f"{_ISO}, duration multiplier", "A.6", "Duration multiplier DuM against the net repetitive minutes",
         ),
         risk_bands_3=_RISK3,
         risk_bands_5=_RISK5,
@@ -241,13 +278,14 @@ TABLES: dict[str, OcraTables] = {
         title="Updated OCRA (Occhipinti & Colombini 2007, Ergonomics 50:1727; Med Lav 2008)",
         kf=_KF,
         force=_FORCE,
-        posture_movements=Tagged(_movements("late"), _THRESH_SRC, "B"),
+        posture_movements=Tagged(_movements("late"), _THRESH_SRC, "B", f"{_ISO}, awkward postures", "A.3",
+                                 "Awkward postures and movements"),
         posture_schedules=_UPDATED_SCHEDULES,
         repetitiveness=Tagged(
             # > 80 % same actions or CT < 8 s -> 0.70; 51-80 % or CT 8-15 s -> 0.85
             {"rules": ((0.80, 8.0 - 1e-9, 0.70), (0.51, 15.0, 0.85)), "default": 1.0},
-            f"Occhipinti & Colombini 2007 (Ergonomics 50:1727); {_TABLES_MD} §1.4",
-            "B",
+            "Occhipinti & Colombini 2007, Ergonomics 50:1727 (three-level repetitiveness multiplier)",
+            "B", "updated OCRA, repetitiveness multiplier", "A.2", "Repetitiveness multiplier ReM",
         ),
         additional=_ADDITIONAL,
         recovery=_RECOVERY,
@@ -255,8 +293,9 @@ TABLES: dict[str, OcraTables] = {
             ((60.0, 2.0), (120.0, 1.7), (180.0, 1.5), (240.0, 1.3), (300.0, 1.2), (360.0, 1.1),
              (420.0, 1.0), (480.0, 1.0), (540.0, 0.95), (600.0, 0.90), (660.0, 0.85), (720.0, 0.80),
              (float("inf"), 0.75)),
-            f"updated one-step-per-hour duration table (Occhipinti & Colombini 2007/2008), {_TABLES_MD} §1.7",
-            "C",
+            "updated one-step-per-hour duration table (Occhipinti & Colombini 2007/2008; Med Lav 2008 confirms one "
+            "step per hour, the values are recalled)",
+            "C", "updated OCRA, duration multiplier", "A.6", "Duration multiplier DuM against the net repetitive minutes",
         ),
         risk_bands_3=_RISK3,
         risk_bands_5=_RISK5,

@@ -11,8 +11,8 @@ import numpy as np
 
 __all__ = ["RULA_A", "RULA_B", "RULA_C", "REBA_A", "REBA_B", "REBA_C", "SOURCE"]
 
-SOURCE = ("McAtamney & Corlett 1993 (RULA), Hignett & McAtamney 2000 (REBA); tables from "
-          "shared/reference/rula_reba_tables.json, ergonomics_tables.md §2-3 [A]")
+SOURCE = ("McAtamney & Corlett 1993, Applied Ergonomics 24:91-99 (RULA); Hignett & McAtamney 2000, Applied Ergonomics "
+          "31:201-205 (REBA); tables cross-checked against the published worksheets and two public implementations")
 
 #: [upper arm 1-6][lower arm 1-3][wrist 1-4][twist 1-2]
 RULA_A = np.array([[[[1, 2], [2, 2], [2, 3], [3, 3]], [[2, 2], [2, 2], [3, 3], [3, 3]], [[2, 3], [3, 3], [3, 3], [4, 4]]], [[[2, 3], [3, 3], [3, 4], [4, 4]], [[3, 3], [3, 3], [3, 4], [4, 4]], [[3, 4], [4, 4], [4, 4], [5, 5]]], [[[3, 3], [4, 4], [4, 4], [5, 5]], [[3, 4], [4, 4], [4, 4], [5, 5]], [[4, 4], [4, 4], [4, 5], [5, 5]]], [[[4, 4], [4, 4], [4, 5], [5, 5]], [[4, 4], [4, 4], [4, 5], [5, 5]], [[4, 4], [4, 5], [5, 5], [6, 6]]], [[[5, 5], [5, 5], [5, 6], [6, 7]], [[5, 6], [6, 6], [6, 7], [7, 7]], [[6, 6], [6, 7], [7, 7], [7, 8]]], [[[7, 7], [7, 7], [7, 8], [8, 9]], [[8, 8], [8, 8], [8, 9], [9, 9]], [[9, 9], [9, 9], [9, 9], [9, 9]]]], dtype=np.int8)
