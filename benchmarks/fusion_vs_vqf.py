@@ -113,7 +113,8 @@ def _broad(repeats: int) -> list[dict]:
             key = f"{mode}_{'offline' if off else 'online'}"
             row[key] = {"ours": [e_o.total_deg, e_o.heading_deg, e_o.inclination_deg], "vqf": [e_p.total_deg, e_p.heading_deg,
                         e_p.inclination_deg], "heading_offset_deg": e_o.heading_offset_deg,
-                        "mag_disturbed_fraction": float(res.mag_disturbed.mean())}
+                        "mag_disturbed_fraction": float(res.mag_disturbed.mean()),
+                        "mag": res.magnetic_summary()[rec.sensor_ids[0]] if mode == "9d" else None}
         t = time.perf_counter()
         mres = calibrate_magnetometer(rec)
         row["mag_fit_s"] = time.perf_counter() - t

@@ -69,13 +69,34 @@ def test_loads_bad_wrench_file_is_a_named_error(cal, tmp_path):
     assert "bad.csv" in r.output and "line 3" in r.output and "fy_N" in r.output
 
 
-def test_limits_json_lists_table9():
+def test_limits_json_lists_table9_and_the_torque_limits():
     r = runner.invoke(app, ["limits", "--json"])
     assert r.exit_code == 0, r.output
-    rows = json.loads(r.stdout)
+    d = json.loads(r.stdout)
+    rows = d["activities"]
     assert len(rows) == 11
     assert {"activity", "mean_N", "sd_N", "fb_N"} <= set(rows[0])
     assert rows[1]["activity"] == "Arm work, sitting: upwards" and abs(rows[1]["fb_N"] - 50) < 0.5
+    # the torque limits without --height-m: at the default stature, and it says so
+    assert d["stature"] == {"height_m": 1.75, "given": False, "note": "default stature 1.75 m (--height-m not given)"}
+    assert d["joint_torque_limits_Nm"]["shoulder_flexion"] == pytest.approx(17.9025, abs=1e-3)
     r = runner.invoke(app, ["limits", "--json", "--height-m", "1.72"])
-    rows = json.loads(r.stdout)
-    assert rows[1]["joint_torques_Nm"]["shoulder_flexion"] == pytest.approx(-21.844, abs=1e-3)
+    d = json.loads(r.stdout)
+    assert d["activities"][1]["joint_torques_Nm"]["shoulder_flexion"] == pytest.approx(-21.844, abs=1e-3)
+    assert d["stature"]["given"] and d["stature"]["height_m"] == 1.72
+
+
+def test_limits_table_goes_to_stdout_in_full(tmp_path):
+    """``ergocap limits > f.txt``: the tables are results (stdout), tab-separated and whole when not a terminal."""
+    import subprocess
+    import sys
+
+    f = tmp_path / "f.txt"
+    with f.open("w") as fh:
+        r = subprocess.run([sys.executable, "-m", "ergocap", "limits"], stdout=fh, stderr=subprocess.PIPE, text=True)
+    assert r.returncode == 0, r.stderr
+    lines = f.read_text().splitlines()
+    assert "activity\tmean N\tSD N\tF_B N\tprinted" in lines
+    assert "Arm work, sitting: pushing without trunk support\t78.0\t42.7\t62.0\t62" in lines
+    assert "shoulder flexion\t17.90" in lines
+    assert "default stature" in r.stderr and "…" not in f.read_text()

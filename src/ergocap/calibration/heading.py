@@ -63,9 +63,9 @@ class HeadingAlignment:
         Per sensor, the dip's standard deviation over the take (grows with magnetic
         disturbance, magnetometer error and fast motion).
     disturbed_fraction : dict of str to float
-        Per sensor, fraction of samples VQF detected as magnetically disturbed. Reported,
-        not judged: VQF accepts a field reference only after ~20 s of steady field, so in
-        shorter takes it reports "disturbed" throughout (every DOT trial here).
+        Per sensor, fraction of samples VQF detected as magnetically disturbed once it had
+        a field reference (:attr:`ergocap.fusion.FusionResult.mag_reference_pending`).
+        Reported, not judged.
     dip_spread_deg : float
         Largest minus smallest ``dip_deg`` over the sensors.
     consistent : bool

@@ -24,7 +24,10 @@ from rich.console import Console
 from ..errors import ErgocapError, UsageError
 
 __all__ = ["console", "out", "fail", "errors", "note", "warn", "pipeline", "parse_trial_spec", "write_angles",
-           "emit_table", "EXIT_CODES"]
+           "emit_table", "emit_json", "JSON_HELP", "EXIT_CODES"]
+
+#: Help of the ``--json`` flag every command has.
+JSON_HELP = "Print the result as JSON on stdout (diagnostics stay on stderr)."
 
 # soft_wrap: an error message is one line whatever the terminal width (paths stay greppable).
 console = Console(stderr=True, soft_wrap=True)
@@ -137,3 +140,12 @@ def emit_table(title: str, columns: list[str], rows: list[list[str]]) -> None:
     typer.echo("\t".join(columns))
     for r in rows:
         typer.echo("\t".join(r))
+
+
+def emit_json(obj: Any) -> None:
+    """A result as JSON on stdout (NaN as null, numpy as lists: :func:`ergocap.io.jsonable.jsonable`)."""
+    import json
+
+    from ..io.jsonable import jsonable
+
+    typer.echo(json.dumps(jsonable(obj), indent=2))

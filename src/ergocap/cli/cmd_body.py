@@ -6,9 +6,8 @@ from pathlib import Path
 from typing import Optional
 
 import typer
-from rich.table import Table
 
-from ._common import console, errors, note, parse_trial_spec, pipeline, warn, write_angles
+from ._common import JSON_HELP, emit_json, emit_table, errors, note, parse_trial_spec, pipeline, warn, write_angles
 from .main import app
 
 _HEADING_HELP = ("Heading method for every trial: none, vqf9d (re-fuse raw acc/gyr/mag online, all IMUs in one "
@@ -27,6 +26,7 @@ def calibrate_body(
     accelerometer: bool = typer.Option(False, "--accelerometer-up", help="Take the vertical from the accelerometer instead of the fusion frame."),
     heading: Optional[str] = typer.Option(None, "--heading-alignment", help=_HEADING_HELP),
     output: Path = typer.Option(..., "-o", "--output", help="Calibration JSON to write."),
+    as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
 ) -> None:
     """Sensor-to-segment calibration from static poses and functional movements."""
     from ..calibration import MOVEMENTS, POSES
@@ -46,16 +46,23 @@ def calibrate_body(
             warn(n)
         output.parent.mkdir(parents=True, exist_ok=True)
         cal.save(output)
-    t = Table(title=f"body calibration → {output} ({cal.domain.describe()})")
-    for c in ("segment", "method", "static spread °", "planarity", "change °"):
-        t.add_column(c)
+    note(f"body calibration → {output} ({cal.domain.describe()})")
+    quality = {}
+    rows = []
     for seg, sc in cal.segments.items():
         q = sc.quality
         st = q.get("static", q)
-        plan = [f"{v['planarity']:.3f}" for k, v in q.items() if isinstance(v, dict) and "planarity" in v]
-        t.add_row(seg, sc.method, f"{st.get('spread_deg', float('nan')):.2f}", " ".join(plan) or "-",
-                  f"{q['change_deg']:.1f}" if "change_deg" in q else "-")
-    console.print(t)
+        plan = {k: v["planarity"] for k, v in q.items() if isinstance(v, dict) and "planarity" in v}
+        quality[seg] = {"method": sc.method, "static_spread_deg": st.get("spread_deg"), "planarity": plan,
+                        "change_deg": q.get("change_deg")}
+        rows.append([seg, sc.method, f"{st.get('spread_deg', float('nan')):.2f}",
+                     " ".join(f"{v:.3f}" for v in plan.values()) or "-",
+                     f"{q['change_deg']:.1f}" if "change_deg" in q else "-"])
+    if as_json:
+        emit_json({"calibration": str(output), "domain": cal.domain.describe(), "segments": quality})
+    else:
+        emit_table(f"body calibration → {output}", ["segment", "method", "static spread °", "planarity", "change °"],
+                   rows)
 
 
 @app.command("kinematics")
@@ -70,6 +77,7 @@ def kinematics(
     plot: Optional[Path] = typer.Option(None, "--plot", help="PNG plot of the joint angles."),
     height_m: Optional[float] = typer.Option(None, "--height-m", help="Override the stature of the calibration."),
     live: bool = typer.Option(False, "--live", help=_LIVE_HELP),
+    as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
 ) -> None:
     """Joint angles and segment positions of a trial (in the calibration's heading frame)."""
     with errors():
@@ -85,10 +93,21 @@ def kinematics(
             res = p.kinematics(rec)
         write_angles(res, p.body, output, positions, bvh, mot, plot, title=trial.name)
     gaps = int((~res.valid).sum())
-    console.print(
-        f"{res.time_s.size} frames, {len(res.angle_names)} angles → {output}"
-        + (f" ([yellow]{gaps} sensor-samples missing, written as empty cells[/])" if gaps else "")
-    )
+    note(f"{res.time_s.size} frames, {len(res.angle_names)} angles → {output}"
+         + (f" ({gaps} sensor-samples missing, written as empty cells)" if gaps else ""))
+    if as_json:
+        import numpy as np
+
+        deg = np.degrees(res.angles_rad)
+        ok = np.isfinite(deg)
+        emit_json({"output": str(output), "frames": int(res.time_s.size), "duration_s": float(res.time_s[-1] - res.time_s[0])
+                   if res.time_s.size else 0.0, "missing_sensor_samples": gaps,
+                   "angles_deg": {n: {"min": float(np.min(deg[ok[:, i], i])) if ok[:, i].any() else None,
+                                      "max": float(np.max(deg[ok[:, i], i])) if ok[:, i].any() else None,
+                                      "missing_frames": int((~ok[:, i]).sum())}
+                                  for i, n in enumerate(res.angle_names)},
+                   "files": {k: str(v) for k, v in (("positions", positions), ("bvh", bvh), ("mot", mot), ("plot", plot))
+                             if v is not None}})
 
 
 def _report_live(run) -> None:

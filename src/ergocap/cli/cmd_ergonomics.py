@@ -11,7 +11,7 @@ import typer
 
 from ..errors import InputError, UsageError
 from ..io.jsonable import jsonable
-from ._common import console, emit_table, errors, note, pipeline
+from ._common import emit_table, errors, note, pipeline
 from .main import app
 
 
@@ -81,7 +81,8 @@ def assess_cmd(
                                                     "to the external wrench (ergocap loads --external), which the force "
                                                     "multiplier uses."),
     torque_limits: Optional[Path] = typer.Option(None, "--torque-limits", help="TOML of joint-torque limits (N·m) by torque name."),
-    summary: Optional[Path] = typer.Option(None, "--json", help="Also write the summary as JSON."),
+    summary: Optional[Path] = typer.Option(None, "--json", help="Also write the summary as JSON to this file "
+                                           "(`-`: to stdout, instead of the verdict lines)."),
     live: bool = typer.Option(False, "--live", help="Run the take frame by frame through the live service's path "
                               "(ergocap serve, sources aside): its stages give the assessment."),
 ) -> None:
@@ -113,13 +114,21 @@ def assess_cmd(
                 note(f"note: {n}")
         output.parent.mkdir(parents=True, exist_ok=True)
         write_html(ass, output)
-        if summary is not None:
+        to_stdout = summary is not None and str(summary) == "-"
+        if summary is not None and not to_stdout:
             summary.parent.mkdir(parents=True, exist_ok=True)
             summary.write_text(summary_json(ass))
-    verdict, drivers = ass.verdict()
-    console.print(f"verdict [bold]{verdict}[/] → {output}")
+    note(f"report → {output}" + (f", summary → {summary}" if summary is not None and not to_stdout else ""))
+    if to_stdout:
+        typer.echo(summary_json(ass))
+        return
+    verdict, drivers = ass.verdict()  # the result: on stdout
+    typer.echo(f"verdict {verdict}")
     for d in drivers:
-        console.print(f"  {d}")
+        typer.echo(f"  {d}")
+    nm = ass.not_measured()
+    if nm["regions"]:
+        typer.echo("  not measured: " + "; ".join(nm["regions"]))
 
 
 def _torques_from_csv(path: Path, external: Optional[Path] = None) -> dict[str, Any]:

@@ -43,7 +43,16 @@ class FusionResult:
         ``source["ecs"]``, ``source["fusion"]`` describe it. The kinematics stage takes
         it as it is.
     mag_disturbed : numpy.ndarray of bool, shape (N, S)
-        VQF's magnetic disturbance detection per sample (all False in 6D).
+        VQF's magnetic disturbance detection per sample, once the filter has a magnetic
+        reference (all False in 6D). VQF's own flag (``magDistDetected``) also reads True
+        from the start until it accepts its first reference field, which needs the
+        sensor to turn (at least ``magNewMinGyr`` = 20°/s for ``magNewFirstTime`` = 5 s
+        of a consistent field): a take that starts at rest is "disturbed" for as long
+        as it rests (48 s, 26 % of BROAD's undisturbed trial 02). Those samples are
+        :attr:`mag_reference_pending`, not disturbed (docs/validation.md, "Fusion on BROAD").
+    mag_reference_pending : numpy.ndarray of bool, shape (N, S)
+        Samples before the online filter accepted its first magnetic reference (all
+        False offline, whose backward pass has one from the start, and in 6D).
     rest : numpy.ndarray of bool, shape (N, S)
         Rest detected (gyroscope bias is being estimated).
     bias_rad_s : numpy.ndarray, shape (N, S, 3)
@@ -60,6 +69,21 @@ class FusionResult:
     bias_rad_s: NDArray[np.float64]
     invalid: NDArray[np.bool_]
     saturated: NDArray[np.bool_]
+    mag_reference_pending: NDArray[np.bool_] | None = None
+
+    def magnetic_summary(self) -> dict[str, Any]:
+        """Per sensor: when the magnetic reference was acquired and the share of samples disturbed after it."""
+        out: dict[str, Any] = {}
+        rate = self.recording.rate_hz
+        pend = self.mag_reference_pending if self.mag_reference_pending is not None else np.zeros_like(self.mag_disturbed)
+        for j, sid in enumerate(self.recording.sensor_ids):
+            n_p = int(pend[:, j].sum())
+            after = ~pend[:, j]
+            out[sid] = {"reference_acquired_s": None if n_p == len(pend) else n_p / rate,
+                        "disturbed_fraction_after_reference": float(self.mag_disturbed[after, j].mean()) if after.any()
+                        else None,
+                        "vqf_flag_fraction": float((self.mag_disturbed[:, j] | pend[:, j]).mean())}
+        return out
 
 
 def _saturated(a: np.ndarray, full_scale: float | None, run: int = 3, min_ratio: float = 4.0) -> np.ndarray:
@@ -148,7 +172,8 @@ def fuse(rec: Recording, mode: str = "9d", offline: bool = False, params: dict[s
     Ts = 1.0 / rec.rate_hz
     # Per-sensor outputs are stacked at the end (a view for one sensor): copying
     # VQF's arrays into preallocated (N, S, ...) buffers costs more than the checks.
-    cols: dict[str, list[np.ndarray]] = {k: [] for k in ("quat", "mag_dist", "rest", "bias", "invalid", "saturated")}
+    cols: dict[str, list[np.ndarray]] = {k: [] for k in ("quat", "mag_dist", "rest", "bias", "invalid", "saturated",
+                                                         "pending")}
     for j in range(s):
         gyr, acc, mag, gbad, abad, mbad = prepare_block(rec.gyr[:, j], rec.acc[:, j], rec.mag[:, j] if use_mag else None)
         if gbad.all():
@@ -173,13 +198,21 @@ def fuse(rec: Recording, mode: str = "9d", offline: bool = False, params: dict[s
         if gbad.any():
             q[gbad] = np.nan
         cols["quat"].append(q)
-        cols["mag_dist"].append(out["magDistDetected"] if use_mag else np.zeros(n, bool))
+        flag = np.asarray(out["magDistDetected"], bool) if use_mag else np.zeros(n, bool)
+        # Until the online filter accepts its first reference field its flag is its initial
+        # True ("no reference yet"), not a disturbance: the first False marks the acceptance.
+        ok = np.flatnonzero(~flag)
+        pending = np.zeros(n, bool)
+        if use_mag and not offline:
+            pending[: ok[0] if ok.size else n] = True
+        cols["mag_dist"].append(flag & ~pending)
+        cols["pending"].append(pending)
         cols["rest"].append(out["restDetected"])
         cols["bias"].append(out["bias"])
         cols["invalid"].append(gbad | abad | mbad)
         cols["saturated"].append(_saturated(gyr, fs.get("gyr"), min_ratio=4.0) | _saturated(acc, fs.get("acc"), min_ratio=1.5))
     st = {k: (v[0][:, None] if s == 1 else np.stack(v, axis=1)) for k, v in cols.items()}
-    quat, mag_dist, rest, bias, invalid, saturated = (st[k] for k in cols)
+    quat, mag_dist, rest, bias, invalid, saturated, pending = (st[k] for k in cols)
     source = dict(rec.source)
     source["ecs"] = "ENU" if use_mag else "VQF6D"  # 6D: z up, heading of the first samples
     # 9D: every sensor fused against gravity and magnetic north, the frame the vqf9d
@@ -187,5 +220,7 @@ def fuse(rec: Recording, mode: str = "9d", offline: bool = False, params: dict[s
     earth = EarthFrame("vqf9d_offline" if offline else "vqf9d", "ENU") if use_mag else EarthFrame("sensor", "ENU")
     source["fusion"] = {"filter": "vqf", "mode": mode, "offline": offline, "params": params,
                         "n_invalid": int(invalid.sum()), "n_saturated": int(saturated.sum()),
-                        "mag_disturbed_fraction": float(mag_dist.mean()) if use_mag else None}
-    return FusionResult(replace(rec, quat=quat, source=source, earth=earth), mag_dist, rest, bias, invalid, saturated)
+                        "mag_disturbed_fraction": float(mag_dist.mean()) if use_mag else None,
+                        "mag_reference_pending_fraction": float(pending.mean()) if use_mag else None}
+    return FusionResult(replace(rec, quat=quat, source=source, earth=earth), mag_dist, rest, bias, invalid, saturated,
+                        pending)
