@@ -109,3 +109,17 @@ def test_the_ferraris_session_is_deg_s(shared_data, tmp_path):
     r = runner.invoke(app, ["fuse", str(f), "--mode", "6d", "--rate-hz", "102.4", "--gyr-unit", "deg/s",
                             "-o", str(tmp_path / "q.csv")])
     assert r.exit_code == 0, r.output
+
+
+def test_the_pendulum_static_session_names_its_own_rate_option(tmp_path):
+    """The issue: a static session without time_s asked for --rate-hz, an option calibrate-imu pendulum does not have."""
+    for ax in "xyz":
+        r = runner.invoke(app, ["pendulum", "simulate", str(tmp_path / f"{ax}.csv"), "--axis", ax, "--duration-s", "8"])
+        assert r.exit_code == 0, r.output
+    r = runner.invoke(app, ["pendulum", "simulate-static", str(tmp_path / "s.csv")])
+    assert r.exit_code == 0, r.output
+    rows = (tmp_path / "s.csv").read_text().splitlines()
+    (tmp_path / "s_notime.csv").write_text("\n".join(",".join(x.split(",")[1:]) for x in rows) + "\n")
+    r = runner.invoke(app, ["calibrate-imu", "pendulum", *(str(tmp_path / f"{a}.csv") for a in "xyz"),
+                            "--static", str(tmp_path / "s_notime.csv"), "-o", str(tmp_path / "cal.json")])
+    assert r.exit_code == 2 and "--static-rate-hz" in r.output and "(--rate-hz" not in r.output, r.output

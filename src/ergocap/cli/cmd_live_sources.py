@@ -29,6 +29,7 @@ def simulate_suit(
     faults: str = typer.Option("none", "--faults", help="none, standard, or loss=0.1,reorder=0.05,duplicate=..,nan=..,nonunit=..,oversize=..,malformed=..,stop=SENSOR@T0-T1,seed=N."),
     name: str = typer.Option("ergocap-sim", "--name", help="LSL stream name (worker i gets NAME-i when several)."),
     wait_s: float = typer.Option(10.0, "--wait", help="motion-sdk / lsl: seconds to wait for a client before sending."),
+    as_json: bool = typer.Option(False, "--json", help="The summary is JSON on stdout (always; accepted like every command's --json)."),
 ) -> None:
     """Send simulated 17-IMU suits to 127.0.0.1 for tests and load; prints a JSON summary."""
     from ..live.sources.faults import FaultInjector, parse_faults, wire_garbage
@@ -136,6 +137,7 @@ def record(
     output: Path = typer.Option(..., "-o", "--output", help="Recording folder (created; an existing one is continued)."),
     duration_s: Optional[float] = typer.Option(None, "--duration", help="Seconds to record (default: until interrupted)."),
     rotate_min: float = typer.Option(10.0, "--rotate-min", help="Start a new part file every N minutes."),
+    as_json: bool = typer.Option(False, "--json", help="The start line is JSON on stdout (always; accepted like every command's --json)."),
 ) -> None:
     """Record a live source to disk (append-only, survives SIGKILL) without the pipeline."""
     from ..live.recorder import Recorder
@@ -186,6 +188,7 @@ def export_recording(
     directory: Path = typer.Argument(..., metavar="DIR", help="Live recording folder."),
     output: Path = typer.Option(..., "-o", "--output", help="trial.parquet (opens with every batch command)."),
     worker: Optional[str] = typer.Option(None, "--worker", help="Worker to export (needed when there are several)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON on stdout."),
 ) -> None:
     """Export one worker of a live recording as a Parquet take for the batch commands."""
     from ..io import write_recording_parquet
@@ -204,3 +207,9 @@ def export_recording(
         f"worker {r.source['worker']}: {r.n_samples} samples × {len(r.sensor_ids)} sensors at {r.rate_hz:.1f} Hz → {output}"
         + (f" ({gaps} sensor-samples missing, {r.source['duplicates']} duplicates dropped)" if gaps or r.source["duplicates"] else "")
     )
+    if as_json:
+        from ._common import emit_json
+
+        emit_json({"output": str(output), "worker": r.source["worker"], "samples": r.n_samples,
+                   "sensors": list(r.sensor_ids), "rate_hz": r.rate_hz, "missing_sensor_samples": gaps,
+                   "duplicates_dropped": r.source["duplicates"]})

@@ -17,7 +17,6 @@ from typing import Optional
 
 import numpy as np
 import typer
-from rich.table import Table
 
 from ..imu_calibration.dynamic import (
     THESIS_ACCELEROMETER, THESIS_GYROSCOPE, PendulumTrial, calibrate_pendulum, simulate_static_session,
@@ -29,7 +28,7 @@ from ..imu_calibration.pendulum_identify import identify_pendulum, read_angles_c
 from ..io.recording import InputError
 from .cmd_imu import imu_app
 from ..errors import ErgocapError
-from ._common import console
+from ._common import JSON_HELP, emit_json, emit_table, note
 from ._common import fail as _fail
 from .main import app
 
@@ -55,18 +54,17 @@ def model_cmd(
     if as_json:
         typer.echo(json.dumps(d, indent=2))
         return
-    t = Table(title=f"pendulum ({cfg.source})")
-    for c in ("part", "mass kg", "centre from pivot mm", "I_cm kg·m²", "I_pivot kg·m²", "formula"):
-        t.add_column(c)
+    rows = []
     if geo is not None:
         for p in geo.parts:
-            t.add_row(p.name, f"{p.mass_kg:.3f}", f"{1e3 * p.center_m:.1f}", f"{p.inertia_cm_kgm2:.4e}",
-                      f"{p.inertia_pivot_kgm2:.5f}", p.formula)
-        t.add_row("total (Table 2)", f"{geo.mass_kg:.3f}", f"{1e3 * geo.zg_m:.1f} (z_g)", f"{geo.inertia_cm_kgm2:.4e}",
-                  f"{geo.inertia_pivot_kgm2:.5f}", "")
-    t.add_row("used", f"{cfg.mass_kg:.3f}", f"{1e3 * cfg.zg_m:.1f} (z_g)", "", f"{cfg.inertia_kgm2:.5f}",
-              f"r={1e3 * cfg.pivot_radius_m:g} mm, 1/ω0={1 / cfg.omega0_rad_s:g} s/rad, L={1e3 * cfg.imu_distance_m:.1f} mm")
-    console.print(t)
+            rows.append([p.name, f"{p.mass_kg:.3f}", f"{1e3 * p.center_m:.1f}", f"{p.inertia_cm_kgm2:.4e}",
+                         f"{p.inertia_pivot_kgm2:.5f}", p.formula])
+        rows.append(["total (Table 2)", f"{geo.mass_kg:.3f}", f"{1e3 * geo.zg_m:.1f} (z_g)", f"{geo.inertia_cm_kgm2:.4e}",
+                     f"{geo.inertia_pivot_kgm2:.5f}", ""])
+    rows.append(["used", f"{cfg.mass_kg:.3f}", f"{1e3 * cfg.zg_m:.1f} (z_g)", "", f"{cfg.inertia_kgm2:.5f}",
+                 f"r={1e3 * cfg.pivot_radius_m:g} mm, 1/ω0={1 / cfg.omega0_rad_s:g} s/rad, L={1e3 * cfg.imu_distance_m:.1f} mm"])
+    emit_table(f"pendulum ({cfg.source})",
+               ["part", "mass kg", "centre from pivot mm", "I_cm kg·m²", "I_pivot kg·m²", "formula"], rows)
     typer.echo(f"mass_kg={cfg.mass_kg:.6g} zg_m={cfg.zg_m:.6g} inertia_kgm2={cfg.inertia_kgm2:.6g}")
 
 
@@ -96,6 +94,7 @@ def simulate_cmd(
     encoder_noise_rad: float = typer.Option(1e-3, "--encoder-noise-rad",
                                             help="White angle noise before quantisation (rad)."),
     seed: int = typer.Option(0, "--seed"),
+    as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
 ) -> None:
     """Simulate one mounting: encoder angle and raw IMU with Table 4-like sensor errors; truth in OUT.truth.json."""
     if axis not in ("x", "y", "z"):
@@ -123,13 +122,17 @@ def simulate_cmd(
         "encoder_counts_per_rev": encoder_cpr, "encoder_noise_rad": encoder_noise_rad,
         "accelerometer": A.to_dict(), "gyroscope": G.to_dict(),
     }, indent=2))
-    console.print(f"{tr.time_s.size} samples ({axis} mounting) → {output}; truth → {truth_path}")
+    note(f"{tr.time_s.size} samples ({axis} mounting) → {output}; truth → {truth_path}")
+    if as_json:
+        emit_json({"output": str(output), "truth": str(truth_path), "samples": int(tr.time_s.size), "axis": axis,
+                   "rate_hz": rate_hz})
 
 
 @pendulum_app.command("simulate-static")
 def simulate_static_cmd(
     output: Path = typer.Argument(..., metavar="OUT.csv", help="time_s,acc_x..z,gyr_x..z (raw counts)."),
     seed: int = typer.Option(0, "--seed"),
+    as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
 ) -> None:
     """Simulate a static 6-position + 3-rotation session with the Table 4 errors; sections → OUT.sections.json."""
     A = SensorErrorModel(**THESIS_ACCELEROMETER, unit="m/s^2", raw_unit="LSB")
@@ -141,14 +144,17 @@ def simulate_static_cmd(
                fmt=["%.4f"] + ["%d"] * 6)
     sec_path = output.with_suffix(".sections.json")
     sec_path.write_text(json.dumps({k: {"start": a, "end": b} for k, (a, b) in sections.items()}, indent=2))
-    console.print(f"{rec.n_samples} samples → {output}; sections → {sec_path}")
+    note(f"{rec.n_samples} samples → {output}; sections → {sec_path}")
+    if as_json:
+        emit_json({"output": str(output), "sections": str(sec_path), "samples": rec.n_samples, "rate_hz": rec.rate_hz})
 
 
 @pendulum_app.command("identify")
 def identify_cmd(
     angles: Path = typer.Argument(..., metavar="ANGLES.csv", help="Columns time_s,angle_rad (from the hanging rest)."),
     config: Optional[Path] = typer.Option(None, "--config", metavar="PENDULUM.toml", help="Overrides of Table 2."),
-    json_out: Optional[Path] = typer.Option(None, "--json", metavar="OUT.json", help="Write the result as JSON."),
+    json_out: Optional[Path] = typer.Option(None, "--json", metavar="OUT.json", help="Write the result as JSON to this "
+                                            "file (`-`: to stdout, instead of the table)."),
 ) -> None:
     """Identify rho, eta and z_g (grey-box fit of Eq. 8) and compare with the viscous-only Eq. 9."""
     try:
@@ -158,18 +164,19 @@ def identify_cmd(
     except ErgocapError as e:
         _fail(str(e), e.exit_code)
     d = res.to_dict() | {"source": str(angles)}
+    if json_out is not None and str(json_out) == "-":
+        emit_json(d)
+        return
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps(d, indent=2))
-    tab = Table(title=f"pendulum identification ({angles.name}, {res.n_samples} samples, {res.duration_s:.1f} s)")
-    for c in ("parameter", "value", "std. uncertainty"):
-        tab.add_column(c)
-    tab.add_row("rho", f"{res.rho:.4f}", f"{res.rho_u:.2g}")
-    tab.add_row("eta N·m·s", f"{res.eta_Nms:.3e}", f"{res.eta_u_Nms:.2g}")
-    tab.add_row("z_g mm", f"{1e3 * res.zg_m:.3f}", f"{1e3 * res.zg_u_m:.2g}")
-    tab.add_row("MSE full rad²", f"{res.mse_full_rad2:.3e}", "")
-    tab.add_row("MSE viscous only rad²", f"{res.mse_viscous_only_rad2:.3e}", "")
-    console.print(tab)
+        note(f"pendulum → {json_out}")
+    emit_table(f"pendulum identification ({angles.name}, {res.n_samples} samples, {res.duration_s:.1f} s)",
+               ["parameter", "value", "std. uncertainty"],
+               [["rho", f"{res.rho:.4f}", f"{res.rho_u:.2g}"], ["eta N·m·s", f"{res.eta_Nms:.3e}", f"{res.eta_u_Nms:.2g}"],
+                ["z_g mm", f"{1e3 * res.zg_m:.3f}", f"{1e3 * res.zg_u_m:.2g}"],
+                ["MSE full rad²", f"{res.mse_full_rad2:.3e}", ""],
+                ["MSE viscous only rad²", f"{res.mse_viscous_only_rad2:.3e}", ""]])
 
 
 def _read_trial(path: Path, axis: str) -> PendulumTrial:
@@ -200,6 +207,7 @@ def calibrate_pendulum_cmd(
                                                    help="Sample rate of the static session if it has no time_s column."),
     window_s: float = typer.Option(20.0, "--window-s", help="Seconds after each release used."),
     sensor_id: str = typer.Option("imu", "--sensor-id"),
+    as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
 ) -> None:
     """Dynamic pendulum calibration (thesis 1.6): trials CSV time_s,angle_rad,acc_x..z,gyr_x..z in raw counts."""
     try:
@@ -233,7 +241,8 @@ def calibrate_pendulum_cmd(
         if static is not None:
             from ..imu_calibration.session import read_sections, read_session_csv
 
-            srec = read_session_csv(static, rate_hz=static_rate_hz, acc_unit="LSB", gyr_unit="LSB")
+            srec = read_session_csv(static, rate_hz=static_rate_hz, acc_unit="LSB", gyr_unit="LSB",
+                                    rate_option="--static-rate-hz")
             sec = read_sections(sections, srec.n_samples) if sections is not None else None
             ga, gg = static_first_guess(srec, sec, cfg.g_m_s2)
             guess = f"calibrate_static on {static} (Eq. 12-13)"
@@ -257,14 +266,18 @@ def calibrate_pendulum_cmd(
     cal = out.calibration(sensor_id, src)
     output.parent.mkdir(parents=True, exist_ok=True)
     cal.save(output)
-    tab = Table(title=f"pendulum calibration → {output}")
-    for c in ("instrument", "k (LSB/unit)", "b (LSB)", "θyz θzy θzx (mrad)"):
-        tab.add_column(c)
-    for name, m in (("accelerometer", out.accelerometer), ("gyroscope", out.gyroscope)):
-        tab.add_row(name, " ".join(f"{v:.2f}±{u:.2g}" for v, u in zip(m.scale, m.scale_u)),
-                    " ".join(f"{v:.2f}±{u:.2g}" for v, u in zip(m.bias, m.bias_u)),
-                    " ".join(f"{1e3 * v:.2f}±{1e3 * u:.2g}" for v, u in zip(m.thetas, m.theta_u)))
-    console.print(tab)
-    console.print("mounting errors (ξ, β, γ) °: " + "; ".join(
-        f"{k}: " + ", ".join(f"{math.degrees(v):.2f}" for v in a) for k, a in out.mounting_error_rad.items()))
-    console.print(f"first guess: {guess}")
+    note(f"pendulum calibration → {output}; first guess: {guess}")
+    mounting = {k: [math.degrees(v) for v in a] for k, a in out.mounting_error_rad.items()}
+    if as_json:
+        emit_json({"calibration": str(output), "first_guess": guess, "mounting_error_deg": mounting,
+                   **{name: {"scale": m.scale, "scale_u": m.scale_u, "bias": m.bias, "bias_u": m.bias_u,
+                             "thetas_rad": m.thetas, "thetas_u_rad": m.theta_u}
+                      for name, m in (("accelerometer", out.accelerometer), ("gyroscope", out.gyroscope))}})
+        return
+    emit_table(f"pendulum calibration → {output}", ["instrument", "k (LSB/unit)", "b (LSB)", "θyz θzy θzx (mrad)"],
+               [[name, " ".join(f"{v:.2f}±{u:.2g}" for v, u in zip(m.scale, m.scale_u)),
+                 " ".join(f"{v:.2f}±{u:.2g}" for v, u in zip(m.bias, m.bias_u)),
+                 " ".join(f"{1e3 * v:.2f}±{1e3 * u:.2g}" for v, u in zip(m.thetas, m.theta_u))]
+                for name, m in (("accelerometer", out.accelerometer), ("gyroscope", out.gyroscope))])
+    typer.echo("mounting errors (ξ, β, γ) °: " + "; ".join(
+        f"{k}: " + ", ".join(f"{v:.2f}" for v in a) for k, a in mounting.items()))

@@ -39,6 +39,7 @@ def serve(
     lsl_markers: Optional[str] = typer.Option(None, "--lsl-markers", help="Publish the warnings as an LSL marker stream of this name."),
     ft: Optional[str] = typer.Option(None, "--ft", help="F/T sensor stream for the joint loads: udp:[HOST:]PORT or lsl:NAME (overrides [loads] ft of --config)."),
     height_m: Optional[float] = typer.Option(None, "--height-m", help="Stature (segment lengths of the skeleton)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the dashboard address as one JSON line on stdout once ready."),
 ) -> None:
     """Serve live monitoring: stream in, same stages as the batch path, dashboard and warnings out."""
     from ..service import ServiceSettings, create_app
@@ -54,6 +55,10 @@ def serve(
                       "(every endpoint but /health needs the token)")
     url = f"http://{host if ':' not in host else '[' + host + ']'}:{port}/dashboard/"
     console.print(f"dashboard: {url}?token={settings.token}" if not tok else f"dashboard: {url}?token=<your token>")
+    if as_json:
+        import json
+
+        typer.echo(json.dumps({"dashboard": url, "token": None if tok else settings.token, "host": host, "port": port}))
     import uvicorn
 
     uvicorn.run(application, host=host, port=port, log_level="warning", ws_max_size=settings.max_request_bytes)

@@ -86,7 +86,8 @@ def check_clipping(a: np.ndarray, where: str, field: str, run: int = 3, first_li
 
 
 def read_session_csv(path: str | Path, rate_hz: float | None = None, acc_unit: str = "m/s^2",
-                     gyr_unit: str = "deg/s", mag_unit: str | None = None, sensor_id: str | None = None) -> Recording:
+                     gyr_unit: str = "deg/s", mag_unit: str | None = None, sensor_id: str | None = None,
+                     rate_option: str = "--rate-hz") -> Recording:
     """Read a raw calibration session CSV into a one-sensor :class:`Recording`.
 
     Parameters
@@ -98,6 +99,8 @@ def read_session_csv(path: str | Path, rate_hz: float | None = None, acc_unit: s
         Units of the raw columns (the shared imucal session is in m/s² and deg/s).
     sensor_id : str, optional
         Defaults to the file stem.
+    rate_option : str
+        The command-line option that gives ``rate_hz``, named when it is missing.
 
     Returns
     -------
@@ -146,7 +149,8 @@ def read_session_csv(path: str | Path, rate_hz: float | None = None, acc_unit: s
         rate = float(rate_hz) if rate_hz else float(1.0 / np.median(np.diff(t)))
     else:
         if not rate_hz:
-            raise InputError(f"{p}: no 'time_s' column: give the sample rate (--rate-hz; the shared imucal session is 102.4 Hz)")
+            raise InputError(f"{p}: no 'time_s' column: give the sample rate ({rate_option}; the shared imucal session "
+                             "is 102.4 Hz)")
         rate = float(rate_hz)
         t = np.arange(len(data)) / rate
     source = {"format": "imu_session_csv", "path": str(p), "first_line": 2, "acc_unit": acc_unit, "gyr_unit": gyr_unit}
