@@ -22,7 +22,9 @@ from ergocap.calibration import BodyCalibration
 from ergocap.io import load_suit, read_trial
 from ergocap.kinematics import compute_kinematics
 from ergocap.loads import read_ft_pose, write_wrench_csv
-from ergocap.loads.newton_euler import _savgol, savgol_window
+from scipy.signal import savgol_filter
+
+from ergocap.loads import savgol_window
 from ergocap.rotations import conjugate, multiply, rotate
 
 HERE = Path(__file__).resolve().parent
@@ -42,7 +44,7 @@ def main(cal_path: str) -> None:
     wrist = kin.positions_m[:, kin.point_names.index("right_wrist")]
     p = wrist + rotate(q_hand, mount.position_m)  # the cup (and sensor origin) in VCS
     dt = float(np.median(np.diff(kin.time_s)))
-    a = _savgol(p, savgol_window(1 / dt, 6.0), 5, 2, dt)
+    a = savgol_filter(p, savgol_window(1 / dt, 6.0), 5, deriv=2, delta=dt, axis=0, mode="interp")
     F_V = CUP_KG * (np.array([0.0, 0.0, -9.81]) - a)  # the cup's load on the hand, VCS
     q_VCS_S = multiply(q_hand, mount.q_BCS_S)
     F_S = rotate(conjugate(q_VCS_S), F_V)
