@@ -110,3 +110,6 @@ def test_niosh_cli_and_bad_input(tmp_path):
     p.write_text(p.read_text().replace("load_kg = 10", "load_kg = -1"))
     r = CliRunner().invoke(app, ["niosh", str(p)])
     assert r.exit_code == 3 and "load_kg" in r.output  # ConfigError: a lifts file is configuration
+    p.write_text(p.read_text().replace("load_kg = -1", "load_kg = 10").replace("horizontal_cm = 40", "horizontal_cm = 0"))
+    r = CliRunner().invoke(app, ["niosh", str(p)])
+    assert r.exit_code == 3 and "horizontal_cm: must be > 0" in r.output  # the issue: H = 0 was accepted

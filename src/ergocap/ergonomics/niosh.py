@@ -112,6 +112,12 @@ def _lift(d: Mapping[str, Any], where: str) -> LiftingTask:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
             raise ConfigError(f"{where}.{k}: expected a finite number >= 0, got {v!r}")
         vals[k] = float(v)
+    if vals["horizontal_cm"] <= 0:
+        raise ConfigError(f"{where}.horizontal_cm: must be > 0, got {vals['horizontal_cm']:g}: H is the horizontal "
+                          "distance from the mid-point between the ankles to the hands, never 0 (the equation takes "
+                          "values under 25 cm as 25 cm)")
+    if vals["load_kg"] <= 0:
+        raise ConfigError(f"{where}.load_kg: must be > 0, got {vals['load_kg']:g}")
     if vals["asymmetry_deg"] > 180:
         raise ConfigError(f"{where}.asymmetry_deg: must be <= 180, got {vals['asymmetry_deg']:g}")
     dur = d.get("duration", "long")
