@@ -133,6 +133,7 @@ class LiveService:
         self._tasks: list[asyncio.Task] = []
         self.on_frames: list[Callable[[list[FrameResult]], None]] = []
         self.cobot_view: Callable[[], dict[str, Any]] | None = None
+        self._ocra_sent: dict[str, int] = {}
 
     # -- the packet loop -----------------------------------------------------------------
     async def run_source(self) -> None:
@@ -310,7 +311,11 @@ class LiveService:
             d["active_alerts"] = [{k: a[k] for k in ("rule", "episode", "severity", "message")}
                                   for a in self.alerts.active(name)]
             oc = w.ocra or {}
-            if oc:
+            # The OCRA figures change once a chunk (a second): sent about once a second, not
+            # with every display frame (fifty workers' lights at 20 Hz would be most of the traffic).
+            now_s = int(time.monotonic())
+            if oc and self._ocra_sent.get(name) != now_s:
+                self._ocra_sent[name] = now_s
                 d["ocra"] = {"regions": {k: {x: v[x] for x in ("label", "level", "light", "why")}
                                          for k, v in oc.get("regions", {}).items()},
                              "index": {side: {"ocra_index": v["ocra_index"], "risk_band": v["risk_band"]}

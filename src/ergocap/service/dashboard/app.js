@@ -288,7 +288,8 @@
   const SHOWN = ["rula", "rula_max", "reba", "reba_max", "rula_high_share", "reba_high_share"];
   const ARM = ["ocra_pom", "ocra_fom", "ocra_mvc_mean", "ocra_frequency", "mvc_pct"];
   function renderOcra(wk, d) {
-    const oc = d.ocra || {}, idx = oc.index || {};
+    if (d.ocra) wk.ocra = d.ocra;  // sent about once a second: keep the last one
+    const oc = wk.ocra || {}, idx = oc.index || {};
     let h = "";
     const sides = Object.keys(idx);
     for (const side of sides) {
