@@ -111,3 +111,12 @@ def test_default_rules_speak_words():
         text = r.describe(8.4, 2) if r.kind == "band" else r.describe()
         assert ":" not in r.target or r.target not in text, text
         assert "_" not in text, text
+
+
+@pytest.mark.parametrize("bands, match", [([], "list of increasing numbers"), ([3, 1], "increasing"),
+                                          ("x", "list of"), ([1, 2, 3], "one name and one severity per band")])
+def test_band_rule_errors_name_the_rule(bands, match):
+    with pytest.raises(ValueError, match=match) as e:
+        rules_from_dicts([{"id": "b", "kind": "band", "score": "ocra_index:right", "bands": bands,
+                           "names": ["yellow", "red"]}])
+    assert str(e.value).count("rule[0] (b)") == 1

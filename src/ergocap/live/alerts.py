@@ -174,7 +174,8 @@ def rules_from_dicts(items: Iterable[Mapping[str, Any]], where: str = "rules") -
                 target, thr = str(r["angle"]), float(r["max_share"])
             elif kind == "band":
                 target = str(r["score"])
-                thr = float(r["bands"][0])
+                band_fields = _band_fields(r, w)
+                thr = band_fields["bands"][0]
             else:
                 target = str(r["score"])
                 if "below" in r and "above" in r:
@@ -193,12 +194,14 @@ def rules_from_dicts(items: Iterable[Mapping[str, Any]], where: str = "rules") -
                 severity=str(r.get("severity", "warning")),
                 message=str(r.get("message", "")),
                 below=kind == "score" and "below" in r,
-                **(_band_fields(r, w) if kind == "band" else {}),
+                **(band_fields if kind == "band" else {}),
             )
         except KeyError as e:
             need = {"posture": "angle, above_deg", "torque": "joint, share", "exposure": "angle, beyond_deg, max_share",
                     "score": "score, above (or below)", "band": "score, bands"}[kind]
             raise ConfigError(f"{w}: missing {e.args[0]!r}; a {kind} rule needs {need}") from None
+        except ConfigError:
+            raise  # already names the rule
         except (TypeError, ValueError) as e:
             raise ConfigError(f"{w}: {e}") from None
         if kind == "exposure" and "beyond_deg" not in r:
@@ -215,9 +218,10 @@ def rules_from_dicts(items: Iterable[Mapping[str, Any]], where: str = "rules") -
 
 def _band_fields(r: Mapping[str, Any], w: str) -> dict[str, Any]:
     """The band rule's bounds, names and severities (defaults: "band 1", …; warning then danger)."""
-    bands = tuple(float(x) for x in r["bands"])
+    raw = r["bands"]
+    bands = tuple(float(x) for x in raw) if isinstance(raw, (list, tuple)) else ()
     if not bands or list(bands) != sorted(set(bands)):
-        raise ConfigError(f"{w}: bands must be increasing numbers, got {r['bands']!r}")
+        raise ConfigError(f"{w}: bands must be a list of increasing numbers, got {raw!r}")
     names = tuple(str(x) for x in r.get("names", [f"band {i + 1}" for i in range(len(bands))]))
     sev = tuple(str(x) for x in r.get("severities", ["warning"] * (len(bands) - 1) + ["danger"]))
     if len(names) != len(bands) or len(sev) != len(bands):
