@@ -136,6 +136,8 @@ class Rule:
         ``{band}``), else a description of the rule in words."""
         name = label(self.target)
         band = self.band_names[level - 1] if self.kind == "band" and 0 < level <= len(self.band_names) else ""
+        if self.kind == "band" and not band and value is not None:
+            return f"{name}: back below {self.bands[0]:g}"  # the clear (a band template has no band to name)
         if self.message:
             try:
                 return self.message.format(label=name, value=float("nan") if value is None else value, band=band)
