@@ -136,7 +136,9 @@ class Rule:
         ``{band}``), else a description of the rule in words."""
         name = label(self.target)
         band = self.band_names[level - 1] if self.kind == "band" and 0 < level <= len(self.band_names) else ""
-        if self.kind == "band" and not band and value is not None:
+        if self.kind == "band" and not band:
+            if value is None:  # the rule itself, not one of its warnings
+                return f"{name}: " + ", ".join(f"{n} above {b:g}" for n, b in zip(self.band_names, self.bands))
             return f"{name}: back below {self.bands[0]:g}"  # the clear (a band template has no band to name)
         if self.message:
             try:
