@@ -32,19 +32,21 @@ def serve(
     port: int = typer.Option(8000, "--port", help="HTTP port."),
     token: Optional[str] = typer.Option(None, "--token", help="Bearer token (default $ERGOCAP_TOKEN, else a random one, printed)."),
     rules: Optional[Path] = typer.Option(None, "--rules", help="Warning rules, TOML or JSON."),
+    task: Optional[Path] = typer.Option(None, "--task", help="OCRA task file (TOML): the running OCRA index per limb."),
     config: Optional[Path] = typer.Option(None, "--config", help="Pipeline settings and posture zones, TOML or JSON."),
     mqtt: Optional[str] = typer.Option(None, "--mqtt", help="HOST:PORT of an MQTT broker for the warnings."),
     mqtt_prefix: str = typer.Option("ergocap", "--mqtt-prefix", help="Topic prefix: PREFIX/WORKER/alerts."),
     lsl_markers: Optional[str] = typer.Option(None, "--lsl-markers", help="Publish the warnings as an LSL marker stream of this name."),
     ft: Optional[str] = typer.Option(None, "--ft", help="F/T sensor stream for the joint loads: udp:[HOST:]PORT or lsl:NAME (overrides [loads] ft of --config)."),
     height_m: Optional[float] = typer.Option(None, "--height-m", help="Stature (segment lengths of the skeleton)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the dashboard address as one JSON line on stdout once ready."),
 ) -> None:
     """Serve live monitoring: stream in, same stages as the batch path, dashboard and warnings out."""
     from ..service import ServiceSettings, create_app
 
     tok = token or os.environ.get("ERGOCAP_TOKEN")
     settings = ServiceSettings(suit=suit, source=source, calibration=calibration, record=record, host=host, port=port,
-                               token=tok, rules=rules, pipeline_config=config, mqtt=mqtt, mqtt_prefix=mqtt_prefix,
+                               token=tok, rules=rules, task=task, pipeline_config=config, mqtt=mqtt, mqtt_prefix=mqtt_prefix,
                                lsl_markers=lsl_markers, height_m=height_m, ft=ft)
     with errors():
         application = create_app(settings)
@@ -53,6 +55,10 @@ def serve(
                       "(every endpoint but /health needs the token)")
     url = f"http://{host if ':' not in host else '[' + host + ']'}:{port}/dashboard/"
     console.print(f"dashboard: {url}?token={settings.token}" if not tok else f"dashboard: {url}?token=<your token>")
+    if as_json:
+        import json
+
+        typer.echo(json.dumps({"dashboard": url, "token": None if tok else settings.token, "host": host, "port": port}))
     import uvicorn
 
     uvicorn.run(application, host=host, port=port, log_level="warning", ws_max_size=settings.max_request_bytes)

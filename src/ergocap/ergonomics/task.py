@@ -5,13 +5,14 @@ Every key is checked: an unknown key, a wrong type or an impossible value raises
 
     table_version = "iso11228-3:2007"        # or "ocra-updated:2008"
     force_interpolation = "linear"           # or "column" (optional)
+    force_from_torques = "external"          # or "total": which joint torques become %MVC (docs/ergonomics.md)
     [shift]
     hours_without_adequate_recovery = 4      # or recovery_multiplier = 0.6
     duration_min = 480                       # optional: checks the tasks fit the shift
     [[tasks]]
     name = "assembly"
     net_duration_min = 440
-    cycle_time_s = 30
+    cycle_time_s = 30                        # or "measured": the period detected in the recording
     [tasks.right]                            # and/or [tasks.left]
     technical_actions = 20
     force_multiplier = 0.65                  # or borg = 2, or mvc_pct = 20, or a recording
@@ -31,7 +32,8 @@ from ..errors import ConfigError
 from ..io.files import read_toml_file
 from .ocra_tables import TABLES
 
-__all__ = ["LimbTask", "OcraTask", "Shift", "TaskFile", "load_task", "task_from_dict", "MIN_ACTION_S"]
+__all__ = ["LimbTask", "OcraTask", "Shift", "TaskFile", "load_task", "task_from_dict", "MIN_ACTION_S",
+           "FORCE_FROM_TORQUES"]
 
 #: Shortest duration of one technical action accepted (s): more actions than
 #: ``cycle_time_s / MIN_ACTION_S`` in a cycle cannot be performed (240 per minute, far
@@ -83,11 +85,18 @@ class LimbTask:
 
 @dataclass
 class OcraTask:
-    """One repetitive task of the shift."""
+    """One repetitive task of the shift.
+
+    Attributes
+    ----------
+    cycle_time_s : float or None
+        None for ``cycle_time_s = "measured"``: the recording's detected period sets it
+        (:meth:`TaskFile.with_cycle_time`), so the action frequency is the one measured.
+    """
 
     name: str
     net_duration_min: float
-    cycle_time_s: float
+    cycle_time_s: float | None
     limbs: dict[str, LimbTask]
 
 
@@ -101,18 +110,61 @@ class Shift:
     duration_min: float | None = None
 
 
+#: Which part of the joint torques a recording's %MVC is computed from (``force_from_torques``):
+#: ``external`` — the moments of the external wrench at the hand alone, against the EN 1005-3
+#: limits derived for a force at the hand (the default; the arm's own weight is reported
+#: beside it); ``total`` — the whole Newton-Euler moment, as thesis 3.4.4 did.
+FORCE_FROM_TORQUES = ("external", "total")
+
+
 @dataclass
 class TaskFile:
-    """A parsed OCRA task file."""
+    """A parsed OCRA task file.
+
+    Attributes
+    ----------
+    force_from_torques : {"external", "total"}
+        See :data:`FORCE_FROM_TORQUES`.
+    """
 
     table_version: str
     shift: Shift
     tasks: list[OcraTask]
     force_interpolation: str = "linear"
     source: str = ""
+    force_from_torques: str = "external"
+
+    def with_cycle_time(self, task_name: str, cycle_time_s: float) -> "TaskFile":
+        """A copy in which task ``task_name`` has this cycle time (a measured one).
+
+        Raises
+        ------
+        ConfigError
+            An unknown task, a cycle time that is not positive, or one too short for the
+            task's technical actions.
+        """
+        import copy
+
+        out = copy.deepcopy(self)
+        t = next((t for t in out.tasks if t.name == task_name), None)
+        if t is None:
+            raise ConfigError(f"{self.source}: no task {task_name!r}")
+        if not (math.isfinite(cycle_time_s) and cycle_time_s > 0):
+            raise ConfigError(f"{self.source}: task {task_name!r}: cycle time {cycle_time_s!r} s must be positive")
+        for side, lt in t.limbs.items():
+            if lt.technical_actions * MIN_ACTION_S > cycle_time_s:
+                raise ConfigError(f"{self.source}: task {task_name!r}.{side}: {lt.technical_actions} technical actions do "
+                                  f"not fit the measured {cycle_time_s:.2f} s cycle")
+        t.cycle_time_s = float(cycle_time_s)
+        return out
+
+    @property
+    def measured_cycle(self) -> bool:
+        """Whether the first task's cycle time is to be measured from the recording."""
+        return self.tasks[0].cycle_time_s is None
 
 
-_TOP = {"table_version", "force_interpolation", "shift", "tasks"}
+_TOP = {"table_version", "force_interpolation", "force_from_torques", "shift", "tasks"}
 _SHIFT = {"hours_without_adequate_recovery", "recovery_multiplier", "duration_multiplier", "duration_min"}
 _TASK = {"name", "net_duration_min", "cycle_time_s", "right", "left"}
 _MULTS = ("force_multiplier", "posture_multiplier", "repetitiveness_multiplier", "additional_multiplier")
@@ -153,7 +205,7 @@ class _Ctx:
         return v
 
 
-def _limb(c: _Ctx, d: Any, where: str, cycle_time_s: float) -> LimbTask:
+def _limb(c: _Ctx, d: Any, where: str, cycle_time_s: float | None) -> LimbTask:
     d = c.keys(d, _LIMB, where)
     if "technical_actions" not in d:
         raise c.err(where, "missing required key 'technical_actions'")
@@ -162,7 +214,7 @@ def _limb(c: _Ctx, d: Any, where: str, cycle_time_s: float) -> LimbTask:
         raise c.err(f"{where}.technical_actions", f"expected a whole number, got {na!r}")
     if na < 1:
         raise c.err(f"{where}.technical_actions", f"must be >= 1, got {na}")
-    if na * MIN_ACTION_S > cycle_time_s:
+    if cycle_time_s is not None and na * MIN_ACTION_S > cycle_time_s:
         raise c.err(f"{where}.technical_actions",
                     f"{na} actions do not fit a {cycle_time_s:g} s cycle (at most {int(cycle_time_s / MIN_ACTION_S)}: "
                     f"a technical action takes at least {MIN_ACTION_S} s)")
@@ -199,6 +251,9 @@ def task_from_dict(d: Mapping[str, Any], source: str = "<task>") -> TaskFile:
     interp = d.get("force_interpolation", "linear")
     if interp not in ("linear", "column"):
         raise c.err("force_interpolation", f"must be 'linear' or 'column', got {interp!r}")
+    fft = d.get("force_from_torques", "external")
+    if fft not in FORCE_FROM_TORQUES:
+        raise c.err("force_from_torques", f"must be one of {', '.join(map(repr, FORCE_FROM_TORQUES))}, got {fft!r}")
     sd = c.keys(d.get("shift", {}), _SHIFT, "[shift]")
     shift = Shift(
         hours_without_adequate_recovery=c.num(sd, "hours_without_adequate_recovery", "[shift]", 0.0, 8.0),
@@ -222,8 +277,14 @@ def task_from_dict(d: Mapping[str, Any], source: str = "<task>") -> TaskFile:
             raise c.err(f"{where}.name", f"expected a non-empty string, got {name!r}")
         where = f"[[tasks]] #{i + 1} ({name})"  # noqa: F841 - same label as above once validated
         dur = c.num(t, "net_duration_min", where, 0.0, 24 * 60.0, lo_open=True, required=True)
-        ct = c.num(t, "cycle_time_s", where, 0.0, None, lo_open=True, required=True)
-        assert dur is not None and ct is not None
+        if t.get("cycle_time_s") == "measured":
+            if i > 0:
+                raise c.err(f"{where}.cycle_time_s", "only the first task (the one the recording shows) can be "
+                                                     "'measured'; give the others in seconds")
+            ct = None
+        else:
+            ct = c.num(t, "cycle_time_s", where, 0.0, None, lo_open=True, required=True)
+        assert dur is not None
         limbs = {s: _limb(c, t[s], f"{where}.{s}", ct) for s in ("right", "left") if s in t}
         if not limbs:
             raise c.err(where, "needs a [tasks.right] and/or [tasks.left] table")
@@ -234,7 +295,7 @@ def task_from_dict(d: Mapping[str, Any], source: str = "<task>") -> TaskFile:
     if shift.duration_min is not None and total > shift.duration_min:
         raise c.err("[[tasks]]", f"net durations add up to {total:g} min, more than [shift] duration_min "
                                  f"= {shift.duration_min:g}")
-    return TaskFile(ver, shift, tasks, interp, source)
+    return TaskFile(ver, shift, tasks, interp, source, fft)
 
 
 def load_task(path: str | Path) -> TaskFile:
