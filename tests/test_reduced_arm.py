@@ -171,16 +171,24 @@ def test_cli_subject_axes_into_loads(calibration, tmp_path):
     r = run(app, ["subject-axes", str(ex / "suit.toml"), "--calibration", str(cal),
                   "--functional", f"elbow_flexion={t / '02_eFlexCali'}", "--functional", f"elbow_pronation={t / '03_eProCali'}",
                   "--functional", f"wrist_flexion={t / '04_wFlexCali'}", "--functional", f"wrist_deviation={t / '05_wDevCali'}",
-                  "-o", str(arm)])
+                  "-o", str(arm), "--json"])
     assert r.exit_code == 0, r.output
     a = ReducedArm.load(arm)
     assert a.source["axes_quality"]["elbow_pronation"]["planarity"] > 0.98
+    import json
+
+    js = json.loads(r.stdout)  # --json: the artifact's axes on stdout, diagnostics on stderr
+    np.testing.assert_allclose(js["axes"]["elbow_pronation"], a.axes["elbow_pronation"], atol=1e-12)
     out = tmp_path / "tq.csv"
     r = run(app, ["loads", str(t / "18_drinking"), "--suit", str(ex / "suit.toml"), "--calibration", str(cal),
                   "--wrench", str(ex / "cup_wrench.csv"), "--ft-pose", str(ex / "cup_pose.toml"), "--mass-kg", "75",
-                  "--subject-axes", str(arm), "-o", str(out)])
+                  "--subject-axes", str(arm), "-o", str(out), "--external", str(tmp_path / "ext.csv")])
     assert r.exit_code == 0, r.output
     tab = read_table_csv(out)
+    ext = read_table_csv(tmp_path / "ext.csv")
+    assert set(ext) == set(tab)  # the subject-axis columns have their external part too
+    # The projection is linear: the external part of a subject-axis moment obeys the same
+    # bound against the named external moment as the totals do (checked below).
     assert {"right_elbow_flexion_subject_Nm", "right_wrist_deviation_subject_Nm"} <= set(tab)
     ok = np.isfinite(tab["right_elbow_pronation_subject_Nm"])
     assert ok.mean() > 0.9
@@ -192,3 +200,8 @@ def test_cli_subject_axes_into_loads(calibration, tmp_path):
     d = tab["right_elbow_pronation_subject_Nm"][ok] - tab["right_elbow_pronation_Nm"][ok]
     m = np.sqrt(sum(tab[f"right_elbow_{k}_Nm"][ok] ** 2 for k in ("flexion", "abduction", "pronation")))
     assert np.all(np.abs(d) <= 2 * np.sin(tilt / 2) * m + 1e-9)  # |a·M − z·M| ≤ |a − z| |M|
+    ok_e = ok & np.isfinite(ext["right_elbow_pronation_subject_Nm"])
+    d_e = ext["right_elbow_pronation_subject_Nm"][ok_e] - ext["right_elbow_pronation_Nm"][ok_e]
+    m_e = np.sqrt(sum(ext[f"right_elbow_{k}_Nm"][ok_e] ** 2 for k in ("flexion", "abduction", "pronation")))
+    assert ok_e.mean() > 0.9 and np.all(np.abs(d_e) <= 2 * np.sin(tilt / 2) * m_e + 1e-9)
+    assert np.abs(ext["right_elbow_flexion_subject_Nm"][ok_e]).max() > 0.1  # the cup's weight is there

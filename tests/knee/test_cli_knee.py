@@ -48,6 +48,10 @@ def test_train_predict_markers_on_ssm(ssm_dir, tmp_path):
     r = _run("knee", "train", ssm_dir, "-o", model, "--subjects", "S001:S012")
     assert r.exit_code == 0, r.output
     assert "12 right knees" in r.stdout and "GPL" in r.output  # the licence note, on stderr
+    r = _run("knee", "train", ssm_dir, "-o", tmp_path / "k2.npz", "--subjects", "S001:S012", "--json")
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.stdout)
+    assert len(d["knees"]) == 12 and d["side"] == "right" and abs(sum(d["explained_ratio"]) - 1) < 1e-9
     out = tmp_path / "pred"
     r = _run("knee", "predict", "--model", model, "--from-mesh", ssm_dir / "S070_Femur.ply", ssm_dir / "S070_Tibia.ply",
              "-o", out, "--json")
@@ -62,8 +66,17 @@ def test_train_predict_markers_on_ssm(ssm_dir, tmp_path):
     assert np.sqrt(np.mean(np.sum((fem.vertices - ref.vertices) ** 2, 1))) == pytest.approx(
         d["vertex_rms_vs_input_mm"]["femur"], rel=1e-3)
     mk = tmp_path / "m.csv"
-    r = _run("knee", "markers", "--model", model, ssm_dir / "S070_Femur.ply", ssm_dir / "S070_Tibia.ply", "-o", mk)
+    r = _run("knee", "markers", "--model", model, ssm_dir / "S070_Femur.ply", ssm_dir / "S070_Tibia.ply", "-o", mk,
+             "--json")
     assert r.exit_code == 0, r.output
+    # --json gives the markers the CSV holds (metres in JSON, written to 0.1 µm in the CSV).
+    js = json.loads(r.stdout)["markers_m"]
+    rows = [ln.split(",") for ln in mk.read_text().splitlines() if ln and not ln.startswith("#")]
+    unit = 1e-3 if rows[0][1].endswith("_mm") else 1.0
+    csv_m = {row[0]: np.array([float(v) for v in row[1:4]]) * unit for row in rows[1:]}
+    assert set(js) == set(csv_m) and len(js) >= 4
+    for name, xyz in csv_m.items():
+        np.testing.assert_allclose(js[name], xyz, atol=1e-6)
     # The same markers through a CSV (written to 0.1 µm), with the noise --from-mesh assumes.
     r = _run("knee", "predict", "--model", model, "--markers", mk, "-o", tmp_path / "p2", "--noise-mm", 0.1, "--json")
     assert r.exit_code == 0, r.output

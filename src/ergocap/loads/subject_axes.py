@@ -81,6 +81,12 @@ def with_subject_axes(loads, kinematics, arm: Any):
         raise InputError("subject axes: the loads have no elbow/wrist moments of the right arm")
     names = tuple(loads.names) + tuple(extra)
     tq = np.concatenate([loads.torques_Nm, np.stack(list(extra.values()), axis=1)], axis=1)
+    ext = loads.external_torques_Nm
+    if ext is not None:
+        # The projection is linear: the external part of a subject-axis moment is the
+        # projection of the external part (keeps total = external + own weight and motion).
+        ext_extra = subject_axis_torques(replace(loads, torques_Nm=ext), kinematics, arm.axes, arm.side)
+        ext = np.concatenate([ext, np.stack([ext_extra[k] for k in extra], axis=1)], axis=1)
     notes = list(loads.notes) + [f"moments about the subject's functional elbow and wrist axes "
                                  f"({', '.join(extra)}): {arm.source.get('functional', 'reduced arm')}"]
-    return replace(loads, names=names, torques_Nm=tq, notes=notes)
+    return replace(loads, names=names, torques_Nm=tq, external_torques_Nm=ext, notes=notes)
