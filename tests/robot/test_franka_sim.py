@@ -22,6 +22,8 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 SCRIPT = REPO / "benchmarks" / "cobot_franka_sim.sh"
 PEER = Path(os.environ.get("ERGOCAP_FRANKA_SIM_DIR", REPO / "build" / "franka-sim"))
+#: Runs allowed when the host starves the suit stream (see the fixture).
+_ATTEMPTS = 2
 
 
 @pytest.fixture(scope="module")
@@ -29,11 +31,19 @@ def report():
     assert shutil.which("unshare") and shutil.which("ip"), "the test needs unshare and ip (util-linux, iproute2)"
     subprocess.run(["bash", str(SCRIPT), "setup", str(PEER)], check=True, timeout=600)
     env = dict(os.environ, ERGOCAP=str(Path(sys.executable).with_name("ergocap")))
-    res = subprocess.run(["bash", str(SCRIPT), "run", str(PEER), "--source", "cobot-sim", "--duration-s", "6",
-                          "--hand-stiffness", "600", "--stop-stream-after-s", "8"],
-                         capture_output=True, text=True, timeout=300, env=env)
-    assert res.returncode == 0, res.stderr[-2000:]
-    return json.loads(res.stdout.strip().splitlines()[-1]), res.stderr
+    for attempt in range(_ATTEMPTS):
+        res = subprocess.run(["bash", str(SCRIPT), "run", str(PEER), "--source", "cobot-sim", "--duration-s", "6",
+                              "--hand-stiffness", "600", "--stop-stream-after-s", "8"],
+                             capture_output=True, text=True, timeout=300, env=env)
+        assert res.returncode == 0, res.stderr[-2000:]
+        rep = json.loads(res.stdout.strip().splitlines()[-1])
+        # The stream stops once, so a healthy run trips once. More trips mean the host starved
+        # the suit-stream process (seen at load average 9-16 on the two cores): the watchdog did
+        # its job, but the run may not show the rest; it is run again, and the last run counts.
+        if sum(e["kind"] == "tripped" for e in rep["watchdog"]) <= 1:
+            break
+        print(f"franka-sim run {attempt + 1}: the suit stream stalled ({rep['watchdog'][:3]}); running again")
+    return rep, res.stderr
 
 
 def test_holds_its_cycle(report):
