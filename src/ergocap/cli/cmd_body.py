@@ -7,7 +7,6 @@ from typing import Optional
 
 import typer
 
-from ..pipeline.pipeline import heading_notes
 from ._common import (JSON_HELP, emit_json, emit_table, errors, note, parse_trial_spec, pipeline, warn,
                       write_angles)
 from .main import app
@@ -97,6 +96,8 @@ def kinematics(
             res = run.kinematics()
             _report_live(run)
         else:
+            from ..pipeline.pipeline import heading_notes
+
             res = p.kinematics(rec)
             for n in heading_notes(res.source):
                 warn(f"{trial}: {n}")

@@ -13,7 +13,6 @@ import json
 from pathlib import Path
 from typing import NoReturn, Optional
 
-import numpy as np
 import typer
 
 from ..errors import ErgocapError, UsageError
@@ -123,6 +122,8 @@ def run(
 ) -> None:
     """The libfranka client: the live pipeline feeds the 1 kHz null-space controller."""
     from dataclasses import replace
+
+    import numpy as np
 
     from ..robot.controller import CobotConfig, CobotController
     from ..robot.feeds import FeedProcess

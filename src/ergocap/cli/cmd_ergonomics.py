@@ -6,11 +6,9 @@ import json
 from pathlib import Path
 from typing import Any, Optional
 
-import numpy as np
 import typer
 
 from ..errors import InputError, UsageError
-from ..io.jsonable import jsonable
 from ._common import emit_table, errors, note, pipeline
 from .main import app
 
@@ -24,6 +22,7 @@ def ocra_cmd(
     """OCRA index per upper limb from a task file (every multiplier given or derivable)."""
     from ..ergonomics.ocra import compute_ocra, ocra_checklist
     from ..ergonomics.task import load_task
+    from ..io.jsonable import jsonable
 
     with errors():
         task = load_task(task_path)
@@ -56,6 +55,7 @@ def niosh_cmd(
 ) -> None:
     """Revised NIOSH lifting equation: RWL and lifting index of each lift."""
     from ..ergonomics.niosh import lifting_index, load_lifting_tasks
+    from ..io.jsonable import jsonable
 
     with errors():
         res = [lifting_index(x) for x in load_lifting_tasks(task_path)]
@@ -141,6 +141,8 @@ def assess_cmd(
 
 
 def _torques_from_csv(path: Path, external: Optional[Path] = None) -> dict[str, Any]:
+    import numpy as np
+
     from ..io.table import read_table_csv
 
     tab = read_table_csv(path)

@@ -16,16 +16,17 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
-import numpy as np
 import typer
 
-from ..io.recording import Recording
 from ..errors import ErgocapError, UsageError
 from ._common import JSON_HELP, emit_json, emit_table, errors, note, warn
 from ._common import fail as _fail
 from .main import app
+
+if TYPE_CHECKING:  # annotations only: the command imports what it runs
+    from ..io.recording import Recording
 
 __all__ = ["imu_app"]
 
@@ -174,6 +175,8 @@ def apply_imu_calibration_cmd(
 
 
 def _write_imu_csv(path: Path, rec: Recording) -> None:
+    import numpy as np
+
     cols: dict[str, np.ndarray] = {"time_s": rec.time_s}
     for f in ("acc", "gyr", "mag"):
         a = getattr(rec, f)
@@ -206,6 +209,8 @@ def fuse_cmd(
     as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
 ) -> None:
     """Orientation from raw IMU data with VQF (6D/9D, online/offline), with a magnetic-disturbance flag."""
+    import numpy as np
+
     from ..fusion import fuse
     from ..imu_calibration.artifact import ImuCalibration
     from ..imu_calibration.units import check_units, to_si

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import asyncio
 import json
 import random
 import signal
@@ -140,6 +139,8 @@ def record(
     as_json: bool = typer.Option(False, "--json", help="The start line is JSON on stdout (always; accepted like every command's --json)."),
 ) -> None:
     """Record a live source to disk (append-only, survives SIGKILL) without the pipeline."""
+    import asyncio
+
     from ..live.recorder import Recorder
     from ..live.sources import SourceSpecError, parse_source
 

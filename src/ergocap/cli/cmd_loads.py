@@ -5,10 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Optional
 
-import numpy as np
 import typer
 
-from ..io.table import write_table_csv
 from ._common import JSON_HELP, emit_json, emit_table, errors, note, pipeline
 from .main import app
 
@@ -35,6 +33,9 @@ def loads_cmd(
     as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
 ) -> None:
     """Upper-limb joint moments (thesis 3.4.2) from a trial and a hand F/T recording."""
+    import numpy as np
+
+    from ..io.table import write_table_csv
     from ..loads import LoadsConfig
 
     with errors():

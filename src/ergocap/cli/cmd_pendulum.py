@@ -13,24 +13,20 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
-import numpy as np
 import typer
 
-from ..imu_calibration.dynamic import (
-    THESIS_ACCELEROMETER, THESIS_GYROSCOPE, PendulumTrial, calibrate_pendulum, simulate_static_session,
-    simulate_trial, static_first_guess,
-)
-from ..imu_calibration.error_model import SensorErrorModel
-from ..imu_calibration.pendulum import THESIS_ETA_NMS, THESIS_RHO, THESIS_ZG_M, load_pendulum_config
-from ..imu_calibration.pendulum_identify import identify_pendulum, read_angles_csv
-from ..io.recording import InputError
 from .cmd_imu import imu_app
-from ..errors import ErgocapError
+from ..errors import ErgocapError, InputError
 from ._common import JSON_HELP, emit_json, emit_table, note
 from ._common import fail as _fail
 from .main import app
+
+if TYPE_CHECKING:  # annotations only: each command imports what it runs
+    import numpy as np
+
+    from ..imu_calibration.dynamic import PendulumTrial
 
 __all__ = ["pendulum_app"]
 
@@ -45,6 +41,8 @@ def model_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print JSON to stdout instead of a table."),
 ) -> None:
     """Moment of inertia about the pivot and centre of mass of the Table 2 pendulum."""
+    from ..imu_calibration.pendulum import load_pendulum_config
+
     try:
         cfg = load_pendulum_config(config)
     except ErgocapError as e:
@@ -69,6 +67,8 @@ def model_cmd(
 
 
 def _vec3(text: str, option: str) -> np.ndarray:
+    import numpy as np
+
     try:
         v = np.array([float(x) for x in text.split(",")])
     except ValueError:
@@ -84,9 +84,9 @@ def simulate_cmd(
     config: Optional[Path] = typer.Option(None, "--config", metavar="PENDULUM.toml"),
     axis: str = typer.Option("x", "--axis", help="Gyroscope axis on the pendulum axis: x, y or z."),
     mounting_error_deg: str = typer.Option("0,0,0", "--mounting-error-deg", help="True xi,beta,gamma (Eq. 14), degrees."),
-    rho: float = typer.Option(THESIS_RHO, "--rho"),
-    eta_Nms: float = typer.Option(THESIS_ETA_NMS, "--eta-Nms"),
-    zg_m: float = typer.Option(THESIS_ZG_M, "--zg-m"),
+    rho: Optional[float] = typer.Option(None, "--rho", help="Default: the thesis value (Table 2 pendulum)."),
+    eta_Nms: Optional[float] = typer.Option(None, "--eta-Nms", help="Default: the thesis value (Table 2 pendulum)."),
+    zg_m: Optional[float] = typer.Option(None, "--zg-m", help="Default: the thesis value (Table 2 pendulum)."),
     duration_s: float = typer.Option(20.0, "--duration-s"),
     rate_hz: float = typer.Option(100.0, "--rate-hz"),
     lead_in_s: float = typer.Option(1.0, "--lead-in-s", help="Still time before the release."),
@@ -97,6 +97,12 @@ def simulate_cmd(
     as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
 ) -> None:
     """Simulate one mounting: encoder angle and raw IMU with Table 4-like sensor errors; truth in OUT.truth.json."""
+    import numpy as np
+
+    from ..imu_calibration.dynamic import THESIS_ACCELEROMETER, THESIS_GYROSCOPE, simulate_trial
+    from ..imu_calibration.error_model import SensorErrorModel
+    from ..imu_calibration.pendulum import THESIS_ETA_NMS, THESIS_RHO, THESIS_ZG_M, load_pendulum_config
+
     if axis not in ("x", "y", "z"):
         _fail(f"--axis {axis!r}: expected x, y or z")
     try:
@@ -104,6 +110,9 @@ def simulate_cmd(
     except ErgocapError as e:
         _fail(str(e), e.exit_code)
     err = np.radians(_vec3(mounting_error_deg, "--mounting-error-deg"))
+    rho = THESIS_RHO if rho is None else rho
+    eta_Nms = THESIS_ETA_NMS if eta_Nms is None else eta_Nms
+    zg_m = THESIS_ZG_M if zg_m is None else zg_m
     truth = cfg.params(rho=rho, eta_Nms=eta_Nms, zg_m=zg_m)
     A = SensorErrorModel(**THESIS_ACCELEROMETER, unit="m/s^2", raw_unit="LSB")
     G = SensorErrorModel(**THESIS_GYROSCOPE, unit="rad/s", raw_unit="LSB")
@@ -135,6 +144,11 @@ def simulate_static_cmd(
     as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
 ) -> None:
     """Simulate a static 6-position + 3-rotation session with the Table 4 errors; sections → OUT.sections.json."""
+    import numpy as np
+
+    from ..imu_calibration.dynamic import THESIS_ACCELEROMETER, THESIS_GYROSCOPE, simulate_static_session
+    from ..imu_calibration.error_model import SensorErrorModel
+
     A = SensorErrorModel(**THESIS_ACCELEROMETER, unit="m/s^2", raw_unit="LSB")
     G = SensorErrorModel(**THESIS_GYROSCOPE, unit="rad/s", raw_unit="LSB")
     rec, sections = simulate_static_session(A, G, rng=np.random.default_rng(seed))
@@ -157,6 +171,9 @@ def identify_cmd(
                                             "file (`-`: to stdout, instead of the table)."),
 ) -> None:
     """Identify rho, eta and z_g (grey-box fit of Eq. 8) and compare with the viscous-only Eq. 9."""
+    from ..imu_calibration.pendulum import load_pendulum_config
+    from ..imu_calibration.pendulum_identify import identify_pendulum, read_angles_csv
+
     try:
         cfg = load_pendulum_config(config)
         t, th = read_angles_csv(angles)
@@ -180,6 +197,8 @@ def identify_cmd(
 
 
 def _read_trial(path: Path, axis: str) -> PendulumTrial:
+    from ..imu_calibration.dynamic import PendulumTrial
+    from ..imu_calibration.pendulum_identify import read_angles_csv
     from ..imu_calibration.session import read_session_csv
 
     rec = read_session_csv(path, acc_unit="LSB", gyr_unit="LSB")
@@ -210,6 +229,12 @@ def calibrate_pendulum_cmd(
     as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
 ) -> None:
     """Dynamic pendulum calibration (thesis 1.6): trials CSV time_s,angle_rad,acc_x..z,gyr_x..z in raw counts."""
+    import numpy as np
+
+    from ..imu_calibration.dynamic import calibrate_pendulum, static_first_guess
+    from ..imu_calibration.pendulum import load_pendulum_config
+    from ..imu_calibration.pendulum_identify import identify_pendulum
+
     try:
         if static is not None and initial is not None:
             raise InputError("give either --static (a session to calibrate as the first guess) or --initial, not both")

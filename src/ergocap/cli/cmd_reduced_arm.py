@@ -6,7 +6,6 @@ from pathlib import Path
 
 import typer
 
-from ..calibration.domain import HeadingSpec
 from ..errors import UsageError
 from ._common import console, errors, parse_trial_spec, pipeline
 from .main import app
@@ -25,6 +24,7 @@ def subject_axes_cmd(
     """Non-orthogonal elbow and wrist axes of the subject, as a reduced-arm artifact (ergocap.kinematics.reduced_arm)."""
     import numpy as np
 
+    from ..calibration.domain import HeadingSpec
     from ..kinematics.reduced_arm import ReducedArm, functional_axes
 
     pairs = {"elbow_flexion": ("upper_arm", "forearm"), "elbow_pronation": ("upper_arm", "forearm"),

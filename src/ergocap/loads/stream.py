@@ -21,8 +21,6 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.signal import savgol_coeffs
-
 from ..rotations import conjugate, multiply
 
 __all__ = ["POLYORDER", "savgol_window", "LoadsStream", "LoadsRows"]
@@ -83,6 +81,12 @@ class LoadsStream:
     """
 
     def __init__(self, model, rate_hz: float, cutoff_hz: float, use_gyr: bool = False, with_wrench: bool = True) -> None:
+        # scipy.signal is imported here, not with the module: every pipeline command imports
+        # ergocap.loads, and scipy.signal alone costs 0.3-2 s of start-up; a stream is built
+        # before its first frame, so no frame waits for the import.
+        from scipy.signal import savgol_coeffs
+
+        self._savgol_coeffs = savgol_coeffs
         self.model = model
         self.dt = 1.0 / float(rate_hz)
         self.window = savgol_window(rate_hz, cutoff_hz)
@@ -108,7 +112,7 @@ class LoadsStream:
         key = (window, deriv, -1 if pos is None else pos)
         c = self._coeffs.get(key)
         if c is None:
-            c = savgol_coeffs(window, POLYORDER, deriv=deriv, delta=self.dt, pos=pos, use="dot")
+            c = self._savgol_coeffs(window, POLYORDER, deriv=deriv, delta=self.dt, pos=pos, use="dot")
             self._coeffs[key] = c
         return c
 
