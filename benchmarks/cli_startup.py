@@ -43,6 +43,9 @@ def commands(src: Path) -> list[str]:
 def _env(src: Path) -> dict[str, str]:
     env = dict(os.environ, PYTHONPATH=str(src), COLUMNS="100")
     env.pop("PYTHONPROFILEIMPORTTIME", None)
+    # A user's install has its byte code cached; a shell with PYTHONDONTWRITEBYTECODE would
+    # time the compilation of every module instead (0.5 s here). The warm-up run writes it.
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     return env
 
 

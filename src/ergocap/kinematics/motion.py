@@ -11,7 +11,7 @@ stream form (:func:`ergocap.calibration.domain.heading_stream`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -23,11 +23,18 @@ from ..calibration.domain import check_domain, heading_stream, prepare
 from ..io.recording import InputError, Recording
 from ..io.suit import Suit
 from ..rotations import as_euler, conjugate, multiply, rotate
+from . import _compiled
 from .angles import JOINTS, joint_for_child, vector_map
 
 __all__ = ["KinematicsModel", "KinematicsResult", "build_model", "solve", "compute_kinematics", "LiveKinematics"]
 
 Array = NDArray[np.float64]
+
+#: Frames × IMUs of a take from which :func:`compute_kinematics` runs the compiled kernel
+#: when numba is installed. Below it, numba's import (~0.5 CPU s, paid once per process)
+#: costs more than the compiled loop saves over the array form (~1.5 M quaternions per CPU
+#: second): a 25 s trial of 8 IMUs stays on the array form, an hour of 17 IMUs does not.
+COMPILED_MIN_QUATERNIONS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -70,6 +77,7 @@ class KinematicsModel:
     _path: Array = field(repr=False, default=None)  # (K, K) 1 where column j is k or an ancestor of k
     _point_seg: NDArray[np.int64] = field(repr=False, default=None)
     _point_off: Array = field(repr=False, default=None)
+    _compiled: tuple = field(repr=False, default=())  # the same plumbing in the compiled kernel's form
 
 
 def build_model(body: BodyModel, calibration: BodyCalibration) -> KinematicsModel:
@@ -113,7 +121,7 @@ def build_model(body: BodyModel, calibration: BodyCalibration) -> KinematicsMode
         while body.parents[segs[j]] is not None:  # k's own offset and every ancestor's, up to the root
             path[k, j] = 1.0
             j = idx[body.parents[segs[j]]]
-    return KinematicsModel(
+    model = KinematicsModel(
         body=body,
         segments=segs,
         q_TRF_BCS=q_TRF_BCS,
@@ -134,9 +142,10 @@ def build_model(body: BodyModel, calibration: BodyCalibration) -> KinematicsMode
         _point_seg=np.array([idx[p.segment] for p in body.points], dtype=int),
         _point_off=np.stack([p.offset_m for p in body.points]) if body.points else np.zeros((0, 3)),
     )
+    return replace(model, _compiled=_compiled.plumbing(model))
 
 
-def solve(model: KinematicsModel, q_ECS_TRF: Array) -> tuple[Array, Array, Array]:
+def solve(model: KinematicsModel, q_ECS_TRF: Array, compiled: bool | None = None) -> tuple[Array, Array, Array]:
     """The motion kernel for any number of frames.
 
     Parameters
@@ -144,6 +153,10 @@ def solve(model: KinematicsModel, q_ECS_TRF: Array) -> tuple[Array, Array, Array
     model : KinematicsModel
     q_ECS_TRF : numpy.ndarray, shape (N, K, 4)
         IMU orientations in the segment order of ``model``; NaN in gaps.
+    compiled : bool, optional
+        Run the numba-compiled loop (``kinematics/_compiled.py``: the same equations frame
+        by frame, equal to the array form within 1e-12; needs numba, extra ``fast``) or the
+        array form below. Default: the compiled loop if it is loaded already in this process.
 
     Returns
     -------
@@ -154,6 +167,8 @@ def solve(model: KinematicsModel, q_ECS_TRF: Array) -> tuple[Array, Array, Array
     positions_m : numpy.ndarray, shape (N, P, 3)
         Points of ``model.point_names`` in VCS (Eq. 16).
     """
+    if compiled or (compiled is None and _compiled.loaded()):
+        return _solve_compiled(model, q_ECS_TRF)
     q = np.asarray(q_ECS_TRF, dtype=float)
     q_VCS_BCS = multiply(multiply(model.q_VCS_ECS, q), model.q_TRF_BCS)
     # Eq. 14 for every joint at once, then each joint's change of axes on the vector part.
@@ -175,6 +190,19 @@ def solve(model: KinematicsModel, q_ECS_TRF: Array) -> tuple[Array, Array, Array
     seg = model._point_seg
     positions = origin[:, seg] + rotate(q_VCS_BCS[:, seg], model._point_off)
     return q_VCS_BCS, angles, positions
+
+
+def _solve_compiled(model: KinematicsModel, q_ECS_TRF: Array, out: tuple[Array, Array, Array] | None = None
+                    ) -> tuple[Array, Array, Array]:
+    q = np.ascontiguousarray(q_ECS_TRF, dtype=float)
+    n = q.shape[0]
+    if out is None:
+        out = (np.empty(q.shape), np.empty((n, len(model.angle_names))), np.empty((n, len(model.point_names), 3)))
+    axes, ptr, idx = model._compiled
+    _compiled.kernel()(q, model.q_VCS_ECS, model.q_TRF_BCS, model._jp, model._jc, model._jB, axes, model._dof_j,
+                       model._dof_i, model._dof_sign, model._seg_parent, model._offsets, ptr, idx, model._point_seg,
+                       model._point_off, *out)
+    return out
 
 
 @dataclass
@@ -277,9 +305,12 @@ def compute_kinematics(
     qv = np.empty_like(q)
     ang = np.empty((n, len(model.angle_names)))
     pos = np.empty((n, len(model.point_names), 3))
-    for a in range(0, n, chunk_frames):
-        b = min(n, a + chunk_frames)
-        qv[a:b], ang[a:b], pos[a:b] = solve(model, q[a:b])
+    if _compiled.loaded() or (q.size // 4 >= COMPILED_MIN_QUATERNIONS and _compiled.available()):
+        _solve_compiled(model, q, (qv, ang, pos))  # frame by frame: no chunks, no temporaries
+    else:
+        for a in range(0, n, chunk_frames):
+            b = min(n, a + chunk_frames)
+            qv[a:b], ang[a:b], pos[a:b] = solve(model, q[a:b], compiled=False)
     return KinematicsResult(
         time_s=recording.time_s.copy(),
         segments=model.segments,

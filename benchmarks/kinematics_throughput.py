@@ -1,0 +1,87 @@
+"""Batch kinematics throughput, 17 IMUs (issue 15: ≥ 1 M frames per CPU second).
+
+    python benchmarks/kinematics_throughput.py [--frames 200000] [--repeat 7]
+
+``kinematics.solve`` on a synthetic 17-IMU take (``_synthetic.SyntheticSuit``: smooth joint
+motion, random mountings, sensor noise), CPU time (``time.process_time``), median of
+``--repeat`` passes after one warm-up, one process:
+
+- ours: the compiled kernel (``solve(..., compiled=True)``, one call over the take: what
+  ``compute_kinematics`` runs for takes of ≥ ``COMPILED_MIN_QUATERNIONS``);
+- peer: the array form (``compiled=False``) in 2048-frame chunks — the code of main
+  before the compiled kernel, unchanged, which ``compute_kinematics`` still runs on short
+  takes.
+
+Also the largest difference between the two (≤ 1e-12 is the contract) and the one-off
+costs of the compiled kernel: numba's import and loading the kernel from its disk cache.
+Prints one JSON line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import emit, machine  # noqa: E402
+from _synthetic import SyntheticSuit  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=200_000)
+    ap.add_argument("--repeat", type=int, default=7)
+    a = ap.parse_args()
+    from ergocap.body.model import FULL_SUIT, build_body_model
+    from ergocap.calibration import calibrate
+    from ergocap.kinematics import motion
+
+    sim = SyntheticSuit(segments=FULL_SUIT, seed=0)
+    suit, body = sim.suit(), build_body_model(FULL_SUIT)
+    cal = calibrate(suit, {"npose": sim.recording(0.0, 400)}, body=body)
+    model = motion.build_model(body, cal)
+    q = np.ascontiguousarray(motion._ordered_quats(sim.recording(10.0, a.frames), suit, model.segments))
+
+    c0 = time.process_time()
+    import numba  # noqa: F401
+
+    numba_import = time.process_time() - c0
+    c0 = time.process_time()
+    motion.solve(model, q[:1], compiled=True)
+    kernel_load = time.process_time() - c0
+
+    def array_form():
+        for i in range(0, len(q), 2048):
+            motion.solve(model, q[i:i + 2048], compiled=False)
+
+    def compiled():
+        motion.solve(model, q, compiled=True)
+
+    times = {"ours_compiled": [], "peer_array_form": []}
+    array_form()
+    compiled()
+    for _ in range(a.repeat):  # interleaved: a burst of load on the shared machine hits both
+        for name, fn in (("ours_compiled", compiled), ("peer_array_form", array_form)):
+            c0 = time.process_time()
+            fn()
+            times[name].append(time.process_time() - c0)
+    ref = motion.solve(model, q[:20000], compiled=False)
+    got = motion.solve(model, q[:20000], compiled=True)
+    diff = max(float(np.nanmax(np.abs(r - g))) for r, g in zip(ref, got))
+    rate = {k: a.frames / statistics.median(v) for k, v in times.items()}
+    emit({"benchmark": "kinematics_throughput", "imus": len(model.segments), "angles": len(model.angle_names),
+          "points": len(model.point_names), "frames": a.frames, "repeat": a.repeat,
+          "frames_per_cpu_s": {k: round(v) for k, v in rate.items()},
+          "frames_per_cpu_s_all": {k: [round(a.frames / t) for t in v] for k, v in times.items()},
+          "ratio": round(rate["ours_compiled"] / rate["peer_array_form"], 2),
+          "max_abs_difference": diff, "numba_import_cpu_s": round(numba_import, 3),
+          "kernel_load_cpu_s": round(kernel_load, 3), "machine": machine()})
+
+
+if __name__ == "__main__":
+    main()
