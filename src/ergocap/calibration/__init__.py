@@ -6,8 +6,10 @@ from .domain import (
     heading_stream, prepare, register_heading_method, suit_heading,
 )
 from .sensor_to_segment import (
+    HINGE_MODES,
     MAX_AXES_DISAGREEMENT_DEG,
     MAX_FUNCTIONAL_CHANGE_DEG,
+    MAX_SECONDARY_TWIST_DEG,
     MOVEMENTS,
     POSES,
     TABLE5_VARIANTS,
@@ -27,7 +29,7 @@ from .sensor_to_segment import (
 
 __all__ = [
     "FORMAT", "VERSION", "BodyCalibration", "SegmentCalibration", "MAX_AXES_DISAGREEMENT_DEG", "MAX_FUNCTIONAL_CHANGE_DEG",
-    "MOVEMENTS", "POSES", "TABLE5_VARIANTS", "Movement", "axis_in_segment", "calibrate", "correct_heading",
+    "MAX_SECONDARY_TWIST_DEG", "HINGE_MODES", "MOVEMENTS", "POSES", "TABLE5_VARIANTS", "Movement", "axis_in_segment", "calibrate", "correct_heading",
     "cpose_angle_rad", "estimate_vcs", "functional_axis", "functional_warnings", "mean_static",
     "pose_orientation", "refine_functional", "static_pose", "HEADING_METHODS", "CalibrationDomain", "HeadingMethod",
     "HeadingSpec", "HeadingStream", "check_domain", "heading_method", "heading_stream", "prepare",

@@ -65,6 +65,8 @@ __all__ = [
     "functional_warnings",
     "MAX_FUNCTIONAL_CHANGE_DEG",
     "MAX_AXES_DISAGREEMENT_DEG",
+    "MAX_SECONDARY_TWIST_DEG",
+    "HINGE_MODES",
 ]
 
 #: A functional calibration that turns a segment frame further than this from its static
@@ -74,6 +76,23 @@ MAX_FUNCTIONAL_CHANGE_DEG = 20.0
 #: The two functional axes of one joint (elbow flexion and pronation, wrist flexion and
 #: deviation) should be perpendicular; a larger departure than this is reported.
 MAX_AXES_DISAGREEMENT_DEG = 10.0
+
+#: A secondary functional axis (elbow pronation, wrist deviation, ankle inversion) that
+#: would turn its segment about the primary axis by more than this, beyond what the static
+#: pose says, is not used: the static axis is kept and a warning says so. A clean
+#: movement agrees with a neutral pose held by eye to within ~10-15°; the wrist's
+#: radio-ulnar deviation of this data set (trial 05) runs 30-36° off it, along the oblique
+#: "dart-thrower's" path that couples deviation with flexion, and turning the hand frame
+#: that far about the flexion axis puts ~30° into every wrist flexion angle.
+MAX_SECONDARY_TWIST_DEG = 20.0
+
+#: How the hinge axis of a ``Movement.parent_axis`` movement (elbow, knee flexion) enters
+#: the frames: ``"distal"`` the moving segment's axis (thesis Eq. 18, 20); ``"parent"`` the
+#: proximal segment's axis only, carried through the static pose (where the joint is
+#: extended and both frames coincide in the pose orientation); ``"movement"`` both, the
+#: proximal one seen from the proximal IMU during the movement (needs the two IMUs'
+#: relative heading during the functional trial; ``hinge_to_parent=True``).
+HINGE_MODES = ("distal", "parent", "movement")
 
 POSES = ("npose", "tpose", "cpose")
 
@@ -97,6 +116,14 @@ class Movement:
         flexion axis is the humerus's epicondylar (medio-lateral) axis, the knee flexion
         axis the femur's. When set, the proximal segment's BCS takes it too (secondary to
         its static long axis), so both sides of the hinge agree on it.
+    hinge : {"distal", "parent"}
+        Where a ``parent_axis`` movement's axis goes by default (see
+        :data:`HINGE_MODES`). ``"distal"``: the moving segment's own BCS axis (thesis
+        Eq. 18, 20). ``"parent"``: only the proximal segment's, carried into its IMU
+        frame through the static pose; the distal frame keeps its static rotation about
+        its long axis. The elbow is ``"parent"``: the ISB puts the flexion axis in the
+        humerus (epicondyles) and builds the forearm from the styloids, which the
+        neutral pose (thumbs forward) fixes and the elbow hinge does not.
     """
 
     name: str
@@ -104,6 +131,7 @@ class Movement:
     bcs_axis: int
     primary: bool
     parent_axis: int | None = None
+    hinge: str = "distal"
 
 
 #: Axes in the neutral-pose BCS (x anterior, y left, z up; palms face the thighs):
@@ -113,7 +141,7 @@ class Movement:
 MOVEMENTS: dict[str, Movement] = {
     m.name: m
     for m in [
-        Movement("elbow_flexion", "forearm", 1, True, parent_axis=1),
+        Movement("elbow_flexion", "forearm", 1, True, parent_axis=1, hinge="parent"),
         Movement("elbow_pronation", "forearm", 2, False),
         Movement("wrist_flexion", "hand", 0, True),
         Movement("wrist_deviation", "hand", 1, False),
@@ -418,6 +446,8 @@ def refine_functional(
     suit: Suit,
     min_range_deg: float = 20.0,
     hinge_to_parent: bool = False,
+    hinge: str | None = None,
+    max_secondary_twist_deg: float | None = MAX_SECONDARY_TWIST_DEG,
 ) -> BodyCalibration:
     """Replace axes of a static calibration with functional axes (thesis Eq. 17-21).
 
@@ -432,19 +462,28 @@ def refine_functional(
     min_range_deg : float
         Passed to :func:`functional_axis`.
     hinge_to_parent : bool
-        Also give the hinge axis of ``Movement.parent_axis`` movements (elbow, knee
-        flexion) to the proximal segment. Right when all IMUs share one fusion heading;
-        off by default because sensors whose earth frames are yawed against each other
-        (common with magnetometer-free or disturbed fusion) carry that yaw into the
-        proximal frame (on the bundled data it costs 16° of pronation during flexion).
+        Shorthand for ``hinge="movement"``: the hinge axis of ``Movement.parent_axis``
+        movements (elbow, knee flexion) goes to the distal segment and, seen from the
+        proximal IMU during the movement, to the proximal one. Right only when the two
+        IMUs' relative heading during the functional trial is right (on the bundled data
+        the forearm magnetometer is disturbed there: 16 of 30 floors instead of 20).
+    hinge : {"distal", "parent", "movement"}, optional
+        Overrides every hinge movement's :attr:`Movement.hinge` (:data:`HINGE_MODES`);
+        ``"distal"`` everywhere is the thesis's Eq. 18.
+    max_secondary_twist_deg : float or None
+        :data:`MAX_SECONDARY_TWIST_DEG`; ``None`` keeps every secondary axis.
 
     Returns
     -------
     BodyCalibration
         A new calibration; untouched segments keep the static result.
     """
-    # Per segment and BCS axis: (axis in TRF, movement, quality, trial, primary?).
-    by_seg: dict[str, dict[int, tuple[np.ndarray, Movement, dict, Recording, bool]]] = {}
+    if hinge is not None and hinge not in HINGE_MODES:
+        raise UsageError(f"unknown hinge mode {hinge!r}; expected one of {HINGE_MODES}")
+    # Per segment and BCS axis: (axis in TRF, movement, quality, trial, primary?, own movement?).
+    by_seg: dict[str, dict[int, tuple[np.ndarray, Movement, dict, Recording, bool, bool]]] = {}
+    # Axes measured but not used for the segment's frame (kept for the quality checks).
+    checks: dict[str, dict[int, tuple[np.ndarray, Movement, dict]]] = {}
     for name, rec in trials.items():
         if name not in MOVEMENTS:
             raise UsageError(f"unknown functional movement {name!r}; expected one of {list(MOVEMENTS)}")
@@ -452,44 +491,78 @@ def refine_functional(
         targets = [s for s in suit.segments if SEGMENTS[s].kind == mv.segment_kind]
         if not targets:
             raise InputError(f"functional movement {name!r} needs an IMU on a {mv.segment_kind}; the suit has {list(suit.segments)}")
+        mode = "movement" if hinge_to_parent else (hinge or mv.hinge)
         for seg in targets:
             parent = _joint_parent(seg, suit.segments)
             ax, q = functional_axis(rec, suit, seg, parent, min_range_deg)
-            by_seg.setdefault(seg, {})[mv.bcs_axis] = (ax, mv, q, rec, mv.primary)
-            if hinge_to_parent and mv.parent_axis is not None and parent is not None:
-                # Movements of the segment itself take precedence over a hinge seen from below.
-                by_seg.setdefault(parent, {}).setdefault(
-                    mv.parent_axis, (axis_in_segment(rec, suit, seg, ax, parent), mv, dict(q, seen_from=seg), rec, False)
-                )
+            if mv.parent_axis is None or parent is None or mode in ("distal", "movement"):
+                by_seg.setdefault(seg, {})[mv.bcs_axis] = (ax, mv, q, rec, mv.primary, True)
+            else:
+                checks.setdefault(seg, {})[mv.bcs_axis] = (ax, mv, dict(q, used_for=parent))
+            if mv.parent_axis is None or parent is None or mode == "distal":
+                continue
+            if mode == "movement":
+                ax_p = axis_in_segment(rec, suit, seg, ax, parent)
+                qp = dict(q, seen_from=seg)
+            else:
+                # In the static pose the joint is extended and both segments hold the same
+                # pose orientation, so the axis has the same BCS coordinates in both frames:
+                # v_TRFp = R_TRFp_BCSp · R_TRFc_BCSc^T · v_TRFc. No heading during the
+                # movement is needed (the relative-motion axis in the distal TRF does not
+                # depend on it while the proximal segment is still).
+                ax_p = rotate(static.segments[parent].q_TRF_BCS, rotate(conjugate(static.segments[seg].q_TRF_BCS), ax))
+                qp = dict(q, seen_from=seg, through="static pose")
+            # Movements of the segment itself take precedence over a hinge seen from below.
+            by_seg.setdefault(parent, {}).setdefault(mv.parent_axis, (ax_p, mv, qp, rec, False, False))
     segs = dict(static.segments)
     sources = list(static.sources)
-    for seg, found in by_seg.items():
+    for seg in set(by_seg) | set(checks):
+        found = by_seg.get(seg, {})
         base = static.segments[seg]
         R = as_matrix(base.q_TRF_BCS)  # columns: BCS axes in TRF
         cols = [R[:, i].copy() for i in range(3)]
         quality: dict = {"static": base.quality}
         new = {}
-        for k, (ax, mv, q, rec, _) in found.items():
+        for k, (ax, mv, q, rec, _, _) in found.items():
             ax = ax if np.dot(ax, cols[k]) >= 0 else -ax  # sign from the static estimate (2.3.1)
-            quality[mv.name] = dict(q, axis_vs_static_deg=float(np.degrees(np.arccos(np.clip(np.dot(ax, cols[k]), -1, 1)))))
+            quality[mv.name] = dict(q, axis_vs_static_deg=_angle_deg(ax, cols[k]))
             new[k] = ax / np.linalg.norm(ax)
             sources.append({"kind": "functional", "movement": mv.name, "segment": seg, "trial": str(rec.source.get("path", ""))})
+        for k, (ax, mv, q) in checks.get(seg, {}).items():
+            ax = ax if np.dot(ax, cols[k]) >= 0 else -ax
+            quality[mv.name] = dict(q, axis_vs_static_deg=_angle_deg(ax, cols[k]))
+            new.setdefault(-1 - k, ax / np.linalg.norm(ax))  # negative key: a check-only axis
+        if not found:
+            segs[seg] = SegmentCalibration(base.q_TRF_BCS, base.method, quality)
+            _axes_angle(quality, new)
+            continue
         prim = [k for k, v in found.items() if v[4]]
         if prim:
             p = prim[0]
             a_p = new[p]
         else:
-            p = 2  # only a hinge seen from the distal segment: keep the static long axis exact
-            a_p = cols[2]
+            # No primary movement: the long axis, from the movement about it if there is one
+            # (forearm pronation), else from the static pose (a hinge seen from below).
+            p = 2
+            a_p = new[2] if 2 in found else cols[2]
         rest = [k for k in found if k != p]
         if rest:
             s = rest[0]
             sec = new[s]
-            quality["axes_angle_deg"] = float(np.degrees(np.arccos(np.clip(abs(np.dot(a_p, sec)), 0, 1))))
+            own = found[s][5]
+            if own and max_secondary_twist_deg is not None:
+                # The rotation about the primary axis that this movement asks for beyond the static pose.
+                twist = _twist_deg(a_p, sec, cols[s])
+                quality[found[s][1].name]["twist_vs_static_deg"] = twist
+                if twist > max_secondary_twist_deg:
+                    quality["secondary_rejected"] = {"movement": found[s][1].name, "twist_deg": twist,
+                                                     "max_deg": float(max_secondary_twist_deg)}
+                    sec = cols[s]
         else:
             # One movement: the static estimate supplies the long axis (z), or x if z is the movement's.
             s = 2 if p != 2 else 0
             sec = cols[s]
+        _axes_angle(quality, new)
         sec = sec - np.dot(sec, a_p) * a_p
         if np.linalg.norm(sec) < 1e-3:
             raise CalibrationError(f"functional calibration of {seg!r}: the two axes are parallel")
@@ -504,6 +577,24 @@ def refine_functional(
         order = sorted(found, key=lambda k: (k != p, k))
         segs[seg] = SegmentCalibration(q_new, base.method + "+" + "+".join(found[k][1].name for k in order), quality)
     return BodyCalibration(static.q_ECS_VCS, segs, static.vcs, sources, static.body)
+
+
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b)), -1, 1))))
+
+
+def _twist_deg(a_p: np.ndarray, sec: np.ndarray, sec_static: np.ndarray) -> float:
+    """Angle about the unit axis ``a_p`` between two directions, each projected off it."""
+    u = sec - np.dot(sec, a_p) * a_p
+    v = sec_static - np.dot(sec_static, a_p) * a_p
+    return _angle_deg(u, v)
+
+
+def _axes_angle(quality: dict, axes: Mapping[int, np.ndarray]) -> None:
+    """Record the angle between the two functional axes of a joint measured on one segment."""
+    if len(axes) == 2:
+        a, b = axes.values()
+        quality["axes_angle_deg"] = float(np.degrees(np.arccos(np.clip(abs(np.dot(a, b)), 0, 1))))
 
 
 def correct_heading(
@@ -558,6 +649,8 @@ def calibrate(
     min_range_deg: float = 20.0,
     hinge_to_parent: bool = False,
     heading: HeadingSpec | str | None = None,
+    hinge: str | None = None,
+    max_secondary_twist_deg: float | None = MAX_SECONDARY_TWIST_DEG,
 ) -> BodyCalibration:
     """Full calibration: static poses (Markley mean if several), then functional axes.
 
@@ -580,6 +673,8 @@ def calibrate(
         See :func:`refine_functional`.
     heading : HeadingSpec or str, optional
         Heading method (and parameters) for every trial; default the suit's.
+    hinge, max_secondary_twist_deg
+        See :func:`refine_functional`.
 
     Returns
     -------
@@ -610,7 +705,7 @@ def calibrate(
         cals = [correct_heading(c, pose, axes, body) for c, pose in zip(cals, static_trials)]
     cal = mean_static(cals)
     if functional_trials:
-        cal = refine_functional(cal, functional_trials, suit, min_range_deg, hinge_to_parent)
+        cal = refine_functional(cal, functional_trials, suit, min_range_deg, hinge_to_parent, hinge, max_secondary_twist_deg)
         cal.warnings = functional_warnings(cal)
     if body is not None:
         cal.body = {"height_m": body.lengths.height_m, "model": body.lengths.model, "lengths_m": dict(body.overrides_m)}
@@ -657,9 +752,10 @@ def functional_warnings(
 ) -> list[str]:
     """Doubts about a functional calibration, in words (recorded in ``BodyCalibration.warnings``).
 
-    A segment frame that the functional axes turned far from the static result, and two
+    A segment frame that the functional axes turned far from the static result, two
     functional movements of one joint whose axes are not perpendicular (each says the
-    other was not a clean movement about its own axis).
+    other was not a clean movement about its own axis), and a secondary axis left out
+    because it disagreed with the static pose (:data:`MAX_SECONDARY_TWIST_DEG`).
     """
     out = []
     for seg, sc in cal.segments.items():
@@ -668,7 +764,14 @@ def functional_warnings(
         if not mvs:
             continue
         change = q.get("change_deg")
-        if change is not None and change > max_change_deg:
+        below = [k for k in mvs if "through" in q[k]]
+        if below and change is not None and change > max_change_deg:
+            # A hinge carried up from the distal segment: the static pose cannot fix this
+            # rotation (the hanging arm's axial rotation), so it is news, not a fault.
+            out.append(f"{seg}: the {' and '.join(below)} axis turns the segment frame {change:.1f}° about its long axis "
+                       "from the static pose (the segment's axial rotation in the static pose, which the pose does not "
+                       "control); the hinge axis is used")
+        elif change is not None and change > max_change_deg:
             detail = ", ".join(f"{k} axis {q[k].get('axis_vs_static_deg', float('nan')):.0f}° from the static one" for k in mvs)
             out.append(f"{seg}: the functional axes turn the segment frame {change:.1f}° from the static pose ({detail}); "
                        "check that the static pose was held as assumed and the movements were about one axis")
@@ -676,4 +779,10 @@ def functional_warnings(
         if aa is not None and abs(90.0 - aa) > max_disagreement_deg:
             out.append(f"{seg}: the {' and '.join(mvs)} axes are {aa:.1f}° apart, not perpendicular: "
                        "the two functional movements of this joint disagree")
+        rej = q.get("secondary_rejected")
+        if rej:
+            out.append(f"{seg}: the {rej['movement']} axis would turn the segment frame {rej['twist_deg']:.1f}° about the "
+                       f"primary axis from the static pose (more than {rej['max_deg']:.0f}°): not used, the static pose's "
+                       "axis is kept (a movement off its anatomical plane, e.g. wrist deviation along the oblique "
+                       "dart-thrower's path)")
     return out
