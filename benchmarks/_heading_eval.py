@@ -139,11 +139,12 @@ class Run:
 
 def run_pipeline(trials: dict, suit, config: HeadingConfig | None = None, name: str = "default",
                  heading_trials=HEADING_TRIALS, offline: bool = False, functional: bool = True,
-                 constraints_from: str | None = None, numbers=None) -> Run:
+                 constraints_from: str | None = None, numbers=None, calibration_kw: dict | None = None) -> Run:
     """Calibrate with the README protocol through the heading stage, then correct ``numbers``.
 
     ``constraints_from``: build joint constraints from this run's calibration and correct
-    the recordings with ``magnetometer+constraints``.
+    the recordings with ``magnetometer+constraints``. ``calibration_kw``: passed to
+    ``calibrate`` (``hinge``, ``max_secondary_twist_deg``, ``hinge_to_parent``).
     """
     cfg = config if config is not None else default_config(suit)
     s = replace(suit, heading=cfg.to_dict() | {"tau_s": cfg.tau_s})
@@ -152,7 +153,7 @@ def run_pipeline(trials: dict, suit, config: HeadingConfig | None = None, name: 
     extra = [trials[n].imu for n in heading_trials]
     st, fu, prior, notes = headings_for_calibration(s, static, func, extra, config=cfg, offline=offline)
     f = dict(zip(FUNCTIONAL, fu)) if functional else {}
-    cal = calibrate(s, {"npose": st[0].window(0.0, 1.0)}, f)
+    cal = calibrate(s, {"npose": st[0].window(0.0, 1.0)}, f, **(calibration_kw or {}))
     jc = None
     if constraints_from is not None:
         jc = JointConstraints(joint_constraints(cal, list(suit.segments)))
@@ -366,6 +367,66 @@ def variants(cfg: HeadingConfig) -> list[tuple[str, dict]]:
         ("offline (whole recording)", {"offline": True}),
         ("+ joint constraints", {"constraints_from": "self"}),
     ]
+
+
+#: Sensor-to-segment constructions compared on 01-10 (name, ``calibrate`` keyword arguments);
+#: the first is the default (``ergocap.calibration.refine_functional``).
+CALIBRATION_VARIANTS: tuple[tuple[str, dict | None], ...] = (
+    ("default: hinge → humerus through the N-pose, twist check 20°", {}),
+    ("hinge → humerus, no twist check (deviation axis kept)", {"max_secondary_twist_deg": None}),
+    ("thesis Eq. 18-19: hinge = forearm y, deviation kept (previous default)", {"hinge": "distal", "max_secondary_twist_deg": None}),
+    ("thesis Eq. 18 + twist check", {"hinge": "distal"}),
+    ("hinge seen from the upper arm during trial 02 (hinge_to_parent)", {"hinge_to_parent": True}),
+    ("N-pose only (no functional axes)", None),
+)
+
+
+def offset_error_deg(res: dict) -> float:
+    """Mean |mean offset| (IMU − optical) over the DOFs that moved > 20°.
+
+    Both sides use the same decomposition, so an anatomically right IMU frame has no
+    offset; what is left is the frames' error in the absolute angle (for a static frame,
+    how far the N-pose was from the anatomical zero), which the mean-offset RMSE hides and
+    an ergonomic score (absolute thresholds) does not.
+    """
+    v = [abs(math.degrees(c.offset_rad)) for comps in res.values() for c in comps.values()
+         if math.degrees(c.range_optical_rad) > RANGE_FOR_FLOOR_DEG and np.isfinite(c.offset_rad)]
+    return float(np.mean(v)) if v else float("nan")
+
+
+def tally_floors(res: dict) -> tuple[int, int, list[str]]:
+    """(floors met, floors applicable, wrong signs where the DOF moved > 20°)."""
+    met = n_app = 0
+    wrong = []
+    for n, comps in res.items():
+        for d in DOFS:
+            c = comps[d]
+            st = floor_status(n, d, c)
+            if st != "n/a" and np.isfinite(c.rmse_rad):
+                n_app += 1
+                met += st == "met"
+            if math.degrees(c.range_optical_rad) > RANGE_FOR_FLOOR_DEG and sign_ok(c) is False:
+                wrong.append(f"{n} {SHORT[d]}")
+    return met, n_app, wrong
+
+
+def calibration_part(trials: dict, lags: dict, suit_file, s_plain, body) -> tuple[dict[str, str], dict]:
+    """The sensor-to-segment construction: choice on 01-10 (03-10 have optical angles), 11-18 diagnostic."""
+    dev_rows, eval_rows, figures = [], [], {}
+    for name, kw in CALIBRATION_VARIANTS:
+        r = run_pipeline(trials, suit_file, name=name, functional=kw is not None, calibration_kw=kw)
+        dev = score(r, trials, lags, s_plain, body, numbers=(3, 4, 5, 6, 7, 8, 9, 10))
+        ev = score(r, trials, lags, s_plain, body)
+        m, a, w = tally_floors(dev)
+        dev_rows.append([name, f"{m} / {a}", ", ".join(w) or "none", f"{dev_joint_score(dev):.2f}", f"{offset_error_deg(dev):.1f}",
+                         "; ".join(r.calibration.warnings) or "—"])
+        m, a, w = tally_floors(ev)
+        eval_rows.append([name, f"{m} / {a}", ", ".join(w) or "none", f"{dev_joint_score(ev):.2f}", f"{offset_error_deg(ev):.1f}"])
+        figures[name] = {"eval": ev, "dev": dev}
+    head = ["construction", "floors met", "wrong sign (moved > 20°)", "mean RMSE, DOFs that moved > 20° (°)",
+            "mean absolute-offset error (°)"]
+    return {"calibration_choice": md_table(head + ["calibrate-body warnings"], dev_rows),
+            "calibration_eval": md_table(head, eval_rows)}, figures
 
 
 def heading_part(trials: dict, lags: dict, suit_file, s_plain, body) -> tuple[dict[str, str], dict]:

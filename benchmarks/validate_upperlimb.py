@@ -100,8 +100,14 @@ def md_table(header: list[str], rows: list[list[str]]) -> str:
 # Calibration variants (the thesis's Table 5 rows that this data set supports)
 # --------------------------------------------------------------------------------------
 
+#: The thesis's own construction (Eq. 18-19: the elbow flexion axis is the forearm's y, the
+#: wrist deviation axis always used) for the Table 6 rows; ergocap's default since issue 9
+#: puts the elbow hinge in the humerus and checks secondary axes ("Heading stage" section).
+THESIS_KW = {"hinge": "distal", "max_secondary_twist_deg": None}
+
+
 def calibrations(trials: dict, suit_default, suit_plain) -> dict[str, tuple[object, str]]:
-    """Variant name -> (BodyCalibration, description)."""
+    """Variant name -> (BodyCalibration, description), with the thesis's construction (:data:`THESIS_KW`)."""
     w0, w1 = NPOSE_WINDOW_S
     npose = {"npose": trials[1].imu.window(w0, w1)}
     f = {k: trials[n].imu for k, n in FUNCTIONAL.items()}
@@ -109,11 +115,11 @@ def calibrations(trials: dict, suit_default, suit_plain) -> dict[str, tuple[obje
     wrist = {k: f[k] for k in ("wrist_flexion", "wrist_deviation")}
     return {
         "N": (calibrate(suit_plain, npose), "N-pose only; VCS heading from the chest IMU's +z"),
-        "Elbow": (calibrate(suit_default, npose, elbow), "N-pose + elbow flexion (02) and pronation (03)"),
-        "Wrist": (calibrate(suit_plain, npose, wrist), "N-pose + wrist flexion (04) and deviation (05)"),
-        "Functional": (calibrate(suit_default, npose, f), "N-pose + elbow + wrist (ergocap's default procedure)"),
-        "Elbow, no VCS heading": (calibrate(suit_plain, npose, elbow), "as Elbow, `vcs.heading` unset"),
-        "Functional, no VCS heading": (calibrate(suit_plain, npose, f), "as Functional, `vcs.heading` unset"),
+        "Elbow": (calibrate(suit_default, npose, elbow, **THESIS_KW), "N-pose + elbow flexion (02) and pronation (03)"),
+        "Wrist": (calibrate(suit_plain, npose, wrist, **THESIS_KW), "N-pose + wrist flexion (04) and deviation (05)"),
+        "Functional": (calibrate(suit_default, npose, f, **THESIS_KW), "N-pose + elbow + wrist (ergocap's default procedure)"),
+        "Elbow, no VCS heading": (calibrate(suit_plain, npose, elbow, **THESIS_KW), "as Elbow, `vcs.heading` unset"),
+        "Functional, no VCS heading": (calibrate(suit_plain, npose, f, **THESIS_KW), "as Functional, `vcs.heading` unset"),
     }
 
 
@@ -429,8 +435,8 @@ def run(write: bool = True) -> dict:
     ffixed = {k: fix[n](trials[n].imu) for k, n in FUNCTIONAL.items()}
     diag_cals = {
         "N ⊕ optical headings": calibrate(s_plain, npose_fixed),
-        "Wrist ⊕ optical headings": calibrate(s_plain, npose_fixed, {k: ffixed[k] for k in ("wrist_flexion", "wrist_deviation")}),
-        "Functional ⊕ optical headings": calibrate(s_plain, npose_fixed, ffixed),
+        "Wrist ⊕ optical headings": calibrate(s_plain, npose_fixed, {k: ffixed[k] for k in ("wrist_flexion", "wrist_deviation")}, **THESIS_KW),
+        "Functional ⊕ optical headings": calibrate(s_plain, npose_fixed, ffixed, **THESIS_KW),
     }
 
     res: dict = {}
@@ -507,10 +513,13 @@ def run(write: bool = True) -> dict:
                     f"correction on the same data is {'—' if hc is None else f'{hc:+.1f}°'}.",
     }
     # 4. The heading stage (ergocap.heading): one default configuration, chosen on 01-10, scored on 11-18.
-    from _heading_eval import heading_part
+    from _heading_eval import calibration_part, heading_part
 
     h_sections, h_figures = heading_part(trials, lags, s_file, s_plain, body)
     sections.update(h_sections)
+    c_sections, c_figures = calibration_part(trials, lags, s_file, s_plain, body)
+    sections.update(c_sections)
+    h_figures["calibration_variants"] = c_figures
     sections["command"] = ("```\npython benchmarks/validate_upperlimb.py\n```\n\n"
                            f"Last run: {time.strftime('%Y-%m-%d')}, {time.perf_counter() - t0:.0f} s, data "
                            f"`{DATA.relative_to(DATA.parents[2]) if len(DATA.parents) > 2 else DATA}`.")

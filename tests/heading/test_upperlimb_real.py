@@ -24,26 +24,25 @@ from _heading_eval import FLOOR_DEG, TriadTruth, run_pipeline, score  # noqa: E4
 
 pytestmark = pytest.mark.shared_data
 
-#: (trial, DOF) cells of 11-18 that the default meets (every DOF of 18 but pronation; the
-#: DOFs of 11-17 that moved > 20°).
-MET = [(18, d) for d in FLOOR_DEG if d != "right_elbow_pronation"] + [
-    (11, "right_shoulder_flexion"), (11, "right_elbow_flexion"), (11, "right_wrist_flexion"),
-    (12, "right_elbow_pronation"), (13, "right_shoulder_abduction"), (13, "right_shoulder_rotation"),
-    (13, "right_elbow_pronation"), (13, "right_wrist_flexion"), (14, "right_shoulder_abduction"),
-    (14, "right_elbow_pronation"), (15, "right_shoulder_rotation"), (15, "right_elbow_pronation"),
-    (15, "right_wrist_deviation"), (16, "right_elbow_pronation"),
+#: (trial, DOF) cells of 11-18 that the default meets (every DOF of 18; the DOFs of 11-17
+#: that moved > 20°). Since the elbow hinge sets the humerus frame and the wrist deviation
+#: axis is checked against the N-pose (docs/validation.md, "Sensor-to-segment
+#: construction"), 18 and 11 meet elbow pronation (8.1° and 2.3°, from 14.4° and 34.9°).
+MET = [(18, d) for d in FLOOR_DEG] + [
+    (11, "right_shoulder_flexion"), (11, "right_elbow_flexion"), (11, "right_elbow_pronation"),
+    (11, "right_wrist_flexion"), (12, "right_elbow_pronation"), (13, "right_shoulder_abduction"),
+    (13, "right_shoulder_rotation"), (13, "right_elbow_flexion"), (13, "right_elbow_pronation"),
+    (13, "right_wrist_flexion"), (14, "right_shoulder_abduction"), (14, "right_elbow_pronation"),
+    (15, "right_shoulder_rotation"), (15, "right_elbow_pronation"), (15, "right_wrist_deviation"),
+    (16, "right_elbow_pronation"), (17, "right_wrist_deviation"),
 ]
 MISSED = {
-    (18, "right_elbow_pronation"): "N-pose humerus frame ~45° from the epicondyle axis (25.9° with the triads' headings)",
-    (11, "right_elbow_pronation"): "the same humerus frame through 135° of elbow flexion",
     (13, "right_shoulder_flexion"): "flexion to overhead; the optical oracle gets 6.33°",
-    (13, "right_elbow_flexion"): "21° of elbow motion during the overhead flexion; the optical oracle gets 5.79°",
     (14, "right_shoulder_flexion"): "gimbal lock of the ZXY shoulder at 90° abduction",
     (14, "right_shoulder_rotation"): "gimbal lock of the ZXY shoulder at 90° abduction",
     (15, "right_wrist_flexion"): "the hand IMU disagrees with its own triad (16.8° RMS)",
     (16, "right_wrist_flexion"): "15 % gain shortfall of the forearm and hand IMUs' own orientations",
-    (17, "right_wrist_flexion"): "the README protocol's functional wrist axes (6.9° with the N-pose frames)",
-    (17, "right_wrist_deviation"): "the README protocol's functional wrist axes (5.9° with the N-pose frames)",
+    (17, "right_wrist_flexion"): "24° of cross-talk motion; 7.7-9.1° with every construction equal on 01-10",
 }
 
 
@@ -74,10 +73,36 @@ def test_floor_missed(data, cell, request):
     assert math.degrees(data[3][n][d].rmse_rad) <= FLOOR_DEG[d]
 
 
-def test_every_dof_that_moved_has_the_right_sign_but_two(data):
+def test_every_dof_that_moved_has_the_right_sign_but_one(data):
     wrong = {(n, d) for n, comps in data[3].items() for d, c in comps.items()
              if math.degrees(c.range_optical_rad) > 20 and not c.correlation > 0}
-    assert wrong == {(11, "right_elbow_pronation"), (15, "right_wrist_flexion")}
+    # 15 wrist flexion: the hand IMU's own error (16.8° RMS against its triad) exceeds the
+    # 34° of cross-talk motion; every calibration variant has it.
+    assert wrong == {(15, "right_wrist_flexion")}
+
+
+def test_frames_are_anatomical_in_the_absolute_angle(data):
+    """Mean offsets (IMU − optical) of elbow pronation and wrist flexion stay small on 11-18.
+
+    Both sides use the same decomposition, so an anatomical IMU frame has no offset. Before
+    the hinge moved to the humerus the pronation offset was +53…+89° (the N-pose humerus
+    frame) and, with the oblique deviation axis, the wrist flexion offset +21…+32°.
+    Measured now: pronation −6…+1°, wrist flexion −15…−5° (the N-pose's own 7° of flexion).
+    """
+    for n, comps in data[3].items():
+        assert abs(math.degrees(comps["right_elbow_pronation"].offset_rad)) < 10.0, n
+        assert abs(math.degrees(comps["right_wrist_flexion"].offset_rad)) < 18.0, n
+
+
+def test_calibration_warns_about_the_humerus_and_rejects_the_oblique_deviation_axis(data):
+    cal = data[2].calibration
+    up = cal.segments["right_upper_arm"].quality
+    assert up["elbow_flexion"]["through"] == "static pose" and 35 < up["change_deg"] < 55  # measured 44.2°
+    assert cal.segments["right_forearm"].quality["change_deg"] < 10  # long axis from pronation: 4.9°
+    rej = cal.segments["right_hand"].quality["secondary_rejected"]
+    assert rej["movement"] == "wrist_deviation" and rej["twist_deg"] > 30  # measured 35.4°
+    assert any(w.startswith("right_hand:") and "not used" in w for w in cal.warnings)
+    assert any(w.startswith("right_upper_arm:") and "hinge axis is used" in w for w in cal.warnings)
 
 
 def test_headings_against_the_triads(data):
