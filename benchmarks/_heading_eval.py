@@ -418,14 +418,15 @@ def calibration_part(trials: dict, lags: dict, suit_file, s_plain, body) -> tupl
         dev = score(r, trials, lags, s_plain, body, numbers=(3, 4, 5, 6, 7, 8, 9, 10))
         ev = score(r, trials, lags, s_plain, body)
         m, a, w = tally_floors(dev)
-        dev_rows.append([name, f"{m} / {a}", ", ".join(w) or "none", f"{dev_joint_score(dev):.2f}", f"{offset_error_deg(dev):.1f}",
-                         "; ".join(r.calibration.warnings) or "—"])
+        dev_rows.append([name, f"{m} / {a}", ", ".join(w) or "none", f"{dev_joint_score(dev):.2f}", f"{offset_error_deg(dev):.1f}"])
+        if not figures:
+            warnings = "\n".join(f"- {w}" for w in r.calibration.warnings) or "No warnings."
         m, a, w = tally_floors(ev)
         eval_rows.append([name, f"{m} / {a}", ", ".join(w) or "none", f"{dev_joint_score(ev):.2f}", f"{offset_error_deg(ev):.1f}"])
         figures[name] = {"eval": ev, "dev": dev}
     head = ["construction", "floors met", "wrong sign (moved > 20°)", "mean RMSE, DOFs that moved > 20° (°)",
             "mean absolute-offset error (°)"]
-    return {"calibration_choice": md_table(head + ["calibrate-body warnings"], dev_rows),
+    return {"calibration_choice": md_table(head, dev_rows), "calibration_warnings": warnings,
             "calibration_eval": md_table(head, eval_rows)}, figures
 
 
