@@ -37,7 +37,9 @@ def test_calibrate_body_writes_a_complete_artifact(calibrated):
     c = BodyCalibration.load(cal)
     assert set(c.segments) == {"chest", "right_upper_arm", "right_forearm", "right_hand"}
     f = c.segments["right_forearm"]
-    assert f.method == "npose+elbow_flexion+elbow_pronation"
+    # The elbow hinge sets the humerus (through the N-pose); the forearm takes its long axis from pronation.
+    assert f.method == "npose+elbow_pronation"
+    assert c.segments["right_upper_arm"].method == "npose+elbow_flexion"
     assert f.quality["elbow_flexion"]["planarity"] > 0.8  # a clean hinge movement
     assert "heading_correction_deg" not in c.vcs["quality"]  # the suit anchors the heading on the trunk IMU
     assert c.vcs["quality"]["forward_tilt_deg"] == pytest.approx(34.6, abs=1.0)  # the IMU leans on the sternum
