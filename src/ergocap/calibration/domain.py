@@ -311,7 +311,18 @@ class CalibrationDomain:
 
     def describe(self) -> str:
         """One line: the frame and the heading method."""
-        p = ", ".join(f"{k}={v}" for k, v in self.heading.params.items())
+        def short(k: str, v: Any) -> str:
+            # A parameter table (the heading stage's config, its session prior) is summarised:
+            # the whole of it is in the artifact, one line is for a person to read.
+            if not isinstance(v, Mapping):
+                return f"{k}={v}"
+            if k == "prior":
+                return (f"session prior of {len(v.get('sensors', {}))} sensors from "
+                        f"{len(v.get('sources', []))} recordings")
+            ref = v.get("reference")
+            return f"{k}: {len(v)} settings" + (f", reference {ref}" if ref is not None else "")
+
+        p = ", ".join(short(k, v) for k, v in self.heading.params.items())
         return f"{self.earth.describe()}; heading method {self.heading.method!r}" + (f" ({p})" if p else "")
 
 

@@ -574,7 +574,10 @@ def refine_functional(
         M[:, t] = np.cross(M[:, (t + 1) % 3], M[:, (t + 2) % 3])
         q_new = from_matrix(M)
         quality["change_deg"] = float(np.degrees(angle(relative(base.q_TRF_BCS, q_new))))
-        order = sorted(found, key=lambda k: (k != p, k))
+        # The method names the movements whose axes the frame is built from (a rejected
+        # secondary axis is left out; quality["secondary_rejected"] says why).
+        rejected = quality.get("secondary_rejected", {}).get("movement")
+        order = [k for k in sorted(found, key=lambda k: (k != p, k)) if found[k][1].name != rejected]
         segs[seg] = SegmentCalibration(q_new, base.method + "+" + "+".join(found[k][1].name for k in order), quality)
     return BodyCalibration(static.q_ECS_VCS, segs, static.vcs, sources, static.body)
 
