@@ -502,6 +502,23 @@ class ModelMotion:
             out[c] = np.degrees(v) if co.motion_type == "rotational" else v
         return out
 
+    def segment_orientations(self) -> Array:
+        """``q_VCS_BCS (N, K, 4)`` that the model's coordinates give each driven segment
+        (the inverse of the body mapping; NaN for segments that drive no body).
+
+        Where the model has ergocap's joint structure this is ergocap's own orientation; the
+        difference elsewhere is the cost of the model's structure, seen on the segments.
+        """
+        mp = self.mapping
+        T = mp.model.transforms(self.values)
+        N = self.time_s.size
+        out = np.full((N, len(mp.segments), 4), np.nan)
+        for ch in mp.chains:
+            R_G_b = T[ch.child_body][0]
+            R_V = R_G_VCS.T @ R_G_b @ mp.R_G_N[ch.child_body].T @ R_G_VCS
+            out[:, mp.segments.index(ch.child_segment)] = from_matrix(R_V)
+        return out
+
     def summary(self) -> dict:
         """Residual per driven body (RMS and max, degrees) and clamped frames, for reports and ``--json``."""
         res = {}
