@@ -24,7 +24,7 @@ LAYERS: list[set[str]] = [
     {"body", "imu_calibration", "fusion"},
     {"calibration"},
     {"kinematics"},
-    {"loads"},
+    {"loads", "export"},  # export: kinematics out to the field's tools (OpenSim, markers, BVH)
     {"ergonomics"},
     {"validation", "live"},
     {"pipeline"},

@@ -67,6 +67,8 @@ def kinematics(
     positions: Optional[Path] = typer.Option(None, "--positions", help="Segment positions CSV (m, in VCS)."),
     bvh: Optional[Path] = typer.Option(None, "--bvh", help="BVH animation."),
     mot: Optional[Path] = typer.Option(None, "--mot", help="OpenSim .mot of the joint angles."),
+    mot_model: Optional[Path] = typer.Option(None, "--mot-model", help="Write --mot in this OpenSim model's coordinates "
+                                             "(.osim; see ergocap export)."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="PNG plot of the joint angles."),
     height_m: Optional[float] = typer.Option(None, "--height-m", help="Override the stature of the calibration."),
     live: bool = typer.Option(False, "--live", help=_LIVE_HELP),
@@ -83,7 +85,11 @@ def kinematics(
             _report_live(run)
         else:
             res = p.kinematics(rec)
-        write_angles(res, p.body, output, positions, bvh, mot, plot, title=trial.name)
+        write_angles(res, p.body, output, positions, bvh, None if mot_model else mot, plot, title=trial.name)
+        if mot_model is not None:
+            from .cmd_export import kinematics_model_mot
+
+            kinematics_model_mot(res, p.body, mot_model, mot, trial.stem or trial.name)
     gaps = int((~res.valid).sum())
     console.print(
         f"{res.time_s.size} frames, {len(res.angle_names)} angles → {output}"

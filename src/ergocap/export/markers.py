@@ -41,9 +41,10 @@ from ..errors import InputError, UsageError
 from ..rotations import rotate
 from ..segments import FULL_SUIT, SEGMENTS
 from .model_motion import R_G_VCS
-from .skeleton import neutral_origins, segment_origins, standing_height_m
+from .skeleton import neutral_origins, standing_height_m
 
-__all__ = ["MarkerDef", "MARKERS", "VirtualMarkers", "virtual_markers", "write_trc", "write_c3d", "AXES"]
+__all__ = ["MarkerDef", "MARKERS", "MarkerSkeleton", "ergocap_skeleton", "VirtualMarkers", "virtual_markers", "write_trc",
+           "write_c3d", "AXES"]
 
 Array = NDArray[np.float64]
 
@@ -167,15 +168,39 @@ def _anchor_neutral(body: BodyModel, anchor: str, origins: dict[str, Array]) -> 
     return None
 
 
-def marker_layout(body: BodyModel, defs: Sequence[MarkerDef] = MARKERS) -> list[tuple[MarkerDef, str, Array]]:
-    """``(marker, carrier segment, neutral position in VCS relative to the carrier's origin)``
-    for every marker the body can carry (the rest are left out)."""
+@dataclass(frozen=True)
+class MarkerSkeleton:
+    """The neutral geometry the markers ride on.
+
+    Attributes
+    ----------
+    name : str
+        ``"ergocap"`` for ergocap's own skeleton, else the model it was shaped on.
+    parents : dict of str to (str or None)
+        The segment tree (the body's effective parents).
+    origins : dict of str to numpy.ndarray
+        Each segment's origin (joint centre) in the neutral pose, VCS, the root's at 0.
+    layout : tuple of (MarkerDef, str, numpy.ndarray)
+        Each marker, the segment carrying it and its neutral position (VCS).
+    height_m : float
+        The root origin's height above the floor in the neutral pose.
+    """
+
+    name: str
+    parents: dict[str, str | None]
+    origins: dict[str, Array]
+    layout: tuple[tuple[MarkerDef, str, Array], ...]
+    height_m: float
+
+
+def ergocap_skeleton(body: BodyModel, defs: Sequence[MarkerDef] = MARKERS) -> MarkerSkeleton:
+    """ergocap's skeleton (Eq. 16 geometry) with the markers ``body`` can carry (the rest left out)."""
     full = build_body_model(FULL_SUIT, body.lengths.height_m, body.lengths.model, dict(body.overrides_m))
     o_full = neutral_origins(full)
     o = neutral_origins(body)
     root_shift = o_full[body.root]  # the body's VCS origin is its root's origin
     H = body.lengths.height_m
-    out = []
+    lay = []
     for d in defs:
         carrier: str | None = d.segment
         while carrier is not None and carrier not in body.segments and SEGMENTS[carrier].kind in _RIGID_WITH_PARENT:
@@ -185,20 +210,20 @@ def marker_layout(body: BodyModel, defs: Sequence[MarkerDef] = MARKERS) -> list[
         a = _anchor_neutral(full, d.anchor, o_full)
         if a is None:
             raise InputError(f"marker {d.name}: unknown anchor point {d.anchor!r}")
-        p = a - root_shift + d.offset_bcs() * H
-        out.append((d, carrier, p - o[carrier]))
-    return out
+        lay.append((d, carrier, a - root_shift + d.offset_bcs() * H))
+    return MarkerSkeleton("ergocap", dict(body.parents), o, tuple(lay), standing_height_m(body))
 
 
-def virtual_markers(body: BodyModel, segments: Sequence[str], q_VCS_BCS: Array, time_s: Array,
+def virtual_markers(skeleton: MarkerSkeleton | BodyModel, segments: Sequence[str], q_VCS_BCS: Array, time_s: Array,
                     defs: Sequence[MarkerDef] = MARKERS) -> VirtualMarkers:
-    """Trajectories of the markers a body carries.
+    """Trajectories of the markers a skeleton carries.
 
     Parameters
     ----------
-    body : BodyModel
+    skeleton : MarkerSkeleton or BodyModel
+        A body stands for its :func:`ergocap_skeleton` (with ``defs``).
     segments : sequence of str
-        Order of the ``K`` axis of ``q_VCS_BCS`` (must cover the body's segments).
+        Order of the ``K`` axis of ``q_VCS_BCS`` (must cover the skeleton's segments).
     q_VCS_BCS : numpy.ndarray, shape (N, K, 4)
     time_s : numpy.ndarray, shape (N,)
     defs : sequence of MarkerDef
@@ -207,23 +232,24 @@ def virtual_markers(body: BodyModel, segments: Sequence[str], q_VCS_BCS: Array, 
     -------
     VirtualMarkers
     """
+    sk = skeleton if isinstance(skeleton, MarkerSkeleton) else ergocap_skeleton(skeleton, defs)
     segs = list(segments)
-    missing = [s for s in body.segments if s not in segs]
+    missing = [s for s in sk.origins if s not in segs]
     if missing:
         raise UsageError(f"virtual_markers: no orientations for segments {missing}")
+    if not sk.layout:
+        raise UsageError(f"no marker of the set rides on the segments {list(sk.origins)}")
     q = np.asarray(q_VCS_BCS, dtype=float)
-    origins = segment_origins(body, segs, q)
-    lay = marker_layout(body, defs)
-    if not lay:
-        raise UsageError(f"no marker of the set rides on the segments {list(body.segments)}")
-    h0 = standing_height_m(body)
-    pos = np.empty((q.shape[0], len(lay), 3))
-    for m, (d, carrier, rel) in enumerate(lay):
-        k = segs.index(carrier)
-        pos[:, m] = origins[:, k] + rotate(q[:, k], rel)
-    pos[..., 2] += h0
-    return VirtualMarkers(np.asarray(time_s, dtype=float), tuple(d.name for d, _, _ in lay), pos,
-                          tuple(c for _, c, _ in lay), tuple(d for d, _, _ in lay))
+    origin: dict[str, Array] = {}
+    for s, o in sk.origins.items():  # parents first
+        p = sk.parents.get(s)
+        origin[s] = np.zeros((q.shape[0], 3)) if p is None else origin[p] + rotate(q[:, segs.index(p)], o - sk.origins[p])
+    pos = np.empty((q.shape[0], len(sk.layout), 3))
+    for m, (d, carrier, p0) in enumerate(sk.layout):
+        pos[:, m] = origin[carrier] + rotate(q[:, segs.index(carrier)], p0 - sk.origins[carrier])
+    pos[..., 2] += sk.height_m
+    return VirtualMarkers(np.asarray(time_s, dtype=float), tuple(d.name for d, _, _ in sk.layout), pos,
+                          tuple(c for _, c, _ in sk.layout), tuple(d for d, _, _ in sk.layout))
 
 
 def _axes(axes: str) -> Array:

@@ -52,7 +52,7 @@ Array = NDArray[np.float64]
 
 #: OpenSim ground axes (x anterior, y up, z right) from VCS axes (x anterior, y left, z up): v_G = R_G_VCS @ v_VCS.
 R_G_VCS = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
-_GRID_POINTS = {1: 37, 2: 19, 3: 11}  # grid-search resolution per number of free coordinates
+_GRID_POINTS = {1: 37, 2: 13, 3: 7}  # grid-search resolution per number of free coordinates
 _H = 1e-6  # finite-difference step (rad)
 
 
@@ -111,10 +111,11 @@ class MotionMapping:
     chains: tuple[Chain, ...]
     held: dict[str, str]
     notes: list[str] = field(default_factory=list)
+    clamp: bool = True
 
     @classmethod
     def build(cls, model: OsimModel, segments: Sequence[str], profile: ModelProfile | None = None,
-              unlock: Sequence[str] = ()) -> "MotionMapping":
+              unlock: Sequence[str] = (), clamp: bool = True) -> "MotionMapping":
         """Bind ``model`` to the ergocap ``segments`` present.
 
         Parameters
@@ -126,6 +127,9 @@ class MotionMapping:
             Default: :func:`~ergocap.export.profiles.profile_for` the model.
         unlock : sequence of str
             Locked coordinates to fit anyway (``"all"`` for every one).
+        clamp : bool
+            Keep clamped coordinates in their range (as OpenSim does); False fits them
+            beyond it (for a model whose ranges you will widen).
 
         Raises
         ------
@@ -191,7 +195,7 @@ class MotionMapping:
         for c in model.coordinates:
             if c not in in_chain and c not in held:
                 held[c] = ("coupled to " + dependent[c].independent) if c in dependent else "no driven body on either side"
-        return cls(model, prof, segs, npose, R_G_N, tuple(chains), held, notes)
+        return cls(model, prof, segs, npose, R_G_N, tuple(chains), held, notes, clamp)
 
     # -- fitting --------------------------------------------------------------------------------
     def _compiled(self, chain: Chain) -> list:
@@ -252,7 +256,7 @@ class MotionMapping:
         lo, hi = [], []
         for c in chain.free:
             co = self.model.coordinates[c]
-            if co.clamped:
+            if co.clamped and self.clamp:
                 lo.append(co.range[0])
                 hi.append(co.range[1])
             else:
@@ -273,7 +277,7 @@ class MotionMapping:
         grids = []
         for c in chain.free:
             co = self.model.coordinates[c]
-            lo, hi = co.range
+            lo, hi = co.range if (co.clamped and self.clamp) else (-np.pi, np.pi)
             lo, hi = max(lo, -np.pi), min(hi, np.pi)
             grids.append(np.linspace(lo, hi, _GRID_POINTS.get(n, 9)))
         pts = np.stack(np.meshgrid(*grids, indexing="ij"), axis=-1).reshape(-1, n)
@@ -380,7 +384,7 @@ class MotionMapping:
             for i, c in enumerate(ch.free):
                 v = x[:, i]
                 co = self.model.coordinates[c]
-                if not co.clamped and co.motion_type == "rotational":
+                if not (co.clamped and self.clamp) and co.motion_type == "rotational":
                     ok = np.isfinite(v)
                     v = v.copy()
                     v[ok] = np.unwrap(v[ok])  # a heading through ±180° stays continuous
@@ -392,7 +396,10 @@ class MotionMapping:
             co = self.model.coordinates[c]
             if co.clamped and c not in self.held:
                 lo, hi = co.range
-                clamped[c] = int(np.sum(np.isfinite(v) & ((v <= lo + 1e-9) | (v >= hi - 1e-9))))
+                if self.clamp:
+                    clamped[c] = int(np.sum(np.isfinite(v) & ((v <= lo + 1e-9) | (v >= hi - 1e-9))))
+                else:  # frames beyond the range, which OpenSim would clamp
+                    clamped[c] = int(np.sum(np.isfinite(v) & ((v < lo) | (v > hi))))
         t = np.arange(N, dtype=float) if time_s is None else np.asarray(time_s, dtype=float)
         return ModelMotion(self, t, {c: values[c] for c in self.model.coordinates}, residual, clamped)
 
@@ -425,6 +432,7 @@ class MotionMapping:
                 rows.append(row)
                 continue
             row["chain"] = f"{ch.parent_segment or 'ground'} → {ch.child_segment}"
+            row["body"] = ch.child_body
             base = np.array([[self.npose[f] for f in ch.free]])
             k = ch.free.index(c)
             d = np.radians(step_deg)

@@ -38,15 +38,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..body.model import BodyModel
+from ..errors import UsageError
 from ..io import write_mot
 from ..rotations import identity
 from ..segments import SEGMENTS
-from .markers import MARKERS, MarkerDef, VirtualMarkers, marker_layout, virtual_markers, write_trc
-from .model_motion import R_G_VCS, MotionMapping
+from .markers import MARKERS, MarkerDef, MarkerSkeleton, VirtualMarkers, ergocap_skeleton, virtual_markers, write_trc
+from .model_motion import R_G_VCS, ModelMotion, MotionMapping
 from .osim_model import GROUND
 from .skeleton import neutral_origins
 
-__all__ = ["ModelMarkers", "place_markers", "write_opensim_setup", "OpenSimSetup"]
+__all__ = ["ModelMarkers", "place_markers", "model_skeleton", "write_opensim_setup", "OpenSimSetup"]
 
 Array = NDArray[np.float64]
 _MIN_SPREAD_M = 0.01  # an axis along which the joint centres spread less than this gets the other axes' scale
@@ -62,12 +63,15 @@ class ModelMarkers:
         Marker → (model body, location in that body, m) on the unscaled model.
     scale : dict of str to numpy.ndarray
         Body → per-axis scale factors (ergocap / model).
+    carriers : dict of str to str
+        Marker → the driven segment it was placed by.
     correspondences : dict of str to list of str
         Segment → the joint centres that placed it.
     """
 
     locations: dict[str, tuple[str, Array]]
     scale: dict[str, Array]
+    carriers: dict[str, str] = field(default_factory=dict)
     correspondences: dict[str, list[str]] = field(default_factory=dict)
 
 
@@ -128,7 +132,8 @@ def place_markers(mapping: MotionMapping, body: BodyModel, defs: Sequence[Marker
             scale = np.full(3, float(np.exp(np.mean(np.log(sim[anc][2]))))) if anc is not None else np.ones(3)
         sim[s] = (e.mean(0), mdl.mean(0), scale)
     locations: dict[str, tuple[str, Array]] = {}
-    for d, carrier, rel in marker_layout(body, defs):
+    carriers: dict[str, str] = {}
+    for d, carrier, P in ergocap_skeleton(body, defs).layout:
         seg = carrier
         while seg is not None and seg not in sim:
             seg = SEGMENTS[seg].parent
@@ -137,10 +142,10 @@ def place_markers(mapping: MotionMapping, body: BodyModel, defs: Sequence[Marker
         b = seg_to_body[seg]
         R_G_b, p_G_b = T[b]
         ce, cm, scale = sim[seg]
-        P = o_ergo[carrier] + rel  # neutral VCS
-        d_b = R_G_b.T @ R_G_VCS @ (P - ce)
+        d_b = R_G_b.T @ R_G_VCS @ (P - ce)  # from the segment's joint centres, in the body's axes
         P_model = cm + R_G_b @ (d_b / scale)
         locations[d.name] = (b, R_G_b.T @ (P_model - p_G_b))
+        carriers[d.name] = seg
     scale_of: dict[str, Array] = {seg_to_body[s]: v[2] for s, v in sim.items()}
     for b in model.bodies:
         if b in scale_of:
@@ -150,14 +155,67 @@ def place_markers(mapping: MotionMapping, body: BodyModel, defs: Sequence[Marker
             anc = model.parent(anc)
         scale_of[b] = (np.full(3, float(np.exp(np.mean(np.log(scale_of[anc])))))
                        if anc is not None and anc != GROUND else np.ones(3))
-    return ModelMarkers(locations, {b: scale_of[b] for b in model.bodies},
+    return ModelMarkers(locations, {b: scale_of[b] for b in model.bodies}, carriers,
                         {s: centres[s][2] for s in centres})
+
+
+def model_skeleton(mapping: MotionMapping, body: BodyModel, placed: ModelMarkers,
+                   defs: Sequence[MarkerDef] = MARKERS) -> MarkerSkeleton:
+    """The skeleton of the *scaled model* in its N-pose, as ergocap's segments carry it.
+
+    Segment origins are the scaled model's joint centres (the first joint of each chain;
+    the pelvis at the middle of the hip centres), markers where :func:`place_markers` put
+    them. Virtual markers on this skeleton carry ergocap's segment orientations and the
+    model's geometry, so OpenSim's IK on the scaled model has only the joint structure left
+    to reconcile. Segments that drive no body keep ergocap's offset from their parent.
+    """
+    scaled = mapping.model.scaled(placed.scale)
+    T = scaled.transforms(mapping.npose)
+    first: dict[str, Array] = {}  # segment -> model joint centre (ground) of its origin
+    for ch in mapping.chains:
+        if ch.parent_segment is not None:
+            j = ch.joints[0]
+            R, p = T[j.child]
+            first[ch.child_segment] = p + R @ j.p_C_M
+    seg_to_body = {ch.child_segment: ch.child_body for ch in mapping.chains}
+    root = body.root
+    if root in seg_to_body and root not in first:
+        hips = [first[s] for s in body.segments if body.parents[s] == root and SEGMENTS[s].kind == "thigh" and s in first]
+        if len(hips) == 2:
+            first[root] = 0.5 * (hips[0] + hips[1])
+        else:
+            ch = next(c for c in mapping.chains if c.child_segment == root)
+            j = ch.joints[-1]
+            R, p = T[j.child]
+            first[root] = p + R @ j.p_C_M
+    o_ergo = neutral_origins(body)
+    base = first.get(root, T[seg_to_body[root]][1] if root in seg_to_body else np.zeros(3))
+    origins: dict[str, Array] = {}
+    for s in body.segments:
+        par = body.parents[s]
+        if s in first:
+            origins[s] = R_G_VCS.T @ (first[s] - base)
+        elif par is None:
+            origins[s] = np.zeros(3)
+        else:
+            origins[s] = origins[par] + (o_ergo[s] - o_ergo[par])
+    lay = []
+    for d in defs:
+        if d.name not in placed.locations:
+            continue
+        b, loc = placed.locations[d.name]
+        R, p = T[b]
+        lay.append((d, placed.carriers[d.name], R_G_VCS.T @ (p + R @ (loc * placed.scale[b]) - base)))
+    from .skeleton import standing_height_m
+
+    return MarkerSkeleton(mapping.model.name, dict(body.parents), origins, tuple(lay), standing_height_m(body))
 
 
 @dataclass
 class OpenSimSetup:
-    """Files written by :func:`write_opensim_setup` (all in one folder)."""
+    """Files written by :func:`write_opensim_setup` (all in one folder), the markers and their skeleton."""
 
+    trc: Path
     marker_set: Path
     static_trc: Path
     npose_mot: Path
@@ -165,7 +223,9 @@ class OpenSimSetup:
     ik_setup: Path
     scaled_model: Path
     ik_motion: Path
-    markers: ModelMarkers
+    placed: ModelMarkers
+    markers: VirtualMarkers
+    skeleton: MarkerSkeleton
 
 
 def _sub(parent: ET.Element, tag: str, text: object | None = None, **attrib: str) -> ET.Element:
@@ -185,33 +245,59 @@ def _write_xml(path: Path, root: ET.Element) -> None:
 
 
 def write_opensim_setup(out_dir: str | Path, stem: str, mapping: MotionMapping, body: BodyModel,
-                        markers: VirtualMarkers, trc: str | Path, mass_kg: float | None = None) -> OpenSimSetup:
-    """Write the marker set, the static trial, the scale and the IK setups for a take.
+                        q_VCS_BCS: Array, time_s: Array, mass_kg: float | None = None,
+                        defs: Sequence[MarkerDef] = MARKERS, follow: str = "model",
+                        motion: ModelMotion | None = None) -> OpenSimSetup:
+    """Write the model-shaped virtual markers of a take with everything OpenSim needs to run IK on them.
+
+    Files (in ``out_dir``, paths inside them relative to it; run the tools from there):
+    ``<stem>_<model>.trc`` (the take's markers on the scaled model's skeleton, OpenSim
+    axes), ``<stem>_static.trc`` and ``<stem>_npose.mot`` (the N-pose), the marker set
+    ``<stem>_markers_<model>.xml``, ``<stem>_scale_setup.xml`` (writes
+    ``<stem>_scaled_<model>.osim``) and ``<stem>_ik_setup.xml`` (writes ``<stem>_ik.mot``).
 
     Parameters
     ----------
     out_dir : str or Path
-        Folder of the files (created); paths inside them are relative to it.
     stem : str
         Prefix of the file names.
     mapping : MotionMapping
-        The model and its segment map.
+        The model and its segment map (its :attr:`~MotionMapping.segments` order is that of
+        ``q_VCS_BCS``).
     body : BodyModel
-    markers : VirtualMarkers
-        The take's markers (their names and time range go into the IK setup).
-    trc : str or Path
-        The take's TRC (OpenSim axes) the IK setup reads.
+    q_VCS_BCS : numpy.ndarray, shape (N, K, 4)
+    time_s : numpy.ndarray, shape (N,)
     mass_kg : float, optional
         Written into the scale setup (OpenSim scales the masses to it); default: keep the model's.
+    defs : sequence of MarkerDef
+    follow : {"model", "measured"}
+        ``"model"`` (default): the markers carry the motion the model can follow (ergocap's
+        angles on the model's coordinates, :meth:`ModelMotion.segment_orientations`), so
+        OpenSim's IK returns them; ``"measured"``: ergocap's segment orientations as
+        measured, and the IK spreads what the model's joints cannot follow (a 1-DoF knee's
+        missing rotation) over the chain.
+    motion : ModelMotion, optional
+        The take's motion for this mapping, if already solved.
 
     Returns
     -------
     OpenSimSetup
     """
+    if follow not in ("model", "measured"):
+        raise UsageError(f"follow = {follow!r}: expected 'model' or 'measured'")
+    q_VCS_BCS = np.asarray(q_VCS_BCS, dtype=float)
+    if follow == "model":
+        implied = (motion or mapping.solve(q_VCS_BCS, time_s)).segment_orientations()
+        q_VCS_BCS = np.where(np.isnan(implied[..., :1]) & ~np.isnan(q_VCS_BCS[..., :1]), q_VCS_BCS, implied)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     model = mapping.model
-    mm = place_markers(mapping, body, markers.defs)
+    mm = place_markers(mapping, body, defs)
+    skeleton = model_skeleton(mapping, body, mm, defs)
+    segs = list(mapping.segments)
+    markers = virtual_markers(skeleton, segs, q_VCS_BCS, time_s)
+    trc = out / f"{stem}_{model.name}.trc"
+    write_trc(trc, markers, axes="opensim")
     names = [n for n in markers.names if n in mm.locations]
     rel = lambda p: os.path.relpath(Path(p).resolve(), out.resolve())  # noqa: E731
 
@@ -228,12 +314,11 @@ def write_opensim_setup(out_dir: str | Path, stem: str, mapping: MotionMapping, 
     marker_set = out / f"{stem}_markers_{model.name}.xml"
     _write_xml(marker_set, doc)
 
-    # The static trial: ergocap's skeleton in the N-pose, half a second at the take's rate.
+    # The static trial: the skeleton in the N-pose, half a second at the take's rate.
     rate = markers.rate_hz
     n_static = max(10, int(round(0.5 * rate)))  # OpenSim smooths the coordinate file: at least 6 rows
     t_static = np.arange(n_static) / rate
-    segs = list(body.segments)
-    static = virtual_markers(body, segs, identity((n_static, len(segs))), t_static, markers.defs)
+    static = virtual_markers(skeleton, segs, identity((n_static, len(segs))), t_static)
     static_trc = out / f"{stem}_static.trc"
     write_trc(static_trc, static, axes="opensim")
     npose_mot = out / f"{stem}_npose.mot"
@@ -269,8 +354,8 @@ def write_opensim_setup(out_dir: str | Path, stem: str, mapping: MotionMapping, 
         _sub(t, "apply", "true")
         _sub(t, "weight", "1")
     for c, co in model.coordinates.items():
-        if co.locked or c in model.dependent():
-            continue
+        if co.locked or c in model.dependent() or co.motion_type == "translational":
+            continue  # translations stay free: the static markers decide where the model stands
         t = _sub(tasks, "IKCoordinateTask", name=c)
         _sub(t, "apply", "true")
         _sub(t, "weight", "1000")
@@ -303,4 +388,5 @@ def write_opensim_setup(out_dir: str | Path, stem: str, mapping: MotionMapping, 
     _sub(ik, "report_marker_locations", "false")
     ik_setup = out / f"{stem}_ik_setup.xml"
     _write_xml(ik_setup, doc)
-    return OpenSimSetup(marker_set, static_trc, npose_mot, scale_setup, ik_setup, scaled_model, ik_motion, mm)
+    return OpenSimSetup(trc, marker_set, static_trc, npose_mot, scale_setup, ik_setup, scaled_model, ik_motion, mm,
+                        markers, skeleton)

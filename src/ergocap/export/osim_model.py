@@ -203,6 +203,30 @@ class OsimModel:
                 out[c.dependent] = c.scale * c.function(out[c.independent])
         return out
 
+    def scaled(self, factors: Mapping[str, ArrayLike]) -> "OsimModel":
+        """A copy scaled per body axis as OpenSim's ModelScaler does: joint frame locations
+        in each body, and translation functions by the parent body's factor along their axis.
+
+        ``factors`` maps body names to 3 factors (missing bodies: 1).
+        """
+        import dataclasses
+
+        f = {b: np.asarray(factors.get(b, np.ones(3)), dtype=float) for b in self.bodies}
+        f[GROUND] = np.ones(3)
+        joints = {}
+        for b, j in self.joints.items():
+            Sp, Sc = f[j.parent], f[j.child]
+            axes = []
+            for a in j.axes:
+                if a.kind == "translation":
+                    k = float(np.linalg.norm(Sp * (j.R_P_F @ a.axis)))
+                    a = TransformAxis(a.kind, a.axis, a.coordinate,
+                                      OsimFunction("MultiplierFunction", np.zeros(0), np.zeros(0), np.zeros(0), a.function, k))
+                axes.append(a)
+            joints[b] = dataclasses.replace(j, p_P_F=j.p_P_F * Sp, p_C_M=j.p_C_M * Sc, axes=tuple(axes))
+        markers = {n: (b, loc * f.get(b, np.ones(3))) for n, (b, loc) in self.markers.items()}
+        return dataclasses.replace(self, joints=joints, markers=markers)
+
     # -- kinematics -----------------------------------------------------------------------------
     def joint_transform(self, joint: OsimJoint, values: Mapping[str, ArrayLike]) -> tuple[Array, Array]:
         """``(R_P_C, p_P_C)``: the child body in the parent body, for coordinate ``values``.
