@@ -16,9 +16,9 @@ the subject. It follows its segment rigidly: ``p(t) = o_s(t) + R_VCS_BCS,s(t) ·
 with ``o_s`` the segment origin (Eq. 16), ``a_s`` the anchor and ``d`` the offset, all in
 the neutral pose.
 
-Positions are in VCS with the floor at z = 0 (the root origin at its standing height,
-:func:`~ergocap.export.skeleton.standing_height_m`; ergocap estimates no translation, so
-the root does not travel). Files:
+Positions are in VCS axes with the floor at z = 0 (the root origin at its standing
+height, :func:`~ergocap.export.skeleton.standing_height_m`; ergocap estimates no
+translation, so the root does not travel). Files:
 
 - TRC (OpenSim, AnyBody): millimetres, OpenSim's ground axes by default (x anterior,
   y up, z right: ``axes="opensim"``) so OpenSim's marker IK takes it as it is;
@@ -182,15 +182,18 @@ class MarkerSkeleton:
         Each segment's origin (joint centre) in the neutral pose, VCS, the root's at 0.
     layout : tuple of (MarkerDef, str, numpy.ndarray)
         Each marker, the segment carrying it and its neutral position (VCS).
-    height_m : float
-        The root origin's height above the floor in the neutral pose.
+    root_m : numpy.ndarray
+        Where the root origin stands (VCS axes): ``(0, 0, standing height)`` for
+        ergocap's skeleton (floor at z = 0), the model's root position in its N-pose for a
+        model-shaped one (so a model fixed to the ground, like Arm26, sees its markers
+        where it stands).
     """
 
     name: str
     parents: dict[str, str | None]
     origins: dict[str, Array]
     layout: tuple[tuple[MarkerDef, str, Array], ...]
-    height_m: float
+    root_m: Array
 
 
 def ergocap_skeleton(body: BodyModel, defs: Sequence[MarkerDef] = MARKERS) -> MarkerSkeleton:
@@ -211,7 +214,7 @@ def ergocap_skeleton(body: BodyModel, defs: Sequence[MarkerDef] = MARKERS) -> Ma
         if a is None:
             raise InputError(f"marker {d.name}: unknown anchor point {d.anchor!r}")
         lay.append((d, carrier, a - root_shift + d.offset_bcs() * H))
-    return MarkerSkeleton("ergocap", dict(body.parents), o, tuple(lay), standing_height_m(body))
+    return MarkerSkeleton("ergocap", dict(body.parents), o, tuple(lay), np.array([0.0, 0.0, standing_height_m(body)]))
 
 
 def virtual_markers(skeleton: MarkerSkeleton | BodyModel, segments: Sequence[str], q_VCS_BCS: Array, time_s: Array,
@@ -247,7 +250,7 @@ def virtual_markers(skeleton: MarkerSkeleton | BodyModel, segments: Sequence[str
     pos = np.empty((q.shape[0], len(sk.layout), 3))
     for m, (d, carrier, p0) in enumerate(sk.layout):
         pos[:, m] = origin[carrier] + rotate(q[:, segs.index(carrier)], p0 - sk.origins[carrier])
-    pos[..., 2] += sk.height_m
+    pos += sk.root_m
     return VirtualMarkers(np.asarray(time_s, dtype=float), tuple(d.name for d, _, _ in sk.layout), pos,
                           tuple(c for _, c, _ in sk.layout), tuple(d for d, _, _ in sk.layout))
 

@@ -291,28 +291,38 @@ class MotionMapping:
         return init
 
     def _euler_init(self, chain: Chain, target: Array) -> Array | None:
-        if len(chain.joints) != 1 or len(chain.free) != 3:
+        """The exact Euler decomposition when the chain is ``A · R(a1, q1) R(a2, q2) R(a3, q3) · C``
+        with constant ``A``, ``C``, orthonormal axes and linear functions of three distinct
+        free coordinates (the middle angle in [-90°, 90°], the principal branch)."""
+        if len(chain.free) != 3:
             return None
-        j = chain.joints[0]
-        rots = j.rotation_axes()
-        if len(rots) != 3 or any(a.function.kind != "LinearFunction" or a.function.coefficients[0] == 0 for a in rots):
+        f = self._compiled(chain)
+        var = [k for k, x in enumerate(f) if not isinstance(x, np.ndarray)]
+        if len(var) != 3 or var != list(range(var[0], var[0] + 3)):
             return None
-        if [a.coordinate for a in rots] != list(chain.free) and sorted(a.coordinate for a in rots) != sorted(chain.free):
+        rots = [f[k] for k in var]
+        if any(func.kind != "LinearFunction" or func.coefficients[0] == 0 or coupler is not None
+               for _, func, _, coupler in rots) or sorted(k for _, _, k, _ in rots) != [0, 1, 2]:
             return None
-        B = np.stack([a.axis for a in rots], axis=1)
+        A = np.eye(3)
+        for x in f[: var[0]]:
+            A = A @ x
+        C = np.eye(3)
+        for x in f[var[-1] + 1:]:
+            C = C @ x
+        B = np.stack([a for a, _, _, _ in rots], axis=1)
         if np.abs(B.T @ B - np.eye(3)).max() > 1e-6:
             return None
         flip = np.linalg.det(B) < 0
         if flip:
             B = B * np.array([1.0, 1.0, -1.0])
-        R_F_M = j.R_P_F.T @ target @ j.R_C_M
-        theta = as_euler(from_matrix(B.T @ R_F_M @ B), "XYZ")
+        R_joint = A.T @ target @ C.T
+        theta = as_euler(from_matrix(B.T @ R_joint @ B), "XYZ")
         if flip:
             theta[:, 2] = -theta[:, 2]
         out = np.empty_like(theta)
-        for i, a in enumerate(rots):
-            k = chain.free.index(a.coordinate)
-            s, c0 = a.function.coefficients
+        for i, (_, func, k, _) in enumerate(rots):
+            s, c0 = func.coefficients
             out[:, k] = (theta[:, i] - c0) / s
         return out
 

@@ -47,7 +47,7 @@ from .model_motion import R_G_VCS, ModelMotion, MotionMapping
 from .osim_model import GROUND
 from .skeleton import neutral_origins
 
-__all__ = ["ModelMarkers", "place_markers", "model_skeleton", "write_opensim_setup", "OpenSimSetup"]
+__all__ = ["ModelMarkers", "place_markers", "model_skeleton", "model_markers", "write_opensim_setup", "OpenSimSetup"]
 
 Array = NDArray[np.float64]
 _MIN_SPREAD_M = 0.01  # an axis along which the joint centres spread less than this gets the other axes' scale
@@ -206,9 +206,24 @@ def model_skeleton(mapping: MotionMapping, body: BodyModel, placed: ModelMarkers
         b, loc = placed.locations[d.name]
         R, p = T[b]
         lay.append((d, placed.carriers[d.name], R_G_VCS.T @ (p + R @ (loc * placed.scale[b]) - base)))
-    from .skeleton import standing_height_m
+    return MarkerSkeleton(mapping.model.name, dict(body.parents), origins, tuple(lay), R_G_VCS.T @ base)
 
-    return MarkerSkeleton(mapping.model.name, dict(body.parents), origins, tuple(lay), standing_height_m(body))
+
+def model_markers(mapping: MotionMapping, placed: ModelMarkers, skeleton: MarkerSkeleton,
+                  motion: ModelMotion) -> VirtualMarkers:
+    """The placed markers moved by the scaled model's own kinematics at ``motion``'s coordinates
+    (joint translations, coupled splines and all): what OpenSim's IK should give back."""
+    scaled = mapping.model.scaled(placed.scale)
+    T = scaled.transforms(motion.values)
+    names, pos, carriers, defs = [], [], [], []
+    for d, carrier, _ in skeleton.layout:
+        b, loc = placed.locations[d.name]
+        R, p = T[b]
+        pos.append((p + np.einsum("nij,j->ni", R, loc * placed.scale[b])) @ R_G_VCS)  # ground -> VCS axes
+        names.append(d.name)
+        carriers.append(carrier)
+        defs.append(d)
+    return VirtualMarkers(motion.time_s, tuple(names), np.stack(pos, axis=1), tuple(carriers), tuple(defs))
 
 
 @dataclass
@@ -271,11 +286,11 @@ def write_opensim_setup(out_dir: str | Path, stem: str, mapping: MotionMapping, 
         Written into the scale setup (OpenSim scales the masses to it); default: keep the model's.
     defs : sequence of MarkerDef
     follow : {"model", "measured"}
-        ``"model"`` (default): the markers carry the motion the model can follow (ergocap's
-        angles on the model's coordinates, :meth:`ModelMotion.segment_orientations`), so
-        OpenSim's IK returns them; ``"measured"``: ergocap's segment orientations as
-        measured, and the IK spreads what the model's joints cannot follow (a 1-DoF knee's
-        missing rotation) over the chain.
+        ``"model"`` (default): the markers move with the scaled model at the take's
+        coordinates (ergocap's angles on the model, its joint translations and couplings
+        included), so OpenSim's IK gives the ``.mot`` back; ``"measured"``: the model-shaped
+        skeleton turned by ergocap's segment orientations as measured, and the IK spreads
+        what the model's joints cannot follow (a 1-DoF knee's missing rotation) over the chain.
     motion : ModelMotion, optional
         The take's motion for this mapping, if already solved.
 
@@ -286,16 +301,17 @@ def write_opensim_setup(out_dir: str | Path, stem: str, mapping: MotionMapping, 
     if follow not in ("model", "measured"):
         raise UsageError(f"follow = {follow!r}: expected 'model' or 'measured'")
     q_VCS_BCS = np.asarray(q_VCS_BCS, dtype=float)
-    if follow == "model":
-        implied = (motion or mapping.solve(q_VCS_BCS, time_s)).segment_orientations()
-        q_VCS_BCS = np.where(np.isnan(implied[..., :1]) & ~np.isnan(q_VCS_BCS[..., :1]), q_VCS_BCS, implied)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     model = mapping.model
     mm = place_markers(mapping, body, defs)
     skeleton = model_skeleton(mapping, body, mm, defs)
     segs = list(mapping.segments)
-    markers = virtual_markers(skeleton, segs, q_VCS_BCS, time_s)
+    if follow == "model":
+        motion = motion or mapping.solve(q_VCS_BCS, time_s)
+        markers = model_markers(mapping, mm, skeleton, motion)
+    else:
+        markers = virtual_markers(skeleton, segs, q_VCS_BCS, time_s)
     trc = out / f"{stem}_{model.name}.trc"
     write_trc(trc, markers, axes="opensim")
     names = [n for n in markers.names if n in mm.locations]
@@ -379,6 +395,16 @@ def write_opensim_setup(out_dir: str | Path, stem: str, mapping: MotionMapping, 
         t = _sub(tasks, "IKMarkerTask", name=n)
         _sub(t, "apply", "true")
         _sub(t, "weight", "1")
+    for c, why in mapping.held.items():
+        co = model.coordinates[c]
+        if co.locked or c in model.dependent() or co.motion_type == "translational":
+            continue
+        # What ergocap does not drive stays put (a trunk-rooted suit has no pelvis markers: without
+        # this the pelvis and lumbar joints would share the trunk's rotation arbitrarily).
+        t = _sub(tasks, "IKCoordinateTask", name=c)
+        _sub(t, "apply", "true")
+        _sub(t, "weight", "1000")
+        _sub(t, "value_type", "default_value")
     _sub(ik, "marker_file", rel(trc))
     _sub(ik, "coordinate_file", "Unassigned")
     ok = np.isfinite(markers.time_s)
