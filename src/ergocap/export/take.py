@@ -147,8 +147,10 @@ def export_take(take: Take, *, mot_model: str | Path | None = None, mot: str | P
     if bvh is not None:
         _parent(bvh)
         b = take.body
+        leaves = [s for s in take.segments if not any(b.parents[c] == s for c in take.segments)]
+        ends = {p.segment: p.offset_m for p in b.points if p.segment in leaves and np.any(p.offset_m)}
         write_bvh(bvh, take.time_s, take.segments, [b.parents[s] for s in take.segments],
-                  np.stack([b.origin_offset_m[s] for s in take.segments]), take.q_VCS_BCS)
+                  np.stack([b.origin_offset_m[s] for s in take.segments]), take.q_VCS_BCS, end_offsets_m=ends)
         out["written"]["bvh"] = str(bvh)
     if opensim_dir is not None:
         assert mapping is not None
