@@ -39,7 +39,7 @@ def export_cmd(
     height_m: Optional[float] = typer.Option(None, "--height-m", help="Stature (segment lengths of markers and BVH)."),
     mass_kg: Optional[float] = typer.Option(None, "--mass-kg", help="Body mass written into the scale setup."),
     mapping: bool = typer.Option(False, "--mapping", help="Print how each coordinate of --mot-model relates to ergocap's "
-                                 "angles (for a full-body suit, or INPUT's segments) and stop."),
+                                 "angles (for a full-body suit, or --suit's segments) and stop."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON on stdout."),
 ) -> None:
     """Write a take for OpenSim and other tools: a model's .mot, virtual markers (TRC/C3D), BVH."""
@@ -49,7 +49,7 @@ def export_cmd(
         if mapping:
             if mot_model is None:
                 raise UsageError("--mapping needs --mot-model MODEL.osim")
-            _print_mapping(mot_model, source, suit_path, as_json)
+            _print_mapping(mot_model, suit_path, as_json)
             return
         if source is None:
             raise UsageError("INPUT is missing: a trial (with --suit, --calibration) or a joint-angle table")
@@ -140,7 +140,7 @@ def _emit_mapping(rows: list[dict], motion: dict | None = None) -> None:
                cols, out_rows)
 
 
-def _print_mapping(model_path: Path, source: Optional[Path], suit_path: Optional[Path], as_json: bool) -> None:
+def _print_mapping(model_path: Path, suit_path: Optional[Path], as_json: bool) -> None:
     from ..export import MotionMapping, read_osim
     from ..io import load_suit
     from ..io.jsonable import jsonable
