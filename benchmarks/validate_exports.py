@@ -56,7 +56,7 @@ def walking_vs_opensense() -> dict:
     ref = load_opensense()
     model = read_osim(RAJAGOPAL)
     out = {}
-    for tag, window in (("npose_0_2s", (0.0, 2.0)), ("frame0", (0.0, 0.005))):
+    for tag, window in (("npose_0_2s", (0.0, 2.0)), ("frame0", (0.0, 0.025))):
         run = run_pipeline(rec, suit, window)
         res = run["result"]
         mp = MotionMapping.build(model, res.segments)
@@ -202,7 +202,7 @@ def figure_bvh(res, body, path: Path, tmp: Path) -> dict:
     root = bvhio.readAsHierarchy(str(bvh))
     joints = [j for j, _, _ in root.layout()]
     frames = [50, 760, 800, 840]
-    fig = plt.figure(figsize=(12, 4.6))
+    fig = plt.figure(figsize=(13, 6.2))
     worst = 0.0
     for k, f in enumerate(frames):
         root.loadPose(f)
@@ -222,18 +222,18 @@ def figure_bvh(res, body, path: Path, tmp: Path) -> dict:
         for s, p0 in P.items():
             origin = next(pt for pt in body.points if pt.segment == s and not np.any(pt.offset_m))
             worst = max(worst, float(np.max(np.abs(p0 - res.positions_m[f, res.point_names.index(origin.name)]))))
-        ax.set_xlim(-0.6, 0.6)
-        ax.set_ylim(-0.6, 0.6)
-        ax.set_zlim(-1.0, 0.6)
-        ax.set_box_aspect((1, 1, 1.33))
-        ax.view_init(elev=12, azim=-60)
+        ax.set_xlim(-0.45, 0.45)
+        ax.set_ylim(-0.45, 0.45)
+        ax.set_zlim(-0.95, 0.55)
+        ax.set_box_aspect((0.9, 0.9, 1.5))
+        ax.view_init(elev=8, azim=-35)
         ax.set_title(f"t = {res.time_s[f]:.2f} s", fontsize=10)
         ax.set_xlabel("x anterior")
         ax.set_ylabel("y left")
         ax.set_zlabel("z up")
         ax.tick_params(labelsize=7)
     fig.suptitle("ergocap's BVH of opensense_walking, joint positions from bvhio (an independent parser)", fontsize=11)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.0, right=0.97, bottom=0.03, top=0.9, wspace=0.05)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return {"frames": frames, "max_joint_difference_m": worst, "joints": [j.Name for j in joints]}
@@ -252,7 +252,7 @@ def update_blocks(path: Path, blocks: dict[str, str]) -> None:
 
 def walking_markdown(w: dict) -> str:
     a, b = w["npose_0_2s"]["coordinates"], w["frame0"]["coordinates"]
-    lines = ["| coordinate | RMS (deg, absolute) | mean diff (deg) | standing 0-4.5 s mean diff | r | RMS, calibrated on frame 0 | floor |",
+    lines = ["| coordinate | RMS (deg, absolute) | mean diff (deg) | standing 0-4.5 s mean diff | r | RMS, calibrated on frames 0-2 (IMUPlacer: frame 0) | floor |",
              "|---|---:|---:|---:|---:|---:|---|"]
     for c, r in a.items():
         fl = w["floors"].get(c)

@@ -13,17 +13,18 @@ ROOT = Path(__file__).resolve().parents[2]
 UPPER = ROOT / "examples" / "upperlimb_imu_optical"
 
 
+def _bench(name: str):
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        return __import__(name)
+    finally:
+        sys.path.pop(0)
+
+
 @pytest.fixture(scope="session")
 def upper_limb():
-    """The bundled drinking trial: N-pose + functional calibration, batch kinematics (pipeline, body, result)."""
-    from ergocap.pipeline import Pipeline
-
-    t = UPPER / "trials"
-    p = Pipeline.from_files(UPPER / "suit.toml")
-    p.calibrate({"npose": (t / "01_N_cali", (0.0, 1.0))},
-                {"elbow_flexion": t / "02_eFlexCali", "elbow_pronation": t / "03_eProCali",
-                 "wrist_flexion": t / "04_wFlexCali", "wrist_deviation": t / "05_wDevCali"})
-    return p, p.kinematics(p.read(t / "18_drinking"))
+    """The bundled drinking trial: N-pose + functional calibration, batch kinematics (pipeline, result)."""
+    return _bench("validate_exports").upper_limb_take()
 
 
 @pytest.fixture(scope="session")
@@ -44,12 +45,8 @@ def arm26() -> Path:
 @pytest.fixture(scope="session")
 def walking(walking_dir):
     """The OpenSense walking trial through ergocap as benchmarks/validate_walking.py runs it: {body, calibration, result}."""
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        from _walking import load_recording, load_suit, run_pipeline
-    finally:
-        sys.path.pop(0)
-    return run_pipeline(load_recording(walking_dir), load_suit())
+    w = _bench("_walking")
+    return w.run_pipeline(w.load_recording(walking_dir), w.load_suit())
 
 
 @pytest.fixture(scope="session")

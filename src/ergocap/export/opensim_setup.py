@@ -254,6 +254,27 @@ def _vec(v: Array) -> str:
     return " ".join(f"{x:.8g}" for x in v)
 
 
+def _pinnable(model, coordinates) -> list[str]:
+    """The coordinates a coordinate task can hold: unlocked, independent, rotational or coupled."""
+    dep = model.dependent()
+    return [c for c in coordinates if not model.coordinates[c].locked and c not in dep
+            and model.coordinates[c].motion_type != "translational"]
+
+
+def _ik_tasks(tool: ET.Element, markers: Sequence[str], pinned: Sequence[str], value_type: str) -> None:
+    """An ``IKTaskSet``: every marker at weight 1, each pinned coordinate at weight 1000."""
+    tasks = _sub(_sub(tool, "IKTaskSet"), "objects")
+    for n in markers:
+        t = _sub(tasks, "IKMarkerTask", name=n)
+        _sub(t, "apply", "true")
+        _sub(t, "weight", "1")
+    for c in pinned:
+        t = _sub(tasks, "IKCoordinateTask", name=c)
+        _sub(t, "apply", "true")
+        _sub(t, "weight", "1000")
+        _sub(t, "value_type", value_type)
+
+
 def _write_xml(path: Path, root: ET.Element) -> None:
     ET.indent(root, space="\t")
     path.write_text('<?xml version="1.0" encoding="UTF-8" ?>\n' + ET.tostring(root, encoding="unicode") + "\n")
@@ -364,18 +385,9 @@ def write_opensim_setup(out_dir: str | Path, stem: str, mapping: MotionMapping, 
     _sub(sc, "preserve_mass_distribution", "true" if mass_kg is not None else "false")
     mp = _sub(st, "MarkerPlacer")
     _sub(mp, "apply", "true")
-    tasks = _sub(_sub(mp, "IKTaskSet"), "objects")
-    for n in names:
-        t = _sub(tasks, "IKMarkerTask", name=n)
-        _sub(t, "apply", "true")
-        _sub(t, "weight", "1")
-    for c, co in model.coordinates.items():
-        if co.locked or c in model.dependent() or co.motion_type == "translational":
-            continue  # translations stay free: the static markers decide where the model stands
-        t = _sub(tasks, "IKCoordinateTask", name=c)
-        _sub(t, "apply", "true")
-        _sub(t, "weight", "1000")
-        _sub(t, "value_type", "from_file")
+    # Every rotational coordinate held at the N-pose; translations stay free (the static markers
+    # decide where the model stands).
+    _ik_tasks(mp, names, _pinnable(model, model.coordinates), "from_file")
     _sub(mp, "marker_file", rel(static_trc))
     _sub(mp, "coordinate_file", rel(npose_mot))
     _sub(mp, "time_range", f"{t_static[0]:g} {t_static[-1]:g}")
@@ -390,21 +402,9 @@ def write_opensim_setup(out_dir: str | Path, stem: str, mapping: MotionMapping, 
     _sub(ik, "model_file", rel(scaled_model))
     _sub(ik, "constraint_weight", "Inf")
     _sub(ik, "accuracy", "1e-06")
-    tasks = _sub(_sub(ik, "IKTaskSet"), "objects")
-    for n in names:
-        t = _sub(tasks, "IKMarkerTask", name=n)
-        _sub(t, "apply", "true")
-        _sub(t, "weight", "1")
-    for c, why in mapping.held.items():
-        co = model.coordinates[c]
-        if co.locked or c in model.dependent() or co.motion_type == "translational":
-            continue
-        # What ergocap does not drive stays put (a trunk-rooted suit has no pelvis markers: without
-        # this the pelvis and lumbar joints would share the trunk's rotation arbitrarily).
-        t = _sub(tasks, "IKCoordinateTask", name=c)
-        _sub(t, "apply", "true")
-        _sub(t, "weight", "1000")
-        _sub(t, "value_type", "default_value")
+    # What ergocap does not drive stays put (a trunk-rooted suit has no pelvis markers: without
+    # this the pelvis and lumbar joints would share the trunk's rotation arbitrarily).
+    _ik_tasks(ik, names, _pinnable(model, mapping.held), "default_value")
     _sub(ik, "marker_file", rel(trc))
     _sub(ik, "coordinate_file", "Unassigned")
     ok = np.isfinite(markers.time_s)

@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..errors import InputError
-from .osim_functions import FUNCTION_TAGS, OsimFunction, parse_function
+from .osim_functions import OsimFunction, parse_function
 
 __all__ = ["OsimModel", "OsimJoint", "OsimCoordinate", "TransformAxis", "Coupler", "read_osim", "axis_rotation",
            "xyz_body_fixed"]
@@ -487,8 +487,8 @@ def _joint_axes(jel: ET.Element, jtype: str, cnames: list[str], jw: str) -> list
             cs = (ta.findtext("coordinates") or "").split()
             if len(cs) > 1:
                 raise InputError(f"{aw}: functions of several coordinates ({cs}) are not supported")
-            fel = next((c for c in ta if c.tag in FUNCTION_TAGS), None)
-            if fel is None:
+            fel = next((c for c in ta if c.tag not in ("coordinates", "axis", "function")), None)
+            if fel is None:  # the 3.x-style wrapper <function><LinearFunction>…</function>
                 fwrap = ta.find("function")
                 fel = fwrap[0] if fwrap is not None and len(fwrap) else None
             if fel is None:
