@@ -86,6 +86,30 @@ def run_pipeline(recording, suit, static_window_s: tuple[float, float] = STATIC_
     return {"body": body, "calibration": cal, "result": res}
 
 
+#: The heading stage on the lower body: the MTw exports carry no magnetometer, so the
+#: evidence is the knee hinge and the 2-DoF ankle (axes from the N-pose calibration); the
+#: MT Manager fusion frames are taken as common otherwise (``unresolved = "raw"``, 5° prior).
+HEADING = {"method": "constraints", "reference": "pelvis", "unresolved": "raw"}
+
+
+def run_heading(recording, suit, base: dict[str, Any], static_window_s: tuple[float, float] = STATIC_WINDOW_S) -> dict[str, Any]:
+    """The heading stage (constraints, axes from the plain calibration) over the whole take,
+    then the same static calibration on the corrected take (the calibration is only valid
+    in the frame of its data: ergocap.calibration.domain) and batch kinematics."""
+    from ergocap.calibration import HeadingSpec, calibrate
+    from ergocap.heading import HeadingConfig, estimate_headings
+    from ergocap.heading.constraints import JointConstraints, joint_constraints
+    from ergocap.kinematics import compute_kinematics
+
+    cfg = HeadingConfig.from_table(HEADING)
+    axes = joint_constraints(base["calibration"], list(suit.segments))
+    hr = estimate_headings(recording, suit, cfg, constraints=JointConstraints(axes))
+    cal = calibrate(suit, {"npose": hr.recording.window(*static_window_s)}, body=base["body"],
+                    heading=HeadingSpec(cfg.method, {"config": cfg.to_dict()}))
+    res = compute_kinematics(hr.recording, suit, cal, base["body"])
+    return {"result": res, "heading": hr, "joints": [f"{a.joint} ({a.parent} → {a.child}, {a.kind})" for a in axes]}
+
+
 def _subject_kwargs(suit) -> dict[str, Any]:
     s = suit.subject or {}
     out: dict[str, Any] = {}

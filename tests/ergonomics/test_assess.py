@@ -24,6 +24,7 @@ def calibration(tmp_path_factory):
         "calibrate-body", str(EX / "suit.toml"), "--static", f"npose={t / '01_N_cali'}:0-1",
         "--functional", f"elbow_flexion={t / '02_eFlexCali'}", "--functional", f"elbow_pronation={t / '03_eProCali'}",
         "--functional", f"wrist_flexion={t / '04_wFlexCali'}", "--functional", f"wrist_deviation={t / '05_wDevCali'}",
+        "--heading-trial", str(t / "09_sEleCali"), "--heading-trial", str(t / "10_sProCali"),  # run.sh's protocol
         "-o", str(out)])
     assert r.exit_code == 0, r.output
     return out

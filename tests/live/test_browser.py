@@ -7,6 +7,8 @@ go to ``$ERGOCAP_SCREENSHOTS`` (default: the test's tmp folder).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import json
 import os
 import shutil
@@ -45,7 +47,9 @@ def server(tmp_path):
     from ergocap.io import load_suit, read_trial
     from ergocap.service import ServiceSettings, create_app
 
-    suit = load_suit(EX / "suit.toml")
+    # The engine under test, in the DOTs' own frames: the heading stage's live = batch is
+    # tests/pipeline/test_parity.py's.
+    suit = replace(load_suit(EX / "suit.toml"), heading={})
     rd = lambda n: read_trial(EX / "trials" / n, format="movella_dot")  # noqa: E731
     cal = calibrate(suit, {"npose": rd("01_N_cali").window(0, 1)}, {"elbow_flexion": rd("02_eFlexCali")},
                     body=build_body_model(list(suit.segments), 1.75))

@@ -38,7 +38,9 @@ def _read(name: str):
 
 @pytest.fixture(scope="module")
 def setup():
-    suit = load_suit(EX / "suit.toml")
+    # The engine under test, in the DOTs' own frames: the heading stage's live = batch is
+    # tests/pipeline/test_parity.py's.
+    suit = replace(load_suit(EX / "suit.toml"), heading={})
     body = build_body_model(list(suit.segments), 1.75)
     cal = calibrate(suit, {"npose": _read("01_N_cali").window(0, 1)}, {"elbow_flexion": _read("02_eFlexCali"),
                     "elbow_pronation": _read("03_eProCali"), "wrist_flexion": _read("04_wFlexCali"),

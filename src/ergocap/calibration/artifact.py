@@ -62,6 +62,12 @@ class BodyCalibration:
         Every trial and window the calibration came from.
     body : dict
         Anthropometry used (``height_m``, ``model``, ``lengths_m``).
+    warnings : list of str
+        What the calibration found doubtful (functional axes far from the static result,
+        functional movements of one joint that disagree); printed by ``calibrate-body``.
+    heading : dict
+        The heading stage of the session: ``config`` and the magnetometer ``prior``
+        (:class:`ergocap.heading.MagnetometerPrior` as a dict) later recordings start from.
     created : str
         ISO time stamp (UTC).
     domain : CalibrationDomain
@@ -77,6 +83,7 @@ class BodyCalibration:
     body: dict[str, Any] = field(default_factory=dict)
     created: str = field(default_factory=lambda: datetime.now(timezone.utc).isoformat(timespec="seconds"))
     domain: CalibrationDomain = field(default_factory=CalibrationDomain)
+    warnings: list[str] = field(default_factory=list)
 
     def q_TRF_BCS(self, segments: list[str] | tuple[str, ...]) -> np.ndarray:
         """``(K, 4)`` sensor-to-segment quaternions in the given segment order."""
@@ -101,6 +108,7 @@ class BodyCalibration:
             "sources": jsonable(self.sources),
             "body": jsonable(self.body),
             "domain": jsonable(self.domain.to_dict()),
+            "warnings": list(self.warnings),
         }
 
     def save(self, path: str | Path) -> None:
@@ -138,6 +146,7 @@ class BodyCalibration:
             created=str(d.get("created", "")),
             domain=(CalibrationDomain.from_dict(d.get("domain"), where) if d["version"] >= 2
                     else _v1_domain(d.get("vcs", {}), where)),
+            warnings=[str(w) for w in d.get("warnings", [])],
         )
 
     @classmethod

@@ -8,12 +8,14 @@ from typing import Optional
 import typer
 from rich.table import Table
 
+from ..pipeline.pipeline import heading_notes
 from ._common import console, errors, note, parse_trial_spec, pipeline, warn, write_angles
 from .main import app
 
-_HEADING_HELP = ("Heading method for every trial: none, vqf9d (re-fuse raw acc/gyr/mag online, all IMUs in one "
-                 "magnetic-north frame), vqf9d_offline (acausal, batch only). Default: the suit's. The calibration "
-                 "records it and kinematics, assess and serve apply it.")
+_HEADING_HELP = ("Heading method for every trial: none, magnetometer (per recording from the magnetometers, "
+                 "ergocap.heading), vqf9d (re-fuse raw acc/gyr/mag online, all IMUs in one magnetic-north frame), "
+                 "vqf9d_offline (acausal, batch only). Default: the suit's [heading]. The calibration records it and "
+                 "kinematics, loads, assess and serve apply it.")
 _LIVE_HELP = "Run the take frame by frame through the live service's path (ergocap serve, sources aside)."
 
 
@@ -26,6 +28,8 @@ def calibrate_body(
     model: Optional[str] = typer.Option(None, "--model", help="drillis_contini (default), deleva_male, deleva_female."),
     accelerometer: bool = typer.Option(False, "--accelerometer-up", help="Take the vertical from the accelerometer instead of the fusion frame."),
     heading: Optional[str] = typer.Option(None, "--heading-alignment", help=_HEADING_HELP),
+    heading_trials: list[Path] = typer.Option([], "--heading-trial", help="Further TRIAL of the session for the heading "
+                                              "stage's magnetometer prior only (e.g. arm movements that turn the upper-arm IMU)."),
     output: Path = typer.Option(..., "-o", "--output", help="Calibration JSON to write."),
 ) -> None:
     """Sensor-to-segment calibration from static poses and functional movements."""
@@ -41,9 +45,11 @@ def calibrate_body(
             mv, path, win = parse_trial_spec(spec, tuple(MOVEMENTS), "--functional")
             funcs[mv] = (path, win)
         before = len(p.notes)
-        cal = p.calibrate(statics, funcs, heading=heading, use_accelerometer=accelerometer)
+        cal = p.calibrate(statics, funcs, heading=heading, use_accelerometer=accelerometer, heading_trials=heading_trials)
         for n in p.notes[before:]:  # what the heading method found in the trials
             warn(n)
+        for w in cal.warnings:
+            warn(f"calibration: {w}")
         output.parent.mkdir(parents=True, exist_ok=True)
         cal.save(output)
     t = Table(title=f"body calibration → {output} ({cal.domain.describe()})")
@@ -85,6 +91,8 @@ def kinematics(
             _report_live(run)
         else:
             res = p.kinematics(rec)
+            for n in heading_notes(res.source):
+                warn(f"{trial}: {n}")
         write_angles(res, p.body, output, positions, bvh, None if mot_model else mot, plot, title=trial.name)
         if mot_model is not None:
             from .cmd_export import kinematics_model_mot

@@ -8,6 +8,10 @@ Example (``examples/upperlimb_imu_optical/suit.toml``)::
     heading_alignment = "none"    # or "vqf9d": re-fuse raw acc/gyr/mag so that all IMUs
                                   # share one magnetic-north frame (ergocap.calibration.heading)
 
+    [heading]                     # optional: how every IMU is brought into one earth frame
+    method = "magnetometer"       # per recording from the magnetometers (ergocap.heading), or
+                                  # "vqf9d" (re-fuse raw data), "none" (keep each fusion's frame)
+
     [vcs]                         # the heading-free virtual frame of thesis Eq. 3
     segment = "chest"             # the IMU whose mounting is known
     forward_axis = "-z"           # axis of that IMU's case that points anteriorly when worn
@@ -54,7 +58,7 @@ _AXES = {"x": 0, "y": 1, "z": 2}
 #: Functional movements about a medio-lateral axis, usable to fix the VCS heading.
 _HEADING_MOVEMENTS = ("elbow_flexion", "knee_flexion", "ankle_flexion")
 #: Keys of ergocap.calibration.heading.HEADING_ALIGNMENTS (a literal: importing it here would be circular).
-HEADING_ALIGNMENTS = ("none", "vqf9d", "vqf9d_online")
+HEADING_ALIGNMENTS = ("none", "vqf9d", "vqf9d_online", "vqf9d_offline")
 
 
 def parse_axis(text: str, where: str = "axis") -> np.ndarray:
@@ -103,8 +107,13 @@ class Suit:
     vcs_heading : str or None
         Functional movement whose medio-lateral axis fixes the VCS heading.
     heading_alignment : str
-        ``"none"``, ``"vqf9d"`` or ``"vqf9d_online"``: re-fuse every take from raw data
-        before calibration and kinematics (see :func:`ergocap.calibration.align_headings`).
+        The older way to name a heading method (``"none"``, ``"vqf9d"``…); ``[heading]
+        method`` is the current one.
+    heading : dict
+        The ``[heading]`` table as written: ``method`` (a heading method of
+        :mod:`ergocap.calibration.domain`: ``none``, ``vqf9d``, ``vqf9d_offline``,
+        ``magnetometer``, …) and its parameters. Parsed and validated by
+        :func:`ergocap.calibration.domain.suit_heading` (the pipeline does it at once).
     format : str or None
         Reader for per-sensor files.
     subject : dict
@@ -120,6 +129,7 @@ class Suit:
     vcs_forward_axis: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
     vcs_heading: str | None = None
     heading_alignment: str = "none"
+    heading: dict[str, Any] = field(default_factory=dict)
     format: str | None = None
     subject: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
@@ -202,6 +212,9 @@ def load_suit(path: str | Path) -> Suit:
     alignment = str(data.get("heading_alignment", "none"))
     if alignment not in HEADING_ALIGNMENTS:
         raise ConfigError(f"suit file {path}: heading_alignment = {alignment!r}: expected one of {list(HEADING_ALIGNMENTS)}")
+    heading_table = data.get("heading", {})
+    if not isinstance(heading_table, dict):
+        raise ConfigError(f"suit file {path}: [heading] must be a table")
     subject = data.get("subject", {})
     if not isinstance(subject, dict):
         raise ConfigError(f"suit file {path}: [subject] must be a table")
@@ -216,6 +229,7 @@ def load_suit(path: str | Path) -> Suit:
         vcs_forward_axis=fwd,
         vcs_heading=heading,
         heading_alignment=alignment,
+        heading=dict(heading_table),
         format=data.get("format"),
         subject=subject,
         path=path,

@@ -269,7 +269,7 @@ def compute_kinematics(
         method cannot bring it there.
     """
     model = model if model is not None else build_model(body, calibration)
-    recording, _ = prepare(recording, calibration.domain.heading, suit.ecs)
+    recording, _ = prepare(recording, calibration.domain.heading, suit)
     check_domain(recording, calibration.domain, suit.ecs)
     q = _ordered_quats(recording, suit, model.segments)
     n = q.shape[0]
@@ -303,7 +303,9 @@ class LiveKinematics:
     body : BodyModel
     calibration : BodyCalibration
     rate_hz : float, optional
-        Frame rate: needed when the calibration's heading method re-fuses raw data.
+        Frame rate: needed when the calibration's heading method reads raw data.
+    suit : Suit, optional
+        Needed by the heading stage's methods (its reference segment).
 
     Examples
     --------
@@ -311,9 +313,11 @@ class LiveKinematics:
     >>> q_vcs, angles, positions = live.step(q_ECS_TRF_frame)  # (K, 4) in live.segments order
     """
 
-    def __init__(self, body: BodyModel, calibration: BodyCalibration, rate_hz: float | None = None) -> None:
+    def __init__(self, body: BodyModel, calibration: BodyCalibration, rate_hz: float | None = None,
+                 suit: Suit | None = None) -> None:
         self.model = build_model(body, calibration)
-        self.heading = heading_stream(calibration.domain.heading, self.model.segments, rate_hz, "LiveKinematics")
+        self.heading = heading_stream(calibration.domain.heading, self.model.segments, rate_hz, "LiveKinematics", suit)
+        self.rate_hz = rate_hz
         self.frames = 0
 
     @property
@@ -354,7 +358,8 @@ class LiveKinematics:
             raise InputError("LiveKinematics.step: the calibration's heading method re-fuses the raw data; "
                              "pass acc, gyr and mag with every frame")
         raw = lambda x: None if x is None else np.asarray(x, dtype=float)[None]  # noqa: E731
-        q = self.heading.update(q[None], raw(acc), raw(gyr), raw(mag))[0]
+        t = np.array([self.frames / self.rate_hz if self.rate_hz else float(self.frames)])
+        q = self.heading.update(t, q[None], raw(acc), raw(gyr), raw(mag))[0]
         qv, a, p = solve(self.model, q[None])
         self.frames += 1
         return qv[0], a[0], p[0]

@@ -17,13 +17,13 @@ Data flow::
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 from ..body.model import BodyModel, build_body_model
 from ..calibration import MOVEMENTS, POSES, BodyCalibration, calibrate
-from ..calibration.domain import HeadingSpec, prepare, suit_heading
+from ..calibration.domain import STAGE_METHODS, HeadingSpec, heading_method, prepare, suit_heading
 from ..errors import ConfigError, InputError, UsageError
 from ..io import read_trial
 from ..io.recording import Recording
@@ -31,12 +31,19 @@ from ..io.suit import Suit, load_suit
 from ..kinematics import KinematicsResult, compute_kinematics
 from ..loads import FtPose, LoadsConfig, LoadsResult, WrenchSeries, compute_loads, read_ft_pose, read_wrench_csv
 
-__all__ = ["Pipeline", "DEFAULT_HEIGHT_M", "DEFAULT_MASS_KG"]
+__all__ = ["Pipeline", "DEFAULT_HEIGHT_M", "DEFAULT_MASS_KG", "heading_notes"]
 
 #: Stature used when neither the command, the calibration nor the suit gives one (a note says so).
 DEFAULT_HEIGHT_M = 1.75
 #: Body mass used when neither the command, the calibration nor the suit gives one (a note says so).
 DEFAULT_MASS_KG = 75.0
+
+
+def heading_notes(source: Mapping[str, Any]) -> list[str]:
+    """What the heading method of a take could not correct (sensor, time span, reason), as
+    report notes: a take where no evidence is trustworthy for a sensor says so."""
+    q = source.get("heading_quality") or {}
+    return [f"heading ({q.get('method', '')}): {w}" for w in q.get("warnings", [])]
 
 
 @dataclass
@@ -138,6 +145,7 @@ class Pipeline:
         base = loads_config or LoadsConfig()
         cfg = LoadsConfig(mass_kg=float(m), inertia_model=base.inertia_model, cutoff_hz=base.cutoff_hz,
                           angular_velocity=base.angular_velocity, gravity_m_s2=base.gravity_m_s2)
+        suit_heading(suit)  # a bad [heading] table is refused now, not at the first take
         return cls(suit, body, calibration, cfg, ft_pose, task, live_config or LiveConfig(), notes, mass_note)
 
     @classmethod
@@ -184,9 +192,9 @@ class Pipeline:
         if isinstance(spec, tuple):
             spec, window = spec
         rec = spec if isinstance(spec, Recording) else self.read(spec)
-        rec, quality = prepare(rec, heading, self.suit.ecs)
-        if quality.get("consistent") is False:
-            self.notes.append(f"{rec.source.get('path', kind)}: " + "; ".join(quality.get("problems", [])))
+        rec, quality = prepare(rec, heading, self.suit)
+        where = rec.source.get("path", kind)
+        self.notes += [f"{where}: heading: {w}" for w in quality.get("warnings", [])]
         if window is not None:
             t0, t1 = window
             rec = rec.window(t0, t1)
@@ -194,7 +202,8 @@ class Pipeline:
         return rec
 
     def calibrate(self, static: Mapping[str, Any], functional: Mapping[str, Any] | None = None, *,
-                  heading: HeadingSpec | str | None = None, use_accelerometer: bool = False) -> BodyCalibration:
+                  heading: HeadingSpec | str | None = None, use_accelerometer: bool = False,
+                  heading_trials: Sequence[str | Path | Recording] = ()) -> BodyCalibration:
         """Sensor-to-segment calibration; the pipeline keeps it (:attr:`calibration`).
 
         Parameters
@@ -208,10 +217,15 @@ class Pipeline:
             Heading method for every trial (default the suit's); recorded in the artifact.
         use_accelerometer : bool
             Take the vertical from the accelerometer instead of the fusion frame.
+        heading_trials : sequence of trials, optional
+            Further takes of the session that only feed the heading stage's magnetometer
+            prior (movements that turn a sensor the calibration trials do not).
 
         Returns
         -------
         BodyCalibration
+            Its ``domain`` holds the heading method with the session's prior, which every
+            later take of the session starts from.
         """
         if not static:
             raise UsageError("a body calibration needs at least one static pose (npose, tpose or cpose)")
@@ -219,11 +233,41 @@ class Pipeline:
         if bad:
             raise UsageError(f"unknown pose or movement {bad}: poses {list(POSES)}, movements {list(MOVEMENTS)}")
         spec = self.heading(heading)
+        functional = dict(functional or {})
+        if spec.method in STAGE_METHODS:
+            spec, static, functional = self._session_prior(spec, dict(static), functional, heading_trials)
         statics = {k: self._take(v, spec, (0.0, 1.0), k) for k, v in static.items()}
-        funcs = {k: self._take(v, spec, None, k) for k, v in (functional or {}).items()}
+        funcs = {k: self._take(v, spec, None, k) for k, v in functional.items()}
         cal = calibrate(self.suit, statics, funcs, body=self.body, use_accelerometer=use_accelerometer, heading=spec)
         self.calibration = cal
         return cal
+
+    def _session_prior(self, spec: HeadingSpec, static: dict[str, Any], functional: dict[str, Any],
+                       extra: Sequence[Any]) -> tuple[HeadingSpec, dict[str, Any], dict[str, Any]]:
+        """The heading stage over a calibration session: its magnetometer prior fitted on every
+        whole take (:func:`ergocap.heading.headings_for_calibration`), the takes corrected
+        with it; the prior goes into the heading spec the calibration records."""
+        from ..heading import HeadingConfig, headings_for_calibration
+
+        def whole(v: Any) -> tuple[Recording, Any]:
+            src, win = v if isinstance(v, tuple) else (v, None)
+            return (src if isinstance(src, Recording) else self.read(src)), win
+
+        st = {k: whole(v) for k, v in static.items()}
+        fu = {k: whole(v) for k, v in functional.items()}
+        ex = [r if isinstance(r, Recording) else self.read(r) for r in extra]
+        cfg = HeadingConfig.from_table(dict(spec.params.get("config", {})), where="heading method parameters")
+        st_recs, fu_recs, prior, notes = headings_for_calibration(
+            self.suit, [r for r, _ in st.values()], [r for r, _ in fu.values()], ex, cfg)
+        self.notes += notes
+        params = dict(spec.params)
+        params["prior"] = prior.to_dict() if prior is not None else None
+        spec = HeadingSpec(spec.method, params)
+        earth = heading_method(spec.method).earth(self.suit.ecs, spec.params, self.suit)
+        tag = lambda r: replace(r, earth=earth)  # noqa: E731  (corrected by the stage: in its frame)
+        static = {k: (tag(r), st[k][1]) for k, r in zip(st, st_recs)}
+        functional = {k: (tag(r), fu[k][1]) for k, r in zip(fu, fu_recs)}
+        return spec, static, functional
 
     def kinematics(self, recording: Recording | str | Path) -> KinematicsResult:
         """Joint angles, segment orientations and positions of a take (the calibration's heading first)."""
@@ -262,7 +306,7 @@ class Pipeline:
 
     def assess(self, recording: Recording | str | Path, wrench: WrenchSeries | str | Path | None = None,
                torques: Mapping[str, Any] | None = None, torque_limits: str | Path | None = None,
-               trial: str | None = None) -> Any:
+               trial: str | None = None, muscles: str | Path | None = None) -> Any:
         """The ergonomic assessment of a take against the pipeline's task (OCRA, checklist, RULA, REBA).
 
         Parameters
@@ -276,6 +320,9 @@ class Pipeline:
             TOML of limits by torque name (default EN 1005-3 at the body's stature).
         trial : str, optional
             Label for the report (default the take's file name).
+        muscles : str or path, optional
+            ``"myoarm"`` or an ``.osim``: the force multiplier from muscle activity
+            (:func:`ergocap.muscles.force_multiplier_from_muscles`, the hand wrench on the model).
 
         Returns
         -------
@@ -297,8 +344,17 @@ class Pipeline:
             tq = dict(torques)
         if tq is not None:
             tq["limits_Nm"] = self.torque_limits(tq["names"], torque_limits)
+        mus = None
+        if muscles is not None:
+            from ..muscles import force_multiplier_from_muscles
+
+            ft = self.ft_pose.source if self.ft_pose is not None and self.ft_pose.source != "default" else None
+            mus = force_multiplier_from_muscles(kin, wrench if isinstance(wrench, (str, Path)) else None, ft,
+                                                model=muscles, task=self.task)
         label = trial or Path(str(rec.source.get("path", "recording"))).name
-        return assess(kin.time_s, kin.angle_names, kin.angles_rad, self.task, trial=label, torques=tq)
+        ass = assess(kin.time_s, kin.angle_names, kin.angles_rad, self.task, trial=label, torques=tq, muscles=mus)
+        ass.notes += heading_notes(kin.source)
+        return ass
 
     # -- live ---------------------------------------------------------------------------------
     def ocra_stage_options(self) -> dict[str, Any]:
@@ -349,6 +405,11 @@ class Pipeline:
         if loads is None and self.live_config.loads is not None:
             loads = LoadsSettings.from_dict(self.live_config.loads)
         if loads is not None:
+            for key, mine in (("mass_kg", self.loads_config.mass_kg), ("cutoff_hz", self.loads_config.cutoff_hz)):
+                theirs = getattr(loads, key)
+                if theirs is not None and abs(theirs - mine) > 1e-9:
+                    raise ConfigError(f"[loads] {key} = {theirs:g} but the pipeline uses {mine:g} (the suit's [subject] "
+                                      "or the command's option): give it once")
             # The loads stage takes the pipeline's configuration (mass, inertia, filter), not a second default.
             pose = self.ft_pose if (self.ft_pose is not None and not loads.ft_pose) else None
             loads_stage = LoadsStage(self.body, loads, pose, self.loads_config)
