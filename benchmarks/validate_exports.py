@@ -56,10 +56,11 @@ def walking_vs_opensense() -> dict:
     ref = load_opensense()
     model = read_osim(RAJAGOPAL)
     out = {}
-    for tag, window in (("npose_0_2s", (0.0, 2.0)), ("frame0", (0.0, 0.025))):
+    for tag, window, absorb in (("npose_0_2s", (0.0, 2.0), True), ("frame0", (0.0, 0.025), True),
+                                ("fit_twist", (0.0, 2.0), False)):
         run = run_pipeline(rec, suit, window)
         res = run["result"]
-        mp = MotionMapping.build(model, res.segments)
+        mp = MotionMapping.build(model, res.segments, absorb_twist=absorb)
         mot = mp.solve(res.q_VCS_BCS, res.time_s)
         cols = mot.file_columns()
         n = min(len(ref.time_s), res.time_s.size)
@@ -251,13 +252,13 @@ def update_blocks(path: Path, blocks: dict[str, str]) -> None:
 
 
 def walking_markdown(w: dict) -> str:
-    a, b = w["npose_0_2s"]["coordinates"], w["frame0"]["coordinates"]
-    lines = ["| coordinate | RMS (deg, absolute) | mean diff (deg) | standing 0-4.5 s mean diff | r | RMS, calibrated on frames 0-2 (IMUPlacer: frame 0) | floor |",
-             "|---|---:|---:|---:|---:|---:|---|"]
+    a, b, f = w["npose_0_2s"]["coordinates"], w["frame0"]["coordinates"], w["fit_twist"]["coordinates"]
+    lines = ["| coordinate | RMS (deg, absolute) | mean diff (deg) | standing 0-4.5 s mean diff | r | RMS, calibrated on frames 0-2 (IMUPlacer: frame 0) | RMS, `--fit-twist` | floor |",
+             "|---|---:|---:|---:|---:|---:|---:|---|"]
     for c, r in a.items():
         fl = w["floors"].get(c)
         lines.append(f"| `{c}` | {r['rms_deg']:.2f} | {r['mean_deg']:+.2f} | {r['standing_mean_deg']:+.2f} | {r['r']:.3f} | "
-                     f"{b[c]['rms_deg']:.2f} | {('≤ %g: ' % fl['floor_deg'] + ('met' if fl['met'] else 'NOT met')) if fl else '—'} |")
+                     f"{b[c]['rms_deg']:.2f} | {f[c]['rms_deg']:.2f} | {('≤ %g: ' % fl['floor_deg'] + ('met' if fl['met'] else 'NOT met')) if fl else '—'} |")
     return "\n".join(lines)
 
 

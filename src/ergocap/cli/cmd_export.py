@@ -36,6 +36,8 @@ def export_cmd(
     unlock: list[str] = typer.Option([], "--unlock", help="A locked model coordinate to fit anyway (repeat; 'all')."),
     ignore_ranges: bool = typer.Option(False, "--ignore-ranges", help="Fit clamped coordinates beyond the model's ranges "
                                        "(for a model whose ranges you will widen); default: clamp as OpenSim does."),
+    fit_twist: bool = typer.Option(False, "--fit-twist", help="Fit the child's axial rotation that a 1-DoF joint cannot "
+                                   "make by least squares on the whole rotation (as OpenSense does) instead of setting it aside."),
     height_m: Optional[float] = typer.Option(None, "--height-m", help="Stature (segment lengths of markers and BVH)."),
     mass_kg: Optional[float] = typer.Option(None, "--mass-kg", help="Body mass written into the scale setup."),
     mapping: bool = typer.Option(False, "--mapping", help="Print how each coordinate of --mot-model relates to ergocap's "
@@ -56,7 +58,7 @@ def export_cmd(
         take = _take(source, suit_path, calibration, height_m)
         summary = write_model_outputs(take, mot_model=mot_model, mot=mot, trc=trc, c3d=c3d, bvh=bvh,
                                       opensim_dir=opensim_dir, unlock=unlock, follow=follow, mass_kg=mass_kg,
-                                      clamp=not ignore_ranges, as_json=as_json)
+                                      clamp=not ignore_ranges, absorb_twist=not fit_twist, as_json=as_json)
     if not as_json:
         console.print(f"{summary['frames']} frames → " + ", ".join(f"{k}: {v}" for k, v in summary["written"].items()))
 

@@ -11,8 +11,11 @@ stands in ergocap's N-pose (its default pose, with the profile's corrections). B
 driven bodies (or from the ground to the first one) the model's joints form a *chain*; its
 free coordinates are fitted to the relative rotation of the two bodies, each joint on its
 own (the parent is ergocap's parent segment, not the model's fitted one), by least squares
-on the rotation (Levenberg-Marquardt on the rotation-vector residual, started from a grid
-search or, for three orthogonal linear axes, from the exact Euler decomposition). Where
+on the rotation (Levenberg-Marquardt, started from a grid search or, for three orthogonal
+linear axes, from the exact Euler decomposition). Where no coordinate of a chain turns the
+child about its long axis (a 1-DoF knee, ankle, elbow), that axial rotation is set aside
+in the fit (``absorb_twist``), so a large twist the model cannot make does not bend the
+coordinates it has. Where
 the model has the same joint structure as ergocap's (three orthogonal axes: hip, lumbar,
 shoulder, pelvis in the ground) the fit is exact and each coordinate equals one of
 ergocap's angles with a sign (:meth:`MotionMapping.table` derives it from the model and
@@ -31,6 +34,7 @@ coordinates stay in their range (the count of clamped frames is reported).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
@@ -70,6 +74,10 @@ class Chain:
     joints : tuple of OsimJoint
     free : tuple of str
         Coordinates fitted, in model order.
+    twist_axis : numpy.ndarray or None
+        The child segment's long axis (child body frame) when no free coordinate turns the
+        child about it: the fit then absorbs that axial rotation (ergocap's Z-X-Y puts it
+        last, on the child) instead of bending the coordinates the model has to imitate it.
     """
 
     parent_body: str
@@ -78,6 +86,7 @@ class Chain:
     child_segment: str
     joints: tuple[OsimJoint, ...]
     free: tuple[str, ...]
+    twist_axis: NDArray[np.float64] | None = None
 
 
 @dataclass
@@ -115,7 +124,7 @@ class MotionMapping:
 
     @classmethod
     def build(cls, model: OsimModel, segments: Sequence[str], profile: ModelProfile | None = None,
-              unlock: Sequence[str] = (), clamp: bool = True) -> "MotionMapping":
+              unlock: Sequence[str] = (), clamp: bool = True, absorb_twist: bool = True) -> "MotionMapping":
         """Bind ``model`` to the ergocap ``segments`` present.
 
         Parameters
@@ -130,6 +139,12 @@ class MotionMapping:
         clamp : bool
             Keep clamped coordinates in their range (as OpenSim does); False fits them
             beyond it (for a model whose ranges you will widen).
+        absorb_twist : bool
+            Where no coordinate turns the child about its long axis (a 1-DoF knee, ankle
+            or elbow), set that axial rotation aside in the fit (default) rather than let
+            the coordinates imitate it: robust to large twists (a pronated forearm on Arm26's
+            elbow), and each coordinate keeps the meaning of ergocap's angle. False fits the
+            whole rotation by least squares, as OpenSense fits orientations.
 
         Raises
         ------
@@ -192,10 +207,30 @@ class MotionMapping:
             for j in joints:
                 in_chain.update(j.coordinates)
             chains.append(Chain(anc, b, seg_of.get(anc), seg_of[b], tuple(joints), tuple(free)))
+        mapping = cls(model, prof, segs, npose, R_G_N, tuple(chains), held, notes, clamp)
+        if absorb_twist:
+            mapping.chains = tuple(mapping._with_twist(ch) for ch in mapping.chains)
         for c in model.coordinates:
             if c not in in_chain and c not in held:
                 held[c] = ("coupled to " + dependent[c].independent) if c in dependent else "no driven body on either side"
-        return cls(model, prof, segs, npose, R_G_N, tuple(chains), held, notes, clamp)
+        return mapping
+
+    def _with_twist(self, ch: Chain) -> Chain:
+        """``ch`` with its twist axis set when none of its free coordinates turns the child about
+        its long axis (less than 0.5° per degree at the N-pose)."""
+        if ch.parent_segment is None or not ch.free:
+            return ch
+        a = self.R_G_N[ch.child_body].T @ R_G_VCS @ np.array([0.0, 0.0, 1.0])  # BCS z: the long axis
+        base = np.array([[self.npose[c] for c in ch.free]])
+        R0 = self._chain_rotation(ch, base)[0]
+        d = 1e-4
+        for k in range(len(ch.free)):
+            q = base.copy()
+            q[0, k] += d
+            w = as_rotvec(from_matrix(R0.T @ self._chain_rotation(ch, q)[0])) / d  # child-frame rotation
+            if abs(float(w @ a)) > 0.5:
+                return ch
+        return dataclasses.replace(ch, twist_axis=a)
 
     # -- fitting --------------------------------------------------------------------------------
     def _compiled(self, chain: Chain) -> list:
@@ -229,7 +264,8 @@ class MotionMapping:
         return factors
 
     def _chain_rotation(self, chain: Chain, free_values: Array) -> Array:
-        """``R_P_C`` of a chain for free coordinate values ``(N, n)``."""
+        """``R_P_C`` of a chain for free coordinate values ``(N, n)`` (``(N, n + 1)``: the last column
+        turns the child about its twist axis)."""
         R = None
         for f in self._compiled(chain):
             if isinstance(f, np.ndarray):
@@ -241,6 +277,8 @@ class MotionMapping:
                 x = coupler.scale * coupler.function(x)
             Ra = axis_rotation(axis, func(x))
             R = Ra if R is None else R @ Ra
+        if chain.twist_axis is not None and free_values.shape[1] == len(chain.free) + 1:
+            R = R @ axis_rotation(chain.twist_axis, free_values[:, -1])
         return np.broadcast_to(R, (free_values.shape[0], 3, 3))
 
     def _residual(self, chain: Chain, q: Array, target: Array) -> Array:
@@ -248,20 +286,25 @@ class MotionMapping:
         return as_rotvec(from_matrix(np.swapaxes(self._chain_rotation(chain, q), -1, -2) @ target))
 
     def _chordal(self, chain: Chain, q: Array, target: Array) -> Array:
-        """``vee(E - Eᵀ)/2`` of ``E = R_modelᵀ R_target``: sin(angle)·axis, cheap; the fit's residual."""
+        """The fit's residual: ``2 sin(angle/2)·axis`` of ``E = R_modelᵀ R_target`` (twice the vector part
+        of its quaternion, with w ≥ 0), from the matrix without a quaternion conversion. It grows
+        with the angle up to 180° — unlike ``sin(angle)·axis``, which a least-squares fit can drive
+        to zero by turning the misfit to 180° (a reduced joint far from the measured rotation)."""
         E = np.swapaxes(self._chain_rotation(chain, q), -1, -2) @ target
-        return 0.5 * np.stack([E[:, 2, 1] - E[:, 1, 2], E[:, 0, 2] - E[:, 2, 0], E[:, 1, 0] - E[:, 0, 1]], axis=-1)
+        w = 0.5 * np.sqrt(np.maximum(1.0 + E[:, 0, 0] + E[:, 1, 1] + E[:, 2, 2], 1e-12))
+        vee = np.stack([E[:, 2, 1] - E[:, 1, 2], E[:, 0, 2] - E[:, 2, 0], E[:, 1, 0] - E[:, 0, 1]], axis=-1)
+        return vee / (2.0 * w[:, None])
 
     def _bounds(self, chain: Chain) -> tuple[Array, Array]:
         lo, hi = [], []
         for c in chain.free:
             co = self.model.coordinates[c]
-            if co.clamped and self.clamp:
-                lo.append(co.range[0])
-                hi.append(co.range[1])
-            else:
-                lo.append(-np.inf)
-                hi.append(np.inf)
+            clamped = co.clamped and self.clamp
+            lo.append(co.range[0] if clamped else -np.inf)
+            hi.append(co.range[1] if clamped else np.inf)
+        if chain.twist_axis is not None:  # the absorbed twist: free
+            lo.append(-np.inf)
+            hi.append(np.inf)
         return np.array(lo), np.array(hi)
 
     def _initial(self, chain: Chain, target: Array) -> Array:
@@ -275,11 +318,15 @@ class MotionMapping:
         if euler is not None:
             return euler
         grids = []
+        m = n + (chain.twist_axis is not None)
         for c in chain.free:
             co = self.model.coordinates[c]
             lo, hi = co.range if (co.clamped and self.clamp) else (-np.pi, np.pi)
             lo, hi = max(lo, -np.pi), min(hi, np.pi)
-            grids.append(np.linspace(lo, hi, _GRID_POINTS.get(n, 9)))
+            grids.append(np.linspace(lo, hi, _GRID_POINTS.get(m, 9)))
+        if chain.twist_axis is not None:
+            grids.append(np.linspace(-np.pi, np.pi, _GRID_POINTS.get(m, 9), endpoint=False))
+        n = m
         pts = np.stack(np.meshgrid(*grids, indexing="ij"), axis=-1).reshape(-1, n)
         best = np.full(N, np.inf)
         init = np.zeros((N, n))
@@ -327,11 +374,13 @@ class MotionMapping:
         return out
 
     def _fit(self, chain: Chain, target: Array, iters: int = 40) -> tuple[Array, Array]:
-        """Levenberg-Marquardt on the rotation-vector residual, projected on clamped ranges."""
-        N, n = target.shape[0], len(chain.free)
+        """Levenberg-Marquardt on the rotation residual, projected on clamped ranges; the
+        residual returned is the model's own misfit (without the absorbed twist)."""
+        N, nc = target.shape[0], len(chain.free)
+        n = nc + (chain.twist_axis is not None)
         ok = np.all(np.isfinite(target.reshape(N, -1)), axis=1)
-        q = np.full((N, n), np.nan)
-        if n == 0:
+        q = np.full((N, nc), np.nan)
+        if nc == 0:
             res = np.full(N, np.nan)
             res[ok] = np.linalg.norm(self._residual(chain, np.zeros((int(ok.sum()), 0)), target[ok]), axis=-1)
             return q, res
@@ -356,9 +405,9 @@ class MotionMapping:
             lam = np.where(better, lam * 0.3, lam * 10.0)
             if np.max(np.abs(dx)) < 1e-9:
                 break
-        q[ok] = x
+        q[ok] = x[:, :nc]
         res = np.full(N, np.nan)
-        res[ok] = np.linalg.norm(self._residual(chain, x, tg), axis=-1)
+        res[ok] = np.linalg.norm(self._residual(chain, x[:, :nc], tg), axis=-1)
         return q, res
 
     def solve(self, q_VCS_BCS: Array, time_s: Array | None = None) -> "ModelMotion":

@@ -78,7 +78,7 @@ class Take:
 def export_take(take: Take, *, mot_model: str | Path | None = None, mot: str | Path | None = None,
                 trc: str | Path | None = None, c3d: str | Path | None = None, bvh: str | Path | None = None,
                 opensim_dir: str | Path | None = None, unlock: Sequence[str] = (), follow: str = "model",
-                mass_kg: float | None = None, clamp: bool = True) -> dict[str, Any]:
+                mass_kg: float | None = None, clamp: bool = True, absorb_twist: bool = True) -> dict[str, Any]:
     """Write the requested exports of a take.
 
     Parameters
@@ -100,6 +100,8 @@ def export_take(take: Take, *, mot_model: str | Path | None = None, mot: str | P
         Locked model coordinates to fit anyway.
     clamp : bool
         Keep clamped coordinates in the model's ranges (default, as OpenSim does).
+    absorb_twist : bool
+        See :meth:`~ergocap.export.MotionMapping.build`.
     follow : {"model", "measured"}
         What the markers in ``opensim_dir`` carry.
     mass_kg : float, optional
@@ -124,7 +126,7 @@ def export_take(take: Take, *, mot_model: str | Path | None = None, mot: str | P
     mapping = None
     if mot_model is not None:
         model = read_osim(mot_model)
-        mapping = MotionMapping.build(model, take.segments, unlock=unlock, clamp=clamp)
+        mapping = MotionMapping.build(model, take.segments, unlock=unlock, clamp=clamp, absorb_twist=absorb_twist)
         motion = mapping.solve(take.q_VCS_BCS, take.time_s)
         out["notes"] += mapping.notes
         out["motion"] = motion.summary()
