@@ -83,7 +83,7 @@ def test_drinking_report_shows_the_force_multiplier_from_muscles(calibration, tm
     src = s["ocra"]["right"]["sources"]["force_multiplier"]
     assert src.startswith("recording: muscle activity (MyoArm")
     mu = s["muscles"]["right"]
-    assert mu["force_multiplier"] == s["ocra"]["right"]["force_multiplier"]
+    assert mu["force_multiplier"] == pytest.approx(s["ocra"]["right"]["force_multiplier"], rel=1e-12)
     assert set(mu["joint_mvc_pct"]) == {"shoulder", "elbow", "wrist"}
     assert 0 < mu["joint_mvc_pct"][mu["joint"]] < 100 and mu["drivers"][0]["muscle"]
     text = html.read_text()

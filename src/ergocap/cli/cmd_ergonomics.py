@@ -11,7 +11,7 @@ import typer
 
 from ..errors import InputError, UsageError
 from ..io.jsonable import jsonable
-from ._common import console, emit_table, errors, note, pipeline
+from ._common import emit_table, errors, note, pipeline
 from .main import app
 
 
@@ -77,8 +77,12 @@ def assess_cmd(
     wrench: Optional[Path] = typer.Option(None, "--wrench", help="Hand F/T sensor CSV: joint torques by Newton-Euler."),
     ft_pose: Optional[Path] = typer.Option(None, "--ft-pose", help="F/T sensor pose relative to the hand (TOML), with --wrench."),
     torques: Optional[Path] = typer.Option(None, "--torques", help="Joint torques CSV (ergocap loads output) instead of --wrench."),
+    external_torques: Optional[Path] = typer.Option(None, "--external-torques", help="With --torques: their part due "
+                                                    "to the external wrench (ergocap loads --external), which the force "
+                                                    "multiplier uses."),
     torque_limits: Optional[Path] = typer.Option(None, "--torque-limits", help="TOML of joint-torque limits (N·m) by torque name."),
-    summary: Optional[Path] = typer.Option(None, "--json", help="Also write the summary as JSON."),
+    summary: Optional[Path] = typer.Option(None, "--json", help="Also write the summary as JSON to this file "
+                                           "(`-`: to stdout, instead of the verdict lines)."),
     live: bool = typer.Option(False, "--live", help="Run the take frame by frame through the live service's path "
                               "(ergocap serve, sources aside): its stages give the assessment."),
     muscles: Optional[str] = typer.Option(None, "--muscles", help="myoarm: force multiplier from muscle activity "
@@ -105,7 +109,9 @@ def assess_cmd(
 
             _report_live(run)
         else:
-            tq = _torques_from_csv(torques) if torques is not None else None
+            if external_torques is not None and torques is None:
+                raise UsageError("--external-torques goes with --torques")
+            tq = _torques_from_csv(torques, external_torques) if torques is not None else None
             ass = p.assess(rec, wrench, tq, torque_limits, trial=trial.name, muscles=muscles)
         if ass.torques is not None:
             for n in ass.torques.get("notes", []) or []:
@@ -117,16 +123,24 @@ def assess_cmd(
 
             extra = (muscles_html(ass.muscles),)
         write_html(ass, output, extra)
-        if summary is not None:
+        to_stdout = summary is not None and str(summary) == "-"
+        if summary is not None and not to_stdout:
             summary.parent.mkdir(parents=True, exist_ok=True)
             summary.write_text(summary_json(ass))
-    verdict, drivers = ass.verdict()
-    console.print(f"verdict [bold]{verdict}[/] → {output}")
+    note(f"report → {output}" + (f", summary → {summary}" if summary is not None and not to_stdout else ""))
+    if to_stdout:
+        typer.echo(summary_json(ass))
+        return
+    verdict, drivers = ass.verdict()  # the result: on stdout
+    typer.echo(f"verdict {verdict}")
     for d in drivers:
-        console.print(f"  {d}")
+        typer.echo(f"  {d}")
+    nm = ass.not_measured()
+    if nm["regions"]:
+        typer.echo("  not measured: " + "; ".join(nm["regions"]))
 
 
-def _torques_from_csv(path: Path) -> dict[str, Any]:
+def _torques_from_csv(path: Path, external: Optional[Path] = None) -> dict[str, Any]:
     from ..io.table import read_table_csv
 
     tab = read_table_csv(path)
@@ -135,4 +149,14 @@ def _torques_from_csv(path: Path) -> dict[str, Any]:
     names = [k for k in tab if k.endswith("_Nm")]
     if not names:
         raise InputError(f"{path}: no <side>_<joint>_<axis>_Nm column")
-    return {"time_s": tab["time_s"], "names": names, "torques_Nm": np.stack([tab[k] for k in names], axis=1)}
+    out = {"time_s": tab["time_s"], "names": names, "torques_Nm": np.stack([tab[k] for k in names], axis=1),
+           "external_Nm": None}
+    if external is not None:
+        ext = read_table_csv(external)
+        missing = [k for k in ["time_s", *names] if k not in ext]
+        if missing:
+            raise InputError(f"{external}: missing columns {missing} of {path}")
+        if ext["time_s"].shape != tab["time_s"].shape or not np.allclose(ext["time_s"], tab["time_s"]):
+            raise InputError(f"{external}: its time_s differs from {path}'s (the two files of one ergocap loads run)")
+        out["external_Nm"] = np.stack([ext[k] for k in names], axis=1)
+    return out
