@@ -53,8 +53,11 @@ def test_export_from_a_trial(cal, arm26, tmp_path):
 def test_kinematics_mot_model_and_export_from_its_table(cal, rajagopal, tmp_path):
     angles, mot = tmp_path / "a.csv", tmp_path / "raj.mot"
     r = runner.invoke(app, ["kinematics", str(TRIAL), "--suit", str(SUIT), "--calibration", str(cal), "-o", str(angles),
-                            "--mot", str(mot), "--mot-model", str(rajagopal)])
+                            "--mot", str(mot), "--mot-model", str(rajagopal), "--json"])
     assert r.exit_code == 0, r.output
+    d = json.loads(r.stdout)  # stdout is the JSON alone (the mapping table is left out, notes on stderr)
+    assert d["files"]["mot"] == str(mot) and d["mot_model"]["motion"]["clamped_frames"]["pro_sup_r"] > 0
+    assert {row["coordinate"] for row in d["mot_model"]["mapping"]} >= {"arm_flex_r", "pro_sup_r"}
     m = read_mot(mot)
     assert list(m.columns)[:3] == ["pelvis_tilt", "pelvis_list", "pelvis_rotation"] and "arm_flex_r" in m.columns
     a = read_table_csv(angles)

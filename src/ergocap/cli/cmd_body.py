@@ -103,10 +103,11 @@ def kinematics(
             for n in heading_notes(res.source):
                 warn(f"{trial}: {n}")
         write_angles(res, p.body, output, positions, bvh, None if mot_model else mot, plot, title=trial.name)
+        model_mot = None
         if mot_model is not None:
             from .cmd_export import kinematics_model_mot
 
-            kinematics_model_mot(res, p.body, mot_model, mot, trial.stem or trial.name)
+            model_mot = kinematics_model_mot(res, p.body, mot_model, mot, trial.stem or trial.name, as_json)
     gaps = int((~res.valid).sum())
     note(f"{res.time_s.size} frames, {len(res.angle_names)} angles → {output}"
          + (f" ({gaps} sensor-samples missing, written as empty cells)" if gaps else ""))
@@ -122,7 +123,9 @@ def kinematics(
                                       "missing_frames": int((~ok[:, i]).sum())}
                                   for i, n in enumerate(res.angle_names)},
                    "files": {k: str(v) for k, v in (("positions", positions), ("bvh", bvh), ("mot", mot), ("plot", plot))
-                             if v is not None}})
+                             if v is not None}}
+                  | ({"mot_model": {"model": str(mot_model), "mapping": model_mot["mapping"], "motion": model_mot["motion"]}}
+                     if model_mot is not None else {}))
 
 
 def _report_live(run) -> None:

@@ -6,13 +6,12 @@ Also ``ergocap kinematics --mot-model`` (``cli/cmd_body.py``) goes through
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any, Optional
 
 import typer
 
-from ._common import console, emit_table, errors, note, pipeline, warn
+from ._common import JSON_HELP, console, emit_json, emit_table, errors, note, pipeline, warn
 from .main import app
 
 _INPUT_HELP = ("A trial (with --suit and --calibration: kinematics are computed first) or a joint-angle table "
@@ -42,7 +41,7 @@ def export_cmd(
     mass_kg: Optional[float] = typer.Option(None, "--mass-kg", help="Body mass written into the scale setup."),
     mapping: bool = typer.Option(False, "--mapping", help="Print how each coordinate of --mot-model relates to ergocap's "
                                  "angles (for a full-body suit, or --suit's segments) and stop."),
-    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON on stdout."),
+    as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
 ) -> None:
     """Write a take for OpenSim and other tools: a model's .mot, virtual markers (TRC/C3D), BVH."""
     from ..errors import UsageError
@@ -92,20 +91,21 @@ def _take(source: Path, suit_path: Optional[Path], calibration: Optional[Path], 
     return take
 
 
-def kinematics_model_mot(result: Any, body: Any, model: Path, mot: Optional[Path], name: str) -> None:
-    """``ergocap kinematics --mot-model``: the take's .mot in the model's coordinates."""
+def kinematics_model_mot(result: Any, body: Any, model: Path, mot: Optional[Path], name: str,
+                         as_json: bool = False) -> dict:
+    """``ergocap kinematics --mot-model``: the take's .mot in the model's coordinates (with ``as_json``
+    the mapping table is left out of stdout: the command prints its own JSON, which holds the summary)."""
     from ..errors import UsageError
     from ..export import Take
 
     if mot is None:
         raise UsageError("--mot-model needs --mot OUT.mot (the file to write the model's coordinates to)")
-    write_model_outputs(Take.from_result(result, body, name=name), mot_model=model, mot=mot)
+    return write_model_outputs(Take.from_result(result, body, name=name), mot_model=model, mot=mot, table=not as_json)
 
 
-def write_model_outputs(take: Any, *, as_json: bool = False, **kw: Any) -> dict:
-    """Run :func:`ergocap.export.export_take` and report it (mapping table on stdout, notes on stderr)."""
+def write_model_outputs(take: Any, *, as_json: bool = False, table: bool = True, **kw: Any) -> dict:
+    """Run :func:`ergocap.export.export_take` and report it (mapping table or JSON on stdout, notes on stderr)."""
     from ..export import export_take
-    from ..io.jsonable import jsonable
 
     summary = export_take(take, **kw)
     for n in summary["notes"]:
@@ -119,8 +119,8 @@ def write_model_outputs(take: Any, *, as_json: bool = False, **kw: Any) -> dict:
         if mo["not_followed"]:
             note(f"the model's joints do not follow: {', '.join(mo['not_followed'])} (residual per body below)")
     if as_json:
-        typer.echo(json.dumps(jsonable(summary)))
-    elif mo is not None:
+        emit_json(summary)
+    elif mo is not None and table:
         _emit_mapping(summary["mapping"], mo)
     return summary
 
@@ -145,7 +145,6 @@ def _emit_mapping(rows: list[dict], motion: dict | None = None) -> None:
 def _print_mapping(model_path: Path, suit_path: Optional[Path], as_json: bool) -> None:
     from ..export import MotionMapping, read_osim
     from ..io import load_suit
-    from ..io.jsonable import jsonable
     from ..segments import FULL_SUIT
 
     segs = tuple(load_suit(suit_path).segments) if suit_path is not None else FULL_SUIT
@@ -155,8 +154,8 @@ def _print_mapping(model_path: Path, suit_path: Optional[Path], as_json: bool) -
         note(n)
     rows = mp.table()
     if as_json:
-        typer.echo(json.dumps(jsonable({"model": model.name, "profile": mp.profile.name, "segments": list(segs),
-                                        "mapping": rows, "not_followed": mp.unfollowed()})))
+        emit_json({"model": model.name, "profile": mp.profile.name, "segments": list(segs),
+                   "mapping": rows, "not_followed": mp.unfollowed()})
         return
     _emit_mapping(rows)
     if mp.unfollowed():
