@@ -83,4 +83,8 @@ def with_subject_axes(loads, kinematics, arm: Any):
     tq = np.concatenate([loads.torques_Nm, np.stack(list(extra.values()), axis=1)], axis=1)
     notes = list(loads.notes) + [f"moments about the subject's functional elbow and wrist axes "
                                  f"({', '.join(extra)}): {arm.source.get('functional', 'reduced arm')}"]
-    return replace(loads, names=names, torques_Nm=tq, notes=notes)
+    ext = loads.external_torques_Nm
+    if ext is not None:  # the external part gets the same columns (its moments projected on the same axes)
+        part = subject_axis_torques(replace(loads, torques_Nm=ext), kinematics, arm.axes, arm.side)
+        ext = np.concatenate([ext, np.stack([part[k] for k in extra], axis=1)], axis=1)
+    return replace(loads, names=names, torques_Nm=tq, external_torques_Nm=ext, notes=notes)
