@@ -189,6 +189,7 @@ def train_cmd(
     noise_mm: float = typer.Option(0.5, "--noise-mm", help="Marker noise the prediction assumes (regularisation), mm."),
     components: Optional[int] = typer.Option(None, "--components", help="Principal components kept (all by default)."),
     method: str = typer.Option("map", "--method", help="Score prediction: map (regularised), pinv (Eq. 5-6), min (Eq. 7)."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON to stdout."),
 ) -> None:
     """Train the PCA knee model: markers → femur and tibia meshes (thesis 5.5)."""
     import time
@@ -214,6 +215,11 @@ def train_cmd(
     if licences:
         console.print(f"[yellow]note:[/] the model is derived from meshes under {', '.join(licences)}: "
                       "distribute it under their terms")
+    if as_json:
+        typer.echo(json.dumps({"model": str(output), "subjects": list(knees.subjects), "side": side,
+                               "markers": list(model.marker_names), "n_vertices": dict(model.n_vertices),
+                               "explained_ratio": [float(v) for v in ev]}, indent=2))
+        return
     typer.echo(f"{output}: {len(knees.subjects)} {side} knees, markers {', '.join(model.marker_names)}, "
                f"femur {model.n_vertices['femur']} / tibia {model.n_vertices['tibia']} vertices")
 
@@ -347,6 +353,7 @@ def markers_cmd(
     tissue_sd_mm: float = typer.Option(0.0, "--tissue-sd-mm", help="Tissue thickness SD, mm."),
     palpation_sd_mm: float = typer.Option(0.0, "--palpation-sd-mm", help="Tangential placement SD, mm."),
     seed: int = typer.Option(0, "--seed"),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON to stdout."),
 ) -> None:
     """Virtual skin markers on bones with the model's vertex order (the skin model of ergocap.knee.markers)."""
     import numpy as np
@@ -366,6 +373,9 @@ def markers_cmd(
                           f"virtual markers on {femur.name}, {tibia.name}; skin {skin.to_dict()}, seed {seed}")
     except ErgocapError as e:
         _fail(e)
+    if as_json:
+        typer.echo(json.dumps({"output": str(output), "markers": list(model.marker_names)}, indent=2))
+        return
     typer.echo(f"{output}: {', '.join(model.marker_names)}")
 
 

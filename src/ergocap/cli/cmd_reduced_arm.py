@@ -8,7 +8,7 @@ import typer
 
 from ..calibration.domain import HeadingSpec
 from ..errors import UsageError
-from ._common import console, errors, parse_trial_spec, pipeline
+from ._common import JSON_HELP, console, emit_json, errors, parse_trial_spec, pipeline
 from .main import app
 
 _MOVES = ("elbow_flexion", "elbow_pronation", "wrist_flexion", "wrist_deviation")
@@ -21,6 +21,7 @@ def subject_axes_cmd(
     functional: list[str] = typer.Option(..., "--functional", help="MOVEMENT=TRIAL for elbow_flexion, elbow_pronation, "
                                          "wrist_flexion and wrist_deviation."),
     output: Path = typer.Option(..., "-o", "--output", help="ARM.json (for ergocap loads --subject-axes)."),
+    as_json: bool = typer.Option(False, "--json", help=JSON_HELP),
 ) -> None:
     """Non-orthogonal elbow and wrist axes of the subject, as a reduced-arm artifact (ergocap.kinematics.reduced_arm)."""
     import numpy as np
@@ -57,3 +58,5 @@ def subject_axes_cmd(
     for k, q in quality.items():
         console.print(f"  {k}: {q}")
     console.print(f"subject axes → {output}")
+    if as_json:
+        emit_json({"output": str(output), "axes_quality": quality})
