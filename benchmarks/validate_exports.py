@@ -203,7 +203,7 @@ def figure_bvh(res, body, path: Path, tmp: Path) -> dict:
     root = bvhio.readAsHierarchy(str(bvh))
     joints = [j for j, _, _ in root.layout()]
     frames = [50, 760, 800, 840]
-    fig = plt.figure(figsize=(13, 6.2))
+    fig = plt.figure(figsize=(13, 5.4))
     worst = 0.0
     for k, f in enumerate(frames):
         root.loadPose(f)
@@ -232,9 +232,11 @@ def figure_bvh(res, body, path: Path, tmp: Path) -> dict:
         ax.set_xlabel("x anterior")
         ax.set_ylabel("y left")
         ax.set_zlabel("z up")
-        ax.tick_params(labelsize=7)
+        ax.set_xticks([-0.4, 0.0, 0.4])  # three ticks: the default nine overlap on a narrow panel
+        ax.set_yticks([-0.4, 0.0, 0.4])
+        ax.tick_params(labelsize=7, pad=0)
     fig.suptitle("ergocap's BVH of opensense_walking, joint positions from bvhio (an independent parser)", fontsize=11)
-    fig.subplots_adjust(left=0.0, right=0.97, bottom=0.03, top=0.9, wspace=0.05)
+    fig.subplots_adjust(left=0.0, right=0.97, bottom=0.0, top=0.95, wspace=0.05)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return {"frames": frames, "max_joint_difference_m": worst, "joints": [j.Name for j in joints]}
