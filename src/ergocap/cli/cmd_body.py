@@ -80,6 +80,8 @@ def kinematics(
     positions: Optional[Path] = typer.Option(None, "--positions", help="Segment positions CSV (m, in VCS)."),
     bvh: Optional[Path] = typer.Option(None, "--bvh", help="BVH animation."),
     mot: Optional[Path] = typer.Option(None, "--mot", help="OpenSim .mot of the joint angles."),
+    mot_model: Optional[Path] = typer.Option(None, "--mot-model", help="Write --mot in this OpenSim model's coordinates "
+                                             "(.osim; see ergocap export)."),
     plot: Optional[Path] = typer.Option(None, "--plot", help="PNG plot of the joint angles."),
     height_m: Optional[float] = typer.Option(None, "--height-m", help="Override the stature of the calibration."),
     live: bool = typer.Option(False, "--live", help=_LIVE_HELP),
@@ -101,7 +103,12 @@ def kinematics(
             res = p.kinematics(rec)
             for n in heading_notes(res.source):
                 warn(f"{trial}: {n}")
-        write_angles(res, p.body, output, positions, bvh, mot, plot, title=trial.name)
+        write_angles(res, p.body, output, positions, bvh, None if mot_model else mot, plot, title=trial.name)
+        model_mot = None
+        if mot_model is not None:
+            from .cmd_export import kinematics_model_mot
+
+            model_mot = kinematics_model_mot(res, p.body, mot_model, mot, trial.stem or trial.name, as_json)
     gaps = int((~res.valid).sum())
     note(f"{res.time_s.size} frames, {len(res.angle_names)} angles → {output}"
          + (f" ({gaps} sensor-samples missing, written as empty cells)" if gaps else ""))
@@ -117,7 +124,9 @@ def kinematics(
                                       "missing_frames": int((~ok[:, i]).sum())}
                                   for i, n in enumerate(res.angle_names)},
                    "files": {k: str(v) for k, v in (("positions", positions), ("bvh", bvh), ("mot", mot), ("plot", plot))
-                             if v is not None}})
+                             if v is not None}}
+                  | ({"mot_model": {"model": str(mot_model), "mapping": model_mot["mapping"], "motion": model_mot["motion"]}}
+                     if model_mot is not None else {}))
 
 
 def _report_live(run) -> None:
