@@ -27,7 +27,10 @@ loses only the damaged records. Payload kinds (first byte):
 
 :func:`read_live_recording` returns every packet and event; :func:`read_live_recording_trial`
 turns one worker's packets into a :class:`Recording` so the batch CLI opens recordings
-(``read_trial`` recognises the folder by its manifest).
+(``read_trial`` recognises the folder by its manifest). A recording made with
+``archive="parquet"`` has its closed parts converted to a Parquet archive
+(:mod:`ergocap.io.live_archive`); both readers read the journal parts and the archived
+ones alike, in part order.
 """
 
 from __future__ import annotations
@@ -47,7 +50,8 @@ from .recording import UNIT_NORM_TOLERANCE, InputError, Recording
 __all__ = [
     "FORMAT_NAME", "MAGIC", "SYNC", "MANIFEST", "LiveRecordingData", "RecordedEvent",
     "encode_packet", "encode_json", "frame_record", "iter_part", "read_live_recording",
-    "read_live_recording_trial", "is_live_recording", "part_name",
+    "read_live_recording_trial", "is_live_recording", "part_name", "read_journal_part", "wall_offset",
+    "recording_from_packets",
 ]
 
 FORMAT_NAME = "ergocap-live-recording"
@@ -206,7 +210,7 @@ def is_live_recording(path: str | Path) -> bool:
             return json.loads(m.read_text()).get("format") == FORMAT_NAME
         except (OSError, ValueError, AttributeError):
             return False
-    return any(p.glob("part-*.ecr"))
+    return any(p.glob("part-*.ecr")) or (p / "archive").is_dir()
 
 
 def iter_part(path: Path, skipped: dict[str, int] | None = None) -> Iterator[bytes]:
@@ -308,29 +312,71 @@ def read_live_recording(path: str | Path) -> LiveRecordingData:
             raise InputError(f"{p / MANIFEST}: not valid JSON ({e})") from None
         if manifest.get("format") != FORMAT_NAME:
             raise InputError(f"{p / MANIFEST}: format {manifest.get('format')!r}, expected {FORMAT_NAME!r}")
+    from .live_archive import archived_parts, part_index, read_archive_events, read_archive_packets
+
     parts = sorted(p.glob("part-*.ecr"))
-    if not manifest and not parts:
+    archived = sorted(archived_parts(p))  # parts converted to the Parquet archive (ergocap.io.live_archive)
+    if not manifest and not parts and not archived:
         raise InputError(f"{p}: no manifest.json and no part-*.ecr files; not a live recording")
     out = LiveRecordingData(path=p, manifest=manifest, parts=[f.name for f in parts])
-    for f in parts:
-        schemas: dict[int, dict[str, Any]] = {}  # per part: every part declares its streams
-        for payload in iter_part(f, out.skipped_bytes):
-            kind = chr(payload[0])
-            where = f"{f}"
-            try:
-                if kind == "P":
-                    out.packets.append(_decode_packet(payload, schemas, where))
-                elif kind == "S":
-                    sch = json.loads(payload[1:])
-                    schemas[int(sch["id"])] = sch
-                elif kind in "WCE":
-                    out.events.append(RecordedEvent(kind, json.loads(payload[1:]), f.name))
-                else:
-                    out.skipped_bytes[f.name] = out.skipped_bytes.get(f.name, 0) + len(payload)
-            except (InputError, ValueError, KeyError, struct.error):
-                # A record with a valid CRC but unusable content (a writer bug, a newer version): skip it.
-                out.skipped_bytes[f.name] = out.skipped_bytes.get(f.name, 0) + len(payload)
+    # Every part in index order, from its journal file if it still has one, else from the archive.
+    order = [(part_index(f.name) if part_index(f.name) is not None else -1, f) for f in parts]
+    order += [(k, None) for k in archived]
+    pk_arch = read_archive_packets(p) if archived else []
+    ev_arch = read_archive_events(p) if archived else []
+    for k, f in sorted(order, key=lambda x: x[0]):
+        if f is None:
+            out.packets.extend(x for part, _, x in pk_arch if part == k)
+            out.events.extend(RecordedEvent(kind, d, f"part-{k:06d}.parquet") for part, _, kind, d in ev_arch if part == k)
+            out.parts.append(f"part-{k:06d}.parquet")
+            continue
+        pk, ev, skipped = read_journal_part(f)
+        out.packets.extend(pk)
+        out.events.extend(ev)
+        for name, n in skipped.items():
+            out.skipped_bytes[name] = out.skipped_bytes.get(name, 0) + n
     return out
+
+
+def read_journal_part(f: Path) -> tuple[list[SensorPacket], list[RecordedEvent], dict[str, int]]:
+    """The packets, events and skipped bytes of one ``.ecr`` part (readable alone: it declares its streams)."""
+    packets: list[SensorPacket] = []
+    events: list[RecordedEvent] = []
+    skipped: dict[str, int] = {}
+    schemas: dict[int, dict[str, Any]] = {}  # per part: every part declares its streams
+    for payload in iter_part(f, skipped):
+        kind = chr(payload[0])
+        where = f"{f}"
+        try:
+            if kind == "P":
+                packets.append(_decode_packet(payload, schemas, where))
+            elif kind == "S":
+                sch = json.loads(payload[1:])
+                schemas[int(sch["id"])] = sch
+            elif kind in "WCE":
+                events.append(RecordedEvent(kind, json.loads(payload[1:]), f.name))
+            else:
+                skipped[f.name] = skipped.get(f.name, 0) + len(payload)
+        except (InputError, ValueError, KeyError, struct.error):
+            # A record with a valid CRC but unusable content (a writer bug, a newer version): skip it.
+            skipped[f.name] = skipped.get(f.name, 0) + len(payload)
+    return packets, events, skipped
+
+
+def wall_offset(events: list[RecordedEvent], manifest: dict[str, Any]) -> float:
+    """Unix time minus monotonic time for a part: from its first event (the recorder's
+    ``clock`` record, or any warning or event: each carries ``t`` and ``wall``), else from
+    the manifest's start times, else from this process's clocks."""
+    import time
+
+    for e in events:
+        t, w = e.data.get("t"), e.data.get("wall")
+        if isinstance(t, (int, float)) and isinstance(w, (int, float)):
+            return float(w) - float(t)
+    t, w = manifest.get("started_monotonic_s"), manifest.get("started_unix_s")
+    if isinstance(t, (int, float)) and isinstance(w, (int, float)):
+        return float(w) - float(t)
+    return time.time() - time.monotonic()
 
 
 def read_live_recording_trial(path: str | Path, worker: str | None = None, rate_hz: float | None = None) -> Recording:
@@ -376,6 +422,17 @@ def read_live_recording_trial(path: str | Path, worker: str | None = None, rate_
     if worker not in workers:
         raise InputError(f"{path}: no worker {worker!r}; the recording holds {workers}")
     pk = [x for x in data.packets if x.worker == worker]
+    return recording_from_packets(pk, path, worker, workers, data.manifest, data.events, data.skipped_bytes, rate_hz)
+
+
+def recording_from_packets(pk: list[SensorPacket], path: str | Path, worker: str, workers: list[str],
+                           manifest: dict[str, Any], events: list[RecordedEvent], skipped_bytes: dict[str, int],
+                           rate_hz: float | None = None) -> Recording:
+    """One worker's packets (in recorded order) as a :class:`Recording`: the assembly of
+    :func:`read_live_recording_trial`, for any reader of recorded packets (the Parquet
+    archive's partition reads too)."""
+    if not pk:
+        raise InputError(f"{path}: no samples of worker {worker!r}")
     sensors = list(dict.fromkeys(s for x in pk for s in x.sensors))
     col = {s: j for j, s in enumerate(sensors)}
     st = np.array([x.sample_time_s for x in pk])
@@ -395,10 +452,10 @@ def read_live_recording_trial(path: str | Path, worker: str | None = None, rate_
             order = np.argsort(keys, kind="stable")
             dk, dt = np.diff(keys[order]), np.diff(st[order])
             ok = (dk > 0) & np.isfinite(dt) & (dt > 0)
-            rate_hz = float(np.median(dk[ok] / dt[ok])) if ok.any() else float(data.manifest.get("rate_hz", 100.0))
+            rate_hz = float(np.median(dk[ok] / dt[ok])) if ok.any() else float(manifest.get("rate_hz", 100.0))
         else:
             dt = np.diff(np.unique(st[np.isfinite(st)]))
-            rate_hz = float(1.0 / np.median(dt)) if dt.size else float(data.manifest.get("rate_hz", 100.0))
+            rate_hz = float(1.0 / np.median(dt)) if dt.size else float(manifest.get("rate_hz", 100.0))
     if not use_counter:
         keys = np.round(st * rate_hz).astype(np.int64)
     uniq = np.unique(keys)
@@ -450,9 +507,9 @@ def read_live_recording_trial(path: str | Path, worker: str | None = None, rate_
         packet_counter=rows.astype(np.int64) if use_counter else None,
         source={
             "format": "live_recording", "path": str(path), "worker": worker, "workers": workers,
-            "segment_level": any(x.segment_level for x in pk), "ecs": data.manifest.get("ecs"),
+            "segment_level": any(x.segment_level for x in pk), "ecs": manifest.get("ecs"),
             "arrival_time_s": arrival, "sample_time_s": sample_t, "duplicates": dup,
-            "rejected_quaternions": rejected, "skipped_bytes": dict(data.skipped_bytes),
-            "events": [{"kind": e.kind, **e.data} for e in data.events],
+            "rejected_quaternions": rejected, "skipped_bytes": dict(skipped_bytes),
+            "events": [{"kind": e.kind, **e.data} for e in events],
         },
     )

@@ -12,12 +12,19 @@ torn tail (format: :mod:`ergocap.io.live_recording`).
 
 Parts rotate every ``rotate_s`` seconds (default 10 minutes), so a long shift is many
 bounded files, and a damaged file costs only its own span.
+
+With ``archive="parquet"`` each part, once closed (rotation, :meth:`Recorder.close`, or
+the next start in the folder after a crash), is converted to a Parquet archive
+partitioned by worker, UTC date and hour (:mod:`ergocap.io.live_archive`) and its
+``.ecr`` file deleted once the Parquet files are durable: the journal still takes every
+record first, so the guarantees above hold unchanged, and readers take either form.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import queue
 import threading
 import time
 from pathlib import Path
@@ -33,6 +40,7 @@ from ..io.live_recording import (
     frame_record,
     part_name,
 )
+from ..io.live_archive import archived_parts, convert_journal_part, part_index
 from .types import SensorPacket
 
 __all__ = ["Recorder"]
@@ -55,6 +63,9 @@ class Recorder:
         ``fsync`` the part at least this often.
     meta : dict, optional
         Extra manifest fields (suit name, source string, nominal ``rate_hz``, ``ecs`` …).
+    archive : {None, "parquet"}
+        ``"parquet"``: convert every closed part to the Parquet archive (module docstring);
+        None (default): keep the ``.ecr`` parts.
 
     Notes
     -----
@@ -64,9 +75,15 @@ class Recorder:
     """
 
     def __init__(self, directory: str | Path, rotate_s: float = 600.0, flush_s: float = 0.2,
-                 fsync_s: float = 1.0, meta: dict[str, Any] | None = None) -> None:
+                 fsync_s: float = 1.0, meta: dict[str, Any] | None = None, archive: str | None = None) -> None:
         if not rotate_s > 0 or not flush_s > 0 or not fsync_s > 0:
             raise ValueError("rotate_s, flush_s and fsync_s must be positive")
+        if archive not in (None, "parquet"):
+            raise ValueError(f"archive = {archive!r}: expected None or 'parquet'")
+        self.archive = archive
+        #: Parts converted to the Parquet archive by this recorder, and the last conversion error.
+        self.archived_parts = 0
+        self.archive_error: str | None = None
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
         self.rotate_s, self.flush_s, self.fsync_s = float(rotate_s), float(flush_s), float(fsync_s)
@@ -82,11 +99,22 @@ class Recorder:
         self._closed = False
         self._wake = threading.Event()
         existing = sorted(self.directory.glob("part-*.ecr"))
-        self._part_index = int(existing[-1].stem.split("-")[1]) + 1 if existing else 0
+        # Parts already converted to the archive keep their indices too: a new part never reuses one.
+        used = [k for f in existing if (k := part_index(f.name)) is not None] + sorted(archived_parts(self.directory))
+        self._part_index = max(used) + 1 if used else 0
         self._fd: int | None = None
         self._part_started = 0.0
         self._last_fsync = time.monotonic()
         self._write_manifest(meta or {})
+        # Conversion runs in its own thread: the writer never waits for it (records keep
+        # reaching the kernel every flush interval while a part is converted).
+        self._to_convert: queue.Queue[Path | None] = queue.Queue()
+        self._archiver: threading.Thread | None = None
+        if archive == "parquet":
+            for f in existing:  # closed parts of an earlier session (a crash left them)
+                self._to_convert.put(self.directory / f.name)
+            self._archiver = threading.Thread(target=self._archive_loop, name="ergocap-archiver", daemon=True)
+            self._archiver.start()
         self._open_part()
         self._thread = threading.Thread(target=self._writer, name="ergocap-recorder", daemon=True)
         self._thread.start()
@@ -110,7 +138,11 @@ class Recorder:
         self._part_index += 1
         fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
         os.write(fd, MAGIC)
+        if self.archive is not None:
+            # The part's clock first: the archive partitions packets by their UTC arrival hour.
+            os.write(fd, frame_record(encode_json("E", {"t": time.monotonic(), "wall": time.time(), "event": "clock"})))
         self._fd = fd
+        self._part_path = path
         self._part_started = time.monotonic()
         with self._lock:
             self._declared = set()
@@ -124,10 +156,30 @@ class Recorder:
             pass
 
     def _rotate(self) -> None:
+        closed = None
         if self._fd is not None:
             os.fsync(self._fd)
             os.close(self._fd)
+            closed = self._part_path
         self._open_part()
+        if closed is not None and self.archive is not None:
+            self._to_convert.put(closed)
+
+    def _archive_loop(self) -> None:
+        while True:
+            part = self._to_convert.get()
+            if part is None:
+                return
+            self._convert(part)
+
+    def _convert(self, part: Path) -> None:
+        """A closed part into the Parquet archive; on failure the ``.ecr`` part stays (and is read as such)."""
+        try:
+            convert_journal_part(self.directory, part)
+            self.archived_parts += 1
+            self.archive_error = None
+        except Exception as e:  # noqa: BLE001 - the journal part keeps the data whatever went wrong
+            self.archive_error = f"{part.name}: {type(e).__name__}: {e}"
 
     # -- producer side ----------------------------------------------------------------
     def _stream_id(self, key: tuple, batch: list[bytes]) -> int:
@@ -246,6 +298,11 @@ class Recorder:
         if self._fd is not None:
             os.close(self._fd)
             self._fd = None
+            if self.archive is not None:
+                self._to_convert.put(self._part_path)
+        if self._archiver is not None:
+            self._to_convert.put(None)
+            self._archiver.join()  # every closed part converted before close() returns
 
     def __enter__(self) -> "Recorder":
         return self
