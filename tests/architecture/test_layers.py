@@ -28,6 +28,7 @@ LAYERS: list[set[str]] = [
     {"ergonomics"},
     {"validation", "live"},
     {"pipeline"},
+    {"fleet"},  # many workers: engines (local, Ray) over the pipeline; the service's Ray engine builds on it
     {"service"},
     {"robot"},
     {"cli"},

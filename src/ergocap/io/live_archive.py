@@ -45,7 +45,7 @@ from .recording import InputError
 
 __all__ = ["ARCHIVE_DIR", "EVENTS_DIR", "part_index", "partition_of", "write_archive_part", "archived_parts",
            "read_archive_packets", "read_archive_events", "archive_workers", "archive_partitions",
-           "convert_journal_part"]
+           "convert_journal_part", "read_archive_trial"]
 
 ARCHIVE_DIR = "archive"
 EVENTS_DIR = "events"
@@ -246,29 +246,71 @@ def archive_workers(folder: str | Path, date: str | None = None, hours: Sequence
     if not is_live_recording(p):
         raise InputError(f"{p}: not a live recording folder (manifest.json, part-*.ecr, archive/)")
     found = {x["worker"] for x in archive_partitions(p) if _selected(None, date, hours, x["worker"], x["date"], x["hour"])}
-    for pk in _journal_packets(p, None, date, hours):
+    for _, _, pk in _journal_packets(p, None, date, hours):
         found.add(pk.worker)
     return sorted(found)
 
 
-def _journal_packets(folder: Path, worker: str | None, date: str | None, hours: Sequence[int] | None) -> list[SensorPacket]:
-    """Packets of the ``.ecr`` parts not yet converted, filtered by worker and UTC date/hour."""
+def _journal_packets(folder: Path, worker: str | None, date: str | None,
+                     hours: Sequence[int] | None) -> list[tuple[int, int, SensorPacket]]:
+    """``(part, seq, packet)`` of the ``.ecr`` parts not yet converted, filtered by worker and UTC date/hour."""
     from .live_recording import read_journal_part, wall_offset
 
-    out: list[SensorPacket] = []
+    out: list[tuple[int, int, SensorPacket]] = []
     manifest = _manifest(folder)
     for f in sorted(folder.glob("part-*.ecr")):
+        k = part_index(f.name)
         pk, ev, _ = read_journal_part(f)
         off = wall_offset(ev, manifest)
-        for x in pk:
+        for i, x in enumerate(pk):
             if worker is not None and x.worker != worker:
                 continue
             if date is not None or hours is not None:
                 d, h = partition_of(x.arrival_time_s + off)
                 if not _selected(None, date, hours, x.worker, d, h):
                     continue
-            out.append(x)
+            out.append((-1 if k is None else k, i, x))
     return out
+
+
+def read_archive_trial(folder: str | Path, worker: str, date: str | None = None, hours: Sequence[int] | None = None,
+                       packets: Sequence[tuple[int, int, SensorPacket]] | None = None,
+                       rate_hz: float | None = None) -> Any:
+    """One worker's take from an archive (Parquet partitions and journal parts), optionally one date or some hours.
+
+    Parameters
+    ----------
+    folder : str or Path
+    worker : str
+    date, hours : optional
+        UTC date ``YYYY-MM-DD`` and hours to keep.
+    packets : sequence of (part, seq, packet), optional
+        The worker's Parquet packets already read (partition tasks); default read here.
+    rate_hz : float, optional
+
+    Returns
+    -------
+    Recording
+        Assembled as :func:`~ergocap.io.live_recording.read_live_recording_trial` does
+        (the same function); ``source`` adds the ``date`` and ``hours`` kept.
+
+    Raises
+    ------
+    InputError
+        No packets of that worker (in that date/hours).
+    """
+    from .live_recording import RecordedEvent, recording_from_packets
+
+    p = Path(folder)
+    arch = list(packets) if packets is not None else read_archive_packets(p, worker, date, hours)
+    rows = sorted(arch + _journal_packets(p, worker, date, hours), key=lambda x: (x[0], x[1]))
+    if not rows:
+        raise InputError(f"{p}: no packets of worker {worker!r}" + (" in the date/hours given" if date or hours else ""))
+    events = [RecordedEvent(kind, d, f"part-{k:06d}.parquet") for k, _, kind, d in read_archive_events(p)]
+    workers = sorted({x["worker"] for x in archive_partitions(p)} | {worker})
+    rec = recording_from_packets([x for _, _, x in rows], p, worker, workers, _manifest(p), events, {}, rate_hz)
+    rec.source.update(date=date, hours=list(hours) if hours is not None else None)
+    return rec
 
 
 def _manifest(folder: Path) -> dict[str, Any]:
