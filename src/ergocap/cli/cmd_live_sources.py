@@ -136,6 +136,8 @@ def record(
     output: Path = typer.Option(..., "-o", "--output", help="Recording folder (created; an existing one is continued)."),
     duration_s: Optional[float] = typer.Option(None, "--duration", help="Seconds to record (default: until interrupted)."),
     rotate_min: float = typer.Option(10.0, "--rotate-min", help="Start a new part file every N minutes."),
+    fmt: str = typer.Option("ecr", "--format", help="ecr (append-only parts) or parquet (each closed part converted "
+                            "to a Parquet archive by worker/date/hour; the same crash safety)."),
 ) -> None:
     """Record a live source to disk (append-only, survives SIGKILL) without the pipeline."""
     from ..live.recorder import Recorder
@@ -147,7 +149,9 @@ def record(
         _fail(str(e), e.exit_code)
     except (SourceSpecError, OSError) as e:
         _fail(str(e))
-    rec = Recorder(output, rotate_s=rotate_min * 60.0, meta={"source": source})
+    if fmt not in ("ecr", "parquet"):
+        _fail(f"--format {fmt!r}: expected ecr or parquet")
+    rec = Recorder(output, rotate_s=rotate_min * 60.0, meta={"source": source}, archive="parquet" if fmt == "parquet" else None)
     rec.write_event("start", {"source": source})
 
     async def run() -> None:

@@ -22,6 +22,22 @@ def _is_loopback(host: str) -> bool:
         return False
 
 
+def _engine_options(record_format: str, engine: str, ray_address: Optional[str], ray_actors: Optional[int]) -> dict:
+    """``--record-format`` and ``--engine`` as the service's ``settings.extra`` (ergocap.service.ray_engine)."""
+    from ..errors import UsageError
+
+    if record_format not in ("ecr", "parquet"):
+        raise UsageError(f"--record-format {record_format!r}: expected ecr or parquet")
+    if engine not in ("local", "ray"):
+        raise UsageError(f"--engine {engine!r}: expected local or ray")
+    if engine == "local" and (ray_address or ray_actors):
+        raise UsageError("--ray-address and --ray-actors go with --engine ray")
+    out: dict = {"engine": engine, "record_archive": "parquet" if record_format == "parquet" else None}
+    if engine == "ray":
+        out.update(ray_address=ray_address, ray_actors=ray_actors)
+    return out
+
+
 @app.command("serve")
 def serve(
     suit: Path = typer.Option(..., "--suit", help="Suit file."),
@@ -38,6 +54,13 @@ def serve(
     lsl_markers: Optional[str] = typer.Option(None, "--lsl-markers", help="Publish the warnings as an LSL marker stream of this name."),
     ft: Optional[str] = typer.Option(None, "--ft", help="F/T sensor stream for the joint loads: udp:[HOST:]PORT or lsl:NAME (overrides [loads] ft of --config)."),
     height_m: Optional[float] = typer.Option(None, "--height-m", help="Stature (segment lengths of the skeleton)."),
+    record_format: str = typer.Option("ecr", "--record-format", help="ecr (append-only parts) or parquet (the parts, "
+                                      "once closed, as a Parquet archive by worker/date/hour; same crash safety)."),
+    engine: str = typer.Option("local", "--engine", help="local (this process) or ray (the workers' pipelines as Ray "
+                               "actors; extra 'fleet')."),
+    ray_address: Optional[str] = typer.Option(None, "--ray-address", help="With --engine ray: a running cluster "
+                                              "(default a local one)."),
+    ray_actors: Optional[int] = typer.Option(None, "--ray-actors", help="With --engine ray: actors (default the cluster's CPUs)."),
 ) -> None:
     """Serve live monitoring: stream in, same stages as the batch path, dashboard and warnings out."""
     from ..service import ServiceSettings, create_app
@@ -47,6 +70,7 @@ def serve(
                                token=tok, rules=rules, pipeline_config=config, mqtt=mqtt, mqtt_prefix=mqtt_prefix,
                                lsl_markers=lsl_markers, height_m=height_m, ft=ft)
     with errors():
+        settings.extra.update(_engine_options(record_format, engine, ray_address, ray_actors))
         application = create_app(settings)
     if not _is_loopback(host):
         console.print(f"[yellow]warning:[/] binding to {host}: the service is reachable from other machines "

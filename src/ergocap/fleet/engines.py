@@ -29,7 +29,8 @@ from ..io.live_archive import archive_partitions
 from .manifest import WorkerSpec
 from .worker import WorkerOutcome, assess_worker, read_partition
 
-__all__ = ["WorkerJob", "jobs_for", "LocalEngine", "RayEngine", "make_engine", "ray_session", "ENGINES"]
+__all__ = ["WorkerJob", "jobs_for", "LocalEngine", "RayEngine", "make_engine", "ray_session", "ray_connect", "import_ray",
+           "ENGINES"]
 
 ENGINES = ("local", "ray")
 
@@ -82,7 +83,8 @@ class LocalEngine:
         return [fn(x) for x in items]
 
 
-def _ray() -> Any:
+def import_ray() -> Any:
+    """The ``ray`` module, or a :class:`~ergocap.errors.UsageError` saying how to install it."""
     try:
         import ray
     except ImportError:  # the optional extra, not a module of ours
@@ -90,39 +92,38 @@ def _ray() -> Any:
     return ray
 
 
+def ray_connect(address: str | None = None, num_cpus: int | None = None) -> tuple[Any, bool]:
+    """Connect to Ray: an already-initialised one as it is, a running cluster (``address``:
+    ``"auto"``, ``HOST:PORT``, ``ray://…``), else a new local cluster of ``num_cpus`` CPUs
+    (default all). Returns ``(ray, started)``; ``started`` says this call initialised it."""
+    ray = import_ray()
+    if ray.is_initialized():
+        return ray, False
+    kw: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
+    if address is not None:
+        ray.init(address=address, **kw)
+    else:
+        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # a private local cluster: no usage-stats call home
+        ray.init(num_cpus=num_cpus, **kw)
+    return ray, True
+
+
 @contextlib.contextmanager
 def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iterator[Any]:
-    """A Ray connection for the duration of a block.
-
-    Parameters
-    ----------
-    address : str, optional
-        A running cluster (``"auto"``, ``"127.0.0.1:6379"``, ``"ray://…"``); default a new
-        local cluster, shut down at the end. An already-initialised Ray (a test's shared
-        cluster) is used as it is and left running.
-    num_cpus : int, optional
-        CPUs of a new local cluster (default all of this machine's).
+    """Ray for the duration of a block (:func:`ray_connect`); a cluster it started is shut down
+    at the end, one already initialised (a test's shared cluster) is left running.
 
     Yields
     ------
     module
         The ``ray`` module.
     """
-    ray = _ray()
-    if ray.is_initialized():
-        yield ray
-        return
-    kw: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
-    if address is not None:
-        ray.init(address=address, **kw)
-    else:
-        # A private local cluster: no usage-stats call home, CPUs as asked.
-        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-        ray.init(num_cpus=num_cpus, **kw)
+    ray, started = ray_connect(address, num_cpus)
     try:
         yield ray
     finally:
-        ray.shutdown()
+        if started:
+            ray.shutdown()
 
 
 class RayEngine:

@@ -91,8 +91,14 @@ class LiveService:
                 self.ft_source = parse_ft_source(loads.ft)
             except (ValueError, OSError) as e:
                 raise ConfigError(f"{where}: [loads] ft: {e}") from None
-        self.pipeline = self.spec.live(sensor_segments=self.spec.sensor_map(rec) if rec is not None else None,
-                                       loads=loads, collect=settings.collect)
+        live = dict(sensor_segments=self.spec.sensor_map(rec) if rec is not None else None, loads=loads,
+                    collect=settings.collect)
+        if settings.extra.get("engine", "local") == "ray":  # serve --engine ray: the workers' pipelines as Ray actors
+            from .ray_engine import ray_pipeline
+
+            self.pipeline = ray_pipeline(self.spec, settings.extra, **live)
+        else:
+            self.pipeline = self.spec.live(**live)
         self.loads_stage = self.pipeline.loads_stage
         self.ocra_stage = self.pipeline.ocra_stage
         self.ft_unassigned = 0
@@ -109,7 +115,8 @@ class LiveService:
             from ..live.recorder import Recorder
 
             self.recorder = Recorder(settings.record, meta={"suit": str(settings.suit), "source": settings.source,
-                                                             "rate_hz": config.rate_hz, "ecs": self.suit.ecs})
+                                                             "rate_hz": config.rate_hz, "ecs": self.suit.ecs},
+                                     archive=settings.extra.get("record_archive"))  # serve --record-format parquet
             self.alerts.sinks.append(CallbackSink(lambda a: self.recorder.write_warning(a.to_dict())))
         if settings.mqtt:
             from ..live.alerts import MqttSink
@@ -347,6 +354,9 @@ class LiveService:
                 s.close()
         if self.recorder is not None:
             self.recorder.close()
+        close = getattr(self.pipeline, "close", None)  # the Ray engine's actors
+        if close is not None:
+            close()
 
     # -- metrics ------------------------------------------------------------------------------
     def metrics_text(self) -> str:
