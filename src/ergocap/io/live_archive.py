@@ -424,6 +424,11 @@ def convert_journal_part(folder: str | Path, part: str | Path) -> list[Path]:
     k = part_index(f.name)
     if k is None:
         raise InputError(f"{f}: not a part file name (part-NNNNNN.ecr)")
+    # Files of this part from a conversion cut short: shadowed by the .ecr part until now, and
+    # perhaps in other partitions than this run writes; they go first.
+    stale = [x for *_, kk, x in _partition_files(p) if kk == k] + list((p / ARCHIVE_DIR / EVENTS_DIR).glob(f"part-{k:06d}.parquet"))
+    for x in stale:
+        x.unlink()
     packets, events, skipped = read_journal_part(f)
     ev = [(e.kind, e.data) for e in events]
     if skipped:
