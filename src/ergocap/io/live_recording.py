@@ -322,12 +322,16 @@ def read_live_recording(path: str | Path) -> LiveRecordingData:
     # Every part in index order, from its journal file if it still has one, else from the archive.
     order = [(part_index(f.name) if part_index(f.name) is not None else -1, f) for f in parts]
     order += [(k, None) for k in archived]
-    pk_arch = read_archive_packets(p) if archived else []
-    ev_arch = read_archive_events(p) if archived else []
+    pk_arch: dict[int, list[SensorPacket]] = {}
+    for part, _, x in read_archive_packets(p) if archived else []:
+        pk_arch.setdefault(part, []).append(x)
+    ev_arch: dict[int, list[RecordedEvent]] = {}
+    for part, _, kind, d in read_archive_events(p) if archived else []:
+        ev_arch.setdefault(part, []).append(RecordedEvent(kind, d, f"part-{part:06d}.parquet"))
     for k, f in sorted(order, key=lambda x: x[0]):
         if f is None:
-            out.packets.extend(x for part, _, x in pk_arch if part == k)
-            out.events.extend(RecordedEvent(kind, d, f"part-{k:06d}.parquet") for part, _, kind, d in ev_arch if part == k)
+            out.packets.extend(pk_arch.get(k, []))
+            out.events.extend(ev_arch.get(k, []))
             out.parts.append(f"part-{k:06d}.parquet")
             continue
         pk, ev, skipped = read_journal_part(f)
