@@ -295,7 +295,10 @@ class RayLivePipeline:
 
     def flush(self) -> list[FrameResult]:
         """Send every actor its queued packets; the frames they processed, in arrival order."""
-        return self._round(self._drain) if (self._pending or self._drain) else []
+        if not (self._pending or self._drain):
+            return []
+        drain, self._drain = self._drain, False
+        return self._round(drain)
 
     def drain(self) -> None:
         """End of stream: the next round completes every frame still waiting for sensors."""
@@ -303,8 +306,8 @@ class RayLivePipeline:
 
     def finish_stages(self) -> None:
         """Bring every actor's running figures up to its last frame."""
-        self._round(drain=self._drain, finish=True)
-        self._drain = False
+        drain, self._drain = self._drain, False
+        self._round(drain=drain, finish=True)
 
     def run_background(self) -> None:
         """Nothing to do here: each actor runs its background stages after its tick."""
