@@ -62,8 +62,10 @@ def test_bundled_takes_equal_assess_alone_and_the_command_byte_for_byte(tmp_path
     for o in res.outcomes:
         assert f"href='{o.name}.html'" in page and o.summary["verdict"] in page
     ranks = [r["worker"] for r in res.rows]
-    worst = [max(v["ocra_index"] for v in o.summary["ocra"].values()) for o in res.outcomes]
-    assert ranks == [o.name for _, o in sorted(zip(worst, res.outcomes), key=lambda x: -x[0])] or len(set(worst)) < len(worst)
+    key = {o.name: (-max(v["ocra_index"] for v in o.summary["ocra"].values()), -o.time_in_red["share"], o.name)
+           for o in res.outcomes}
+    assert ranks == sorted(key, key=key.get)  # worst-limb OCRA first, ties by time in red
+    assert [r["rank"] for r in res.rows] == list(range(1, len(ranks) + 1))
     doc = json.loads((out / "fleet.json").read_text())
     assert [w["worker"] for w in doc["workers"]] == ranks and doc["engine"]["engine"] == "local"
 
