@@ -3,8 +3,9 @@
 Ray binds the machine's external address whatever it is told (upstream behaviour), so
 its tests run it where there is none: the test module's thread moves into a new network
 namespace that has only ``lo`` (``unshare(CLONE_NEWNET)``, then ``ip link set lo up`` —
-what ``unshare -n bash -c 'ip link set lo up && …'`` does for a shell), starts one
-cluster for the whole module (it takes ~10 s), and moves back when the module is done.
+what ``unshare -n bash -c 'ip link set lo up && …'`` does for a shell; one namespace for
+the session, entered again by each module), starts one cluster for the whole module (it
+takes ~10 s), and moves back when the module is done.
 The processes Ray starts, and every command a test runs meanwhile (``ergocap fleet
 assess --engine ray --ray-address …``), are in that namespace too.
 """
@@ -70,28 +71,51 @@ def write_manifest(path: Path, trials: list[Path], calibration: Path, names: lis
 
 
 class _Netns:
-    """The calling thread in a fresh loopback-only network namespace, and back."""
+    """A loopback-only network namespace the calling thread enters and leaves (setns), for the session.
+
+    One namespace for every Ray module, not one per module: the Ray driver's own threads
+    (gRPC's) are started in the namespace the first cluster ran in and stay there; a
+    second cluster in another namespace would be unreachable from them (its GCS "never
+    becomes available").
+    """
 
     def __init__(self) -> None:
         self.libc = ctypes.CDLL(None, use_errno=True)
         self.home = os.open("/proc/thread-self/ns/net", os.O_RDONLY)
-
-    def enter(self) -> None:
         if self.libc.unshare(CLONE_NEWNET) != 0:
             e = ctypes.get_errno()
             os.close(self.home)
             pytest.skip(f"cannot make a network namespace for Ray (unshare: {os.strerror(e)}); run as root, as CI does")
+        self.ns = os.open("/proc/thread-self/ns/net", os.O_RDONLY)
         subprocess.run([shutil.which("ip") or "/usr/sbin/ip", "link", "set", "lo", "up"], check=True)
+        self._set(self.home)
+
+    def _set(self, fd: int) -> None:
+        if self.libc.setns(fd, CLONE_NEWNET) != 0:
+            raise OSError(ctypes.get_errno(), "setns (network namespace)")
+
+    def enter(self) -> None:
+        self._set(self.ns)
 
     def leave(self) -> None:
-        if self.libc.setns(self.home, CLONE_NEWNET) != 0:
-            raise OSError(ctypes.get_errno(), "setns back to the original network namespace")
+        self._set(self.home)
+
+    def close(self) -> None:
+        os.close(self.ns)
         os.close(self.home)
 
 
+@pytest.fixture(scope="session")
+def loopback_netns():
+    """The session's loopback-only network namespace (:class:`_Netns`), made on first use."""
+    ns = _Netns()
+    yield ns
+    ns.close()
+
+
 @pytest.fixture(scope="module")
-def ray_cluster():
-    """One local Ray cluster (2 CPUs) for the module, inside a loopback-only network namespace.
+def ray_cluster(loopback_netns):
+    """One local Ray cluster (2 CPUs) for the module, inside the loopback-only network namespace.
 
     Yields ``(ray, address)``: the connected module and the cluster's address, which a
     command run from the test (same namespace) joins with ``--ray-address``.
@@ -100,8 +124,7 @@ def ray_cluster():
 
     if ray.is_initialized():
         ray.shutdown()
-    ns = _Netns()
-    ns.enter()
+    loopback_netns.enter()
     os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
     try:
         ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
@@ -110,7 +133,7 @@ def ray_cluster():
         yield ray, addr
     finally:
         ray.shutdown()
-        ns.leave()
+        loopback_netns.leave()
 
 
 def live_suit(folder: Path) -> Path:

@@ -164,12 +164,14 @@ def test_sigkill_during_archiving_loses_at_most_the_last_second(tmp_path):
 
 
 def test_record_and_serve_refuse_an_unknown_format(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "ergocap", "record", "--source", "sim:1", "-o", str(tmp_path / "x"),
-                        "--format", "csv"], capture_output=True, text=True)
-    assert r.returncode == 2 and "--format 'csv': expected ecr or parquet" in r.stderr
-    r = subprocess.run([sys.executable, "-m", "ergocap", "serve", "--suit", str(EX / "suit.toml"), "--source", "sim:1",
-                        "--record-format", "csv"], capture_output=True, text=True)
-    assert r.returncode == 2 and "--record-format 'csv'" in r.stderr
-    r = subprocess.run([sys.executable, "-m", "ergocap", "serve", "--suit", str(EX / "suit.toml"), "--source", "sim:1",
-                        "--ray-actors", "2"], capture_output=True, text=True)
-    assert r.returncode == 2 and "go with --engine ray" in r.stderr
+    from typer.testing import CliRunner
+
+    from ergocap.cli.main import app
+
+    run = CliRunner().invoke  # in process: the same command functions, without three interpreter start-ups
+    r = run(app, ["record", "--source", "sim:1", "-o", str(tmp_path / "x"), "--format", "csv"])
+    assert r.exit_code == 2 and "--format 'csv': expected ecr or parquet" in r.stderr
+    r = run(app, ["serve", "--suit", str(EX / "suit.toml"), "--source", "sim:1", "--record-format", "csv"])
+    assert r.exit_code == 2 and "--record-format 'csv'" in r.stderr
+    r = run(app, ["serve", "--suit", str(EX / "suit.toml"), "--source", "sim:1", "--ray-actors", "2"])
+    assert r.exit_code == 2 and "go with --engine ray" in r.stderr

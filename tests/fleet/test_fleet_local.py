@@ -98,9 +98,13 @@ def test_a_failing_worker_is_reported_and_the_others_are_written(tmp_path, calib
     (bad / "notes.txt").write_text("no sensor files here\n")
     trials = [bundled_trials()[0], bad]
     man = write_manifest(tmp_path / "fleet.toml", trials, calibration_file, names=["ok", "bad"])
-    r = subprocess.run(ERGOCAP + ["fleet", "assess", str(man), "-o", str(tmp_path / "out")], capture_output=True, text=True)
+    r = subprocess.run(ERGOCAP + ["fleet", "assess", str(man), "-o", str(tmp_path / "out"), "--json"],
+                       capture_output=True, text=True)
     assert r.returncode == InputError.exit_code, r.stderr
     assert "1 of 2 workers failed; first: wbad:" in r.stderr and "Traceback" not in r.stderr
+    doc = json.loads(r.stdout)  # --json: fleet.json on stdout, and nothing else there
+    assert doc == json.loads((tmp_path / "out" / "fleet.json").read_text())
+    assert [(w["worker"], w["error"] is None) for w in doc["workers"]] == [("wok", True), ("wbad", False)]
     assert (tmp_path / "out" / "wok.json").is_file() and not (tmp_path / "out" / "wbad.json").exists()
     assert "failed: " in (tmp_path / "out" / "index.html").read_text()
 
@@ -146,3 +150,18 @@ def test_relative_paths_are_the_manifests(tmp_path, calibration_file):
                                   '[[workers]]\nname = "ana"\nrecording = "takes/18_drinking"\n')
     m = load_manifest(d / "fleet.toml")
     assert m.workers[0].recording == d / "takes" / "18_drinking" and m.workers[0].task == d / "task.toml"
+
+
+def test_relative_paths_go_through_a_linked_folder_lexically(tmp_path, calibration_file):
+    """``link/../takes`` is the folder next to ``link`` (as ``cd`` takes it), even when ``link`` points elsewhere."""
+    import shutil
+
+    d = tmp_path / "site"
+    shutil.copytree(bundled_trials()[0], d / "takes" / "18_drinking")
+    (tmp_path / "elsewhere" / "manifests").mkdir(parents=True)
+    (d / "link").symlink_to(tmp_path / "elsewhere" / "manifests")
+    (d / "link" / "fleet.toml").write_text(
+        f'[defaults]\nsuit = "{EX / "suit.toml"}"\ncalibration = "{calibration_file}"\ntask = "{EX / "drinking_task.toml"}"\n'
+        '[[workers]]\nname = "ana"\nrecording = "../takes/18_drinking"\n')
+    m = load_manifest(d / "link" / "fleet.toml")
+    assert m.workers[0].recording == d / "takes" / "18_drinking"

@@ -57,7 +57,9 @@ def _packets(n: int = 500):
     for i in range(n):  # three suits streaming together, interleaved frame by frame
         for k, w in enumerate(WORKERS):
             j = (i + 97 * k) % rec.n_samples  # each worker a different part of the take
-            out.append(SensorPacket(w, i / rec.rate_hz, time.monotonic(), rec.sensor_ids, rec.quat[j], counter=i))
+            # with the raw samples: the suit's heading method (magnetometer) needs them to give angles
+            out.append(SensorPacket(w, i / rec.rate_hz, time.monotonic(), rec.sensor_ids, rec.quat[j], counter=i,
+                                    acc=rec.acc[j], gyr=rec.gyr[j], mag=rec.mag[j]))
     return rec, out
 
 
@@ -86,6 +88,7 @@ def test_actors_give_the_local_engines_numbers(ray_cluster, calibration_file):
         assert len(f_ray) == len(f_local) == 3 * 500
         assert remote.pipeline.stats.frames == local.pipeline.stats.frames == 1500
         key = lambda f: (f.worker, f.counter)  # noqa: E731
+        assert np.isfinite(np.array([f.angles_rad for f in f_local])).mean() > 0.95  # angles, not NaN = NaN
         for a, b in zip(sorted(f_local, key=key), sorted(f_ray, key=key)):
             assert key(a) == key(b)
             np.testing.assert_allclose(b.angles_rad, a.angles_rad, atol=1e-12, equal_nan=True)
@@ -100,6 +103,8 @@ def test_actors_give_the_local_engines_numbers(ray_cluster, calibration_file):
                     if isinstance(v, float):
                         assert rw.ocra[limb][k] == pytest.approx(v, abs=1e-12, nan_ok=True), (limb, k)
             assert rw.model.angle_names == lw.model.angle_names
+            # what the dashboard shows of the heading method: the same warnings and error
+            assert rw.heading.warnings() == lw.heading.warnings() and rw.heading_error == lw.heading_error
         # The warning rules saw the same frames: the same warnings, raised at the same sample times.
         sig = lambda s: sorted((a.worker, a.rule, a.state, a.t) for a in s.alerts.recent)  # noqa: E731
         assert sig(remote) == sig(local)

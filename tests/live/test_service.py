@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import json
 import os
 import socket
@@ -59,7 +61,9 @@ def calibration(tmp_path_factory):
     from ergocap.calibration import calibrate
     from ergocap.io import load_suit, read_trial
 
-    suit = load_suit(EX / "suit.toml")
+    # The engine under test, in the DOTs' own frames: the heading stage's live = batch is
+    # tests/pipeline/test_parity.py's.
+    suit = replace(load_suit(EX / "suit.toml"), heading={})
     rd = lambda n: read_trial(EX / "trials" / n, format="movella_dot")  # noqa: E731
     cal = calibrate(suit, {"npose": rd("01_N_cali").window(0, 1)}, {"elbow_flexion": rd("02_eFlexCali")},
                     body=build_body_model(list(suit.segments), 1.75))
@@ -78,11 +82,21 @@ def _drinking_packets(n=600, worker="w1"):
     return rec, out
 
 
-def _settings(tmp_path, calibration=None, **kw):
+def _settings(tmp_path, calibration=None, suit=EX / "suit.toml", **kw):
     rules = tmp_path / "rules.toml"
     rules.write_text('[[rule]]\nid = "elbow_up"\nkind = "posture"\nangle = "right_elbow_flexion"\nabove_deg = 30\n'
                      'for_s = 0.1\n')
-    return ServiceSettings(suit=EX / "suit.toml", source="test", calibration=calibration, token=TOKEN, rules=rules, **kw)
+    return ServiceSettings(suit=suit, source="test", calibration=calibration, token=TOKEN, rules=rules, **kw)
+
+
+def _plain_suit(tmp_path):
+    """The example suit without its [heading] table: each DOT's own frame (packets here carry
+    orientations only, which the magnetometer heading stage cannot correct)."""
+    text = (EX / "suit.toml").read_text()
+    a, b = text.index("[heading]"), text.index("[vcs]")
+    p = tmp_path / "suit_plain.toml"
+    p.write_text(text[:a] + text[b:])
+    return p
 
 
 def _wait(pred, timeout=10.0):
@@ -199,7 +213,7 @@ def test_live_calibration_over_http(tmp_path):
     npose = read_trial(EX / "trials" / "01_N_cali", format="movella_dot").window(0, 1)
     flex = read_trial(EX / "trials" / "02_eFlexCali", format="movella_dot")
     src = ListSource([])
-    app = create_app(_settings(tmp_path, None, record=tmp_path / "rec"), source=src)
+    app = create_app(_settings(tmp_path, None, suit=_plain_suit(tmp_path), record=tmp_path / "rec"), source=src)
     svc = app.state.service
     svc.pipeline.sensor_segments.update(_sensor_map(npose))
     svc.pipeline.sensor_segments.update(_sensor_map(flex))

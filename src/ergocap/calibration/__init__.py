@@ -6,6 +6,8 @@ from .domain import (
     heading_stream, prepare, register_heading_method, suit_heading,
 )
 from .sensor_to_segment import (
+    MAX_AXES_DISAGREEMENT_DEG,
+    MAX_FUNCTIONAL_CHANGE_DEG,
     MOVEMENTS,
     POSES,
     TABLE5_VARIANTS,
@@ -16,6 +18,7 @@ from .sensor_to_segment import (
     cpose_angle_rad,
     estimate_vcs,
     functional_axis,
+    functional_warnings,
     mean_static,
     pose_orientation,
     refine_functional,
@@ -23,8 +26,9 @@ from .sensor_to_segment import (
 )
 
 __all__ = [
-    "FORMAT", "VERSION", "BodyCalibration", "SegmentCalibration", "MOVEMENTS", "POSES", "TABLE5_VARIANTS",
-    "Movement", "axis_in_segment", "calibrate", "correct_heading", "cpose_angle_rad", "estimate_vcs", "functional_axis", "mean_static",
+    "FORMAT", "VERSION", "BodyCalibration", "SegmentCalibration", "MAX_AXES_DISAGREEMENT_DEG", "MAX_FUNCTIONAL_CHANGE_DEG",
+    "MOVEMENTS", "POSES", "TABLE5_VARIANTS", "Movement", "axis_in_segment", "calibrate", "correct_heading",
+    "cpose_angle_rad", "estimate_vcs", "functional_axis", "functional_warnings", "mean_static",
     "pose_orientation", "refine_functional", "static_pose", "HEADING_METHODS", "CalibrationDomain", "HeadingMethod",
     "HeadingSpec", "HeadingStream", "check_domain", "heading_method", "heading_stream", "prepare",
     "register_heading_method", "suit_heading",

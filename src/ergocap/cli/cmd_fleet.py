@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from ._common import console, emit_table, errors, fail, note, warn
+from ._common import console, emit_json, emit_table, errors, fail, note, warn
 from .main import app
 
 fleet = typer.Typer(help="Many workers at once: assess a fleet's recordings or a shift archive (local or Ray).",
@@ -26,6 +26,8 @@ def fleet_assess(
     ray_address: Optional[str] = typer.Option(None, "--ray-address", help="A running Ray cluster (auto, HOST:PORT, "
                                               "ray://...); default a local one for the run."),
     num_cpus: Optional[int] = typer.Option(None, "--num-cpus", help="CPUs of the local Ray cluster (default all)."),
+    as_json: bool = typer.Option(False, "--json", help="Print fleet.json (the ranked table, engine, timings) on stdout "
+                                 "instead of the table."),
 ) -> None:
     """Assess every worker of a fleet: each worker's JSON and report, and a fleet page ranking them."""
     from ..fleet import assess_fleet, load_manifest, make_engine, ray_session
@@ -53,15 +55,20 @@ def fleet_assess(
                 res = assess_fleet(m, make_engine("ray", ray), output, on_outcome=progress)
         else:
             res = assess_fleet(m, make_engine("local"), output, on_outcome=progress)
-    rows = []
-    for r in res.rows:
-        if r["error"] is not None:
-            rows.append(["", r["worker"], "failed", "", "", r["error"]])
-            continue
-        tr = r["time_in_red"] or {}
-        rows.append([str(r["rank"]), r["worker"], r["verdict"], f"{r['worst_ocra']:.2f}" if r["worst_ocra"] is not None else "",
-                     f"{100 * tr['share']:.1f}" if tr else "", tr.get("label", "")])
-    emit_table(f"fleet — {manifest}", ["rank", "worker", "verdict", "OCRA (worst limb)", "time in red %", "in"], rows)
+    if as_json:
+        emit_json(res.doc)
+    else:
+        rows = []
+        for r in res.rows:
+            if r["error"] is not None:
+                rows.append(["", r["worker"], "failed", "", "", r["error"]])
+                continue
+            tr = r["time_in_red"] or {}
+            rows.append([str(r["rank"]), r["worker"], r["verdict"],
+                         f"{r['worst_ocra']:.2f}" if r["worst_ocra"] is not None else "",
+                         f"{100 * tr['share']:.1f}" if tr else "", tr.get("label", "")])
+        emit_table(f"fleet — {manifest}", ["rank", "worker", "verdict", "OCRA (worst limb)", "time in red %", "in"],
+                   rows)
     console.print(f"fleet page → {res.page} ({res.elapsed_s:.1f} s, engine {res.engine.get('engine')})")
     if res.failed:
         first = res.failed[0]

@@ -21,9 +21,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import ConfigError, InputError
-from .ocra import ForceExposure, PostureConfig, PostureExposure, compute_ocra, detect_cycles, mvc_from_torques, ocra_checklist
+from .ocra import (ForceExposure, PostureConfig, PostureExposure, compute_ocra, detect_cycles, mvc_from_torques,
+                   ocra_checklist, torque_part_summary, torques_for_force)
 from .ocra_tables import get_tables
 from .reba import RebaConfig, reba_scores
+from .regions import AxialExposure, region_lights
 from .rula import RulaConfig, rula_scores
 from .task import TaskFile
 
@@ -61,8 +63,12 @@ class Assessment:
         Side → per-frame result.
     cycles : dict
     torques : dict or None
-        ``{"time_s", "names", "torques_Nm", "limits_Nm", "mvc_pct": {limb: (N,)}}``.
+        ``{"time_s", "names", "torques_Nm", "external_Nm" (or None), "limits_Nm", "force_from",
+        "mvc_pct": {limb: (N,)}}``: the whole moments, their external-wrench part, which of
+        the two the %MVC came from (the task's ``force_from_torques``).
     notes : list of str
+    regions : dict
+        Body region → its traffic light (:func:`~ergocap.ergonomics.regions.region_lights`).
     """
 
     trial: str
@@ -79,6 +85,18 @@ class Assessment:
     cycles: dict[str, Any]
     torques: dict[str, Any] | None
     notes: list[str] = field(default_factory=list)
+    regions: dict[str, Any] = field(default_factory=dict)
+    muscles: dict[str, Any] | None = None  # limb → ergocap.muscles.MuscleForce (assess --muscles)
+
+    def not_measured(self) -> dict[str, list[str]]:
+        """What the verdict does not rest on, in words: ``{"regions": [...], "scored_neutral": [...],
+        "taken_as_absent": [...]}`` (body regions without angles, the RULA/REBA parts scored as
+        neutral, the OCRA postures not measured and so taken as absent)."""
+        regions = [v["label"] + (f" ({v['why']})" if v.get("why") else "") for v in self.regions.values()
+                   if v["level"] is None]
+        neutral = sorted({n for side in self.rula for n in set(self.rula[side].assumed) | set(self.reba[side].assumed)})
+        absent = [f"{limb}: {m}" for limb, pr in self.posture.items() for m in pr.missing]
+        return {"regions": regions, "scored_neutral": [n.replace("_", " ") for n in neutral], "taken_as_absent": absent}
 
     def verdict(self) -> tuple[str, list[str]]:
         """Traffic light (the worst OCRA 3-band class of the limbs) and what drives it."""
@@ -119,17 +137,23 @@ class Assessment:
             "rula": {k: v.summary() for k, v in self.rula.items()},
             "reba": {k: v.summary() for k, v in self.reba.items()},
             "cycles": self.cycles, "notes": self.notes,
+            "regions": self.regions, "not_measured": self.not_measured(),
         }
         if self.torques is not None:
-            out["torques"] = {"limits_Nm": self.torques["limits_Nm"],
-                              "mean_mvc_pct": {k: float(np.nanmean(v)) for k, v in self.torques["mvc_pct"].items()}}
+            tq = self.torques
+            out["torques"] = {"limits_Nm": tq["limits_Nm"], "force_from": tq.get("force_from", "total"),
+                              "mean_mvc_pct": {k: float(np.nanmean(v)) for k, v in tq["mvc_pct"].items()},
+                              "axes": torque_part_summary(tq["names"], tq["torques_Nm"], tq.get("external_Nm"),
+                                                          tq["limits_Nm"])}
+        if self.muscles:
+            out["muscles"] = {k: v.summary() for k, v in self.muscles.items()}
         return out
 
 
 def assess(time_s: NDArray[np.float64], angle_names: Sequence[str], angles_rad: NDArray[np.float64], task: TaskFile,
            trial: str = "", torques: Mapping[str, Any] | None = None,
            rula_config: Mapping[str, Any] | None = None, reba_config: Mapping[str, Any] | None = None,
-           max_gap_share: float = MAX_GAP_SHARE) -> Assessment:
+           max_gap_share: float = MAX_GAP_SHARE, muscles: Mapping[str, Any] | None = None) -> Assessment:
     """Assess one recording against a task file (the batch path: every stage on the whole take).
 
     Parameters
@@ -142,12 +166,17 @@ def assess(time_s: NDArray[np.float64], angle_names: Sequence[str], angles_rad: 
     trial : str
         Label for the report.
     torques : mapping, optional
-        ``{"time_s": (N,), "names": [...], "torques_Nm": (N, J), "limits_Nm": {name: limit}}``
-        on the same clock as the angles; gives the force multiplier (Eq. 11) of limbs whose
-        task entry has no force_multiplier.
+        ``{"time_s": (N,), "names": [...], "torques_Nm": (N, J), "external_Nm": (N, J),
+        "limits_Nm": {name: limit}}`` on the same clock as the angles; gives the force
+        multiplier (Eq. 11) of limbs whose task entry has no force_multiplier, from the
+        part the task's ``force_from_torques`` names (``external_Nm``, the external
+        wrench's moments, by default; see :func:`~ergocap.ergonomics.ocra.torques_for_force`).
     rula_config, reba_config : mapping, optional
         Fields of :class:`RulaConfig` / :class:`RebaConfig` (side excluded).
     max_gap_share : float
+    muscles : mapping, optional
+        Limb → :class:`ergocap.muscles.MuscleForce` (force multiplier from muscle
+        activity, thesis Eq. 10); takes precedence over the torques' for those limbs.
 
     Raises
     ------
@@ -170,9 +199,11 @@ def assess(time_s: NDArray[np.float64], angle_names: Sequence[str], angles_rad: 
         if tt.shape != t.shape or np.nanmax(np.abs(tt - t)) > 0.5 * float(np.median(np.diff(t))):
             raise InputError(f"{trial}: the torques are not on the angles' clock "
                              f"({tt.size} vs {t.size} samples); resample them first")
+        used = torques_for_force(torques["torques_Nm"], torques.get("external_Nm"), task.force_from_torques,
+                                 trial or "torques")
         for limb in ("right", "left"):
             try:
-                m, _ = mvc_from_torques(torques["torques_Nm"], torques["names"], torques["limits_Nm"], limb)
+                m, _ = mvc_from_torques(used, torques["names"], torques["limits_Nm"], limb)
             except ConfigError:  # no torque of this limb has a limit: its force is not measured
                 continue
             fe = ForceExposure(tb, task.force_interpolation)
@@ -188,14 +219,15 @@ def assess(time_s: NDArray[np.float64], angle_names: Sequence[str], angles_rad: 
     if torques is not None:
         tq = dict(torques)
         tq["mvc_pct"] = mvc
-    return assessment_from_stages(trial, task, t, names, a, posture, force, rula, reba, tq, max_gap_share)
+        tq["force_from"] = task.force_from_torques
+    return assessment_from_stages(trial, task, t, names, a, posture, force, rula, reba, tq, max_gap_share, muscles)
 
 
 def assessment_from_stages(trial: str, task: TaskFile, time_s: NDArray[np.float64], angle_names: Sequence[str],
                            angles_rad: NDArray[np.float64], posture: Mapping[str, PostureExposure],
                            force: Mapping[str, ForceExposure], rula: Mapping[str, Any], reba: Mapping[str, Any],
                            torques: Mapping[str, Any] | None = None,
-                           max_gap_share: float = MAX_GAP_SHARE) -> Assessment:
+                           max_gap_share: float = MAX_GAP_SHARE, muscles: Mapping[str, Any] | None = None) -> Assessment:
     """The assessment from the stages' state after a whole take (batch or live).
 
     Parameters
@@ -211,6 +243,8 @@ def assessment_from_stages(trial: str, task: TaskFile, time_s: NDArray[np.float6
     torques : mapping, optional
         As :func:`assess` takes it, with ``"mvc_pct"`` per limb (for the report).
     max_gap_share : float
+    muscles : mapping, optional
+        See :func:`assess`.
 
     Raises
     ------
@@ -246,10 +280,23 @@ def assessment_from_stages(trial: str, task: TaskFile, time_s: NDArray[np.float6
         if fe.gap_frames:
             limb_notes.setdefault(limb, []).append(
                 f"{limb}: {100 * fe.gap_frames / (fe.frames + fe.gap_frames):.1f} % torque frames with gaps left out of %MVC")
+    if torques is not None and force and not muscles:
+        notes.append(_force_basis_note(torques))
+    for limb, mf in (muscles or {}).items():  # muscle activity replaces the torque-based force level
+        force_res[limb] = (mf.multiplier, mf.how)
     cols = [i for i, n in enumerate(names) if n.split("_")[1] in ("shoulder", "elbow", "wrist")]
     cyc = detect_cycles(t, a[:, cols] if cols else a)
     cyc["task_cycle_time_s"] = measured.cycle_time_s
-    if cyc["period_s"] is None:
+    if measured.cycle_time_s is None:  # cycle_time_s = "measured": the detected period sets the frequency
+        if cyc["period_s"] is None:
+            raise InputError(f"{trial}: the task's cycle_time_s is 'measured' but no repeating cycle was found in the "
+                             f"recording (autocorrelation {cyc['strength']:.2f} < 0.3): give the cycle time in seconds")
+        task = task.with_cycle_time(measured.name, cyc["period_s"])
+        measured = task.tasks[0]
+        cyc["measured"] = True
+        notes.append(f"cycle time measured from the recording: {cyc['period_s']:.2f} s ({cyc['n_cycles']} cycles, "
+                     f"autocorrelation {cyc['strength']:.2f}); the action frequency follows from it")
+    elif cyc["period_s"] is None:
         notes.append(f"no repeating cycle found in the recording; the task's cycle time {measured.cycle_time_s:g} s is "
                      "used unchecked")
     else:
@@ -267,6 +314,28 @@ def assessment_from_stages(trial: str, task: TaskFile, time_s: NDArray[np.float6
     for side in rula:
         assumed = sorted(set(rula[side].assumed) | set(reba[side].assumed))
         if assumed:
-            notes.append(f"RULA/REBA {side}: not measured, scored as neutral (0°): {', '.join(assumed)}")
+            notes.append(f"RULA/REBA {side} side: not measured, scored as neutral (0°): "
+                         f"{', '.join(n.replace('_', ' ') for n in assumed)}")
+    axial = AxialExposure(names)
+    axial.update(a)
+    regions = region_lights(posture_res, axial, tb)
     return Assessment(trial, task.source, tb.version, t, names, a, ocra, posture_res, checklist, dict(rula), dict(reba),
-                      cyc, None if torques is None else dict(torques), notes)
+                      cyc, None if torques is None else dict(torques), notes, regions,
+                      dict(muscles) if muscles else None)
+
+
+def _force_basis_note(torques: Mapping[str, Any]) -> str:
+    """What the measured force level stands on, in words (the report's note)."""
+    if torques.get("force_from", "total") == "total":
+        return ("force level: the whole joint moments (the arm's own weight and motion included) over the EN 1005-3 "
+                "joint-torque limits, the worst axis per frame (thesis Eq. 11; the task file asks for the whole moment)")
+    parts = torque_part_summary(torques["names"], torques["torques_Nm"], torques.get("external_Nm"),
+                                torques["limits_Nm"])
+    body = max(((v["body"]["peak_abs_Nm"], k) for k, v in parts.items() if "body" in v
+                and np.isfinite(v["body"]["peak_abs_Nm"])), default=None)
+    txt = ("force level: the joint moments of the external load at the hand over the EN 1005-3 joint-torque limits "
+           "(the moments a basic force limit F_B at the hand produces), the worst axis per frame (thesis Eq. 11)")
+    if body is not None:
+        txt += (f"; the arm's own weight and motion (up to {body[0]:.1f} N·m, {body[1].replace('_', ' ')}) are "
+                "shown apart: F_B is a force exerted at the hand, and raised arms are scored by the posture multiplier")
+    return txt

@@ -1,6 +1,7 @@
 """The fleet manifest: which workers, which recordings, and what each is assessed against.
 
-A TOML file; relative paths are taken from the manifest's folder::
+A TOML file; relative paths are taken from the manifest's folder, lexically as a shell's
+``cd`` takes them (``a/link/../b`` is ``a/b`` even when ``link`` is a symbolic link)::
 
     [defaults]                        # optional: what every worker takes unless it says otherwise
     suit = "suit.toml"
@@ -32,6 +33,7 @@ assessment starts.
 from __future__ import annotations
 
 import datetime as _dt
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -161,7 +163,7 @@ def manifest_from_dict(d: dict[str, Any], base: str | Path = ".", source: str = 
 
     def path_of(v: Any, where: str, must_exist: bool = True) -> Path:
         s = Path(_str(v, where))
-        full = s if s.is_absolute() else base / s
+        full = s if s.is_absolute() else Path(os.path.normpath(base / s))
         if must_exist and not full.exists():
             raise InputError(f"{where}: {full}: no such file or folder")
         return full

@@ -36,6 +36,8 @@ class FleetResult:
     page : Path
     engine : dict
     elapsed_s : float
+    doc : dict
+        What ``fleet.json`` holds (``fleet assess --json`` prints it).
     """
 
     outcomes: list[WorkerOutcome]
@@ -43,6 +45,7 @@ class FleetResult:
     page: Path
     engine: dict[str, Any] = field(default_factory=dict)
     elapsed_s: float = 0.0
+    doc: dict[str, Any] = field(default_factory=dict)
 
     @property
     def failed(self) -> list[WorkerOutcome]:
@@ -89,5 +92,6 @@ def assess_fleet(manifest: FleetManifest, engine: LocalEngine | RayEngine, out_d
     extra = {o.name: {"warnings": o.warnings, "wall_s": o.wall_s, "cpu_s": o.cpu_s, "host": o.host} for o in got}
     doc = {"manifest": str(manifest.path) if manifest.path else None, "engine": info, "elapsed_s": elapsed,
            "workers": [dict(r, **extra[r["worker"]]) for r in rows]}
-    (out / "fleet.json").write_text(json.dumps(jsonable(doc), indent=2))
-    return FleetResult(got, rows, page, info, elapsed)
+    doc = jsonable(doc)
+    (out / "fleet.json").write_text(json.dumps(doc, indent=2))
+    return FleetResult(got, rows, page, info, elapsed, doc)

@@ -38,7 +38,7 @@ from ..io.packets import SensorPacket
 from ..live.frames import FrameResult, PipelineStats
 from ..pipeline import Pipeline
 
-__all__ = ["RayLivePipeline", "PipelineActor", "WorkerView", "RemoteWorker", "ModelInfo", "ray_pipeline"]
+__all__ = ["RayLivePipeline", "PipelineActor", "WorkerView", "RemoteWorker", "HeadingView", "ModelInfo", "ray_pipeline"]
 
 
 @dataclass(frozen=True)
@@ -64,6 +64,8 @@ class WorkerView:
     ocra: dict[str, Any]
     exposure: Any
     heading: Any
+    heading_warnings: list[Any] = field(default_factory=list)  # the heading stream's warnings (dashboard)
+    heading_error: str | None = None
     model: ModelInfo | None = None  # sent when it changed (a new calibration), else None
     model_changed: bool = False
 
@@ -99,7 +101,9 @@ class PipelineActor:
             if changed and w.model is not None:
                 info = ModelInfo(tuple(w.model.segments), tuple(w.model.angle_names), tuple(w.model.point_names))
             out[n] = WorkerView(n, w.rate_hz, w.frames, w.frames_lost, w.frames_late, w.last_arrival_s,
-                                dict(w.scores_running), dict(w.ocra), w.exposure(), w.heading_spec, info, changed)
+                                dict(w.scores_running), dict(w.ocra), w.exposure(), w.heading_spec,
+                                list(w.heading.warnings()) if w.heading is not None else [], w.heading_error,
+                                info, changed)
         return out
 
     def process(self, packets: Sequence[SensorPacket], drain: bool = False,
@@ -129,6 +133,16 @@ class PipelineActor:
         return self._views([worker])
 
 
+@dataclass(frozen=True)
+class HeadingView:
+    """What the service reads of a worker's heading stream: its warnings, as of the last tick."""
+
+    items: tuple[Any, ...] = ()
+
+    def warnings(self) -> list[Any]:
+        return list(self.items)
+
+
 @dataclass
 class RemoteWorker:
     """The service side of a worker whose pipeline runs in an actor (what the service reads)."""
@@ -145,6 +159,8 @@ class RemoteWorker:
     ocra: dict[str, Any] = field(default_factory=dict)
     model: ModelInfo | None = None
     heading_spec: Any = None
+    heading: HeadingView | None = None
+    heading_error: str | None = None
     capture: list[FrameResult] | None = None  # a live calibration window (filled service side)
     _exposure: Any = None
 
@@ -158,6 +174,7 @@ class RemoteWorker:
         self.rate_hz, self.frames, self.frames_lost, self.frames_late = v.rate_hz, v.frames, v.frames_lost, v.frames_late
         self.last_arrival_s = v.last_arrival_s
         self.scores_running, self.ocra, self._exposure, self.heading_spec = v.scores_running, v.ocra, v.exposure, v.heading
+        self.heading, self.heading_error = HeadingView(tuple(v.heading_warnings)), v.heading_error
         if v.model_changed:
             self.model = intern(v.model)
 
