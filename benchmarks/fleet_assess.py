@@ -82,8 +82,11 @@ def shift_task(job: tuple[int, float, float]) -> dict:
             hist["reba"] += np.bincount(reba_scores(kin.angles_rad, names, RebaConfig(side=side)).score, minlength=16)[:16]
         frames += rec.n_samples
     pom = {limb: pe.result().multiplier for limb, pe in posture.items()}
+    import resource
+
     return {"seed": seed, "frames": frames, "wall_s": time.perf_counter() - w0, "cpu_s": time.process_time() - c0,
             "generation_cpu_s": gen, "pid": os.getpid(), "pom": pom,
+            "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,  # the process's peak so far
             "rula_hist": hist["rula"].tolist(), "reba_hist": hist["reba"].tolist()}
 
 
@@ -93,6 +96,7 @@ def _summary(results: list[dict], makespan_s: float) -> dict:
             "median_shift_cpu_s": statistics.median(r["cpu_s"] for r in results),
             "median_generation_cpu_s": statistics.median(r["generation_cpu_s"] for r in results),
             "processes": len({r["pid"] for r in results}),
+            "max_rss_mb": max(r["max_rss_mb"] for r in results),
             "frames_per_wall_s": sum(r["frames"] for r in results) / makespan_s}
 
 
