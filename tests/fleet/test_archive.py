@@ -140,20 +140,25 @@ def test_sigkill_during_archiving_loses_at_most_the_last_second(tmp_path):
         assert json.loads(line)["pid"] == proc.pid, proc.stderr.read()
         tx = mvn.MvnSender(port)
         sim = SimSource(1)
-        n, rate = 300, 100.0
-        t0 = time.perf_counter()
-        for k in range(n):
+        rate = 100.0
+        archived = lambda: list(d.glob("archive/worker=*/date=*/hour=*/part-*.parquet"))  # noqa: E731
+        t0, k = time.perf_counter(), 0
+        # At least 3 s, and on until a closed part has been archived (the converter thread's first
+        # pyarrow import can take seconds on a loaded machine), then killed mid-stream.
+        while k < 300 or (not archived() and time.perf_counter() - t0 < 120):
             delay = t0 + k / rate - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
             tx.send(sim.make_packet(0, k, 0.0))
+            k += 1
+        n = k
         time.sleep(0.005)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(5)
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert list(d.glob("archive/worker=*/date=*/hour=*/part-*.parquet"))  # parts were archived while it ran
+    assert archived()  # parts were archived while it ran
     got = [p.counter for p in read_live_recording(d).packets]
     assert got == list(range(len(got))) and n - len(got) <= 100  # a prefix, in order; ≤ 1 s lost
     # Restarted in the same folder, the recorder archives what the kill left as journal parts.
