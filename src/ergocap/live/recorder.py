@@ -243,9 +243,11 @@ class Recorder:
             now = time.monotonic()
             if now - self._part_started >= self.rotate_s:
                 self._rotate()
-                # Streams are re-declared in the new part: put their schemas first.
-                if batch:
-                    batch = self._redeclare(batch)
+                # Streams are re-declared in the new part: put their schemas first. Always, even
+                # with nothing in this batch: a packet queued after the batch was taken but before
+                # the rotation carries no declaration of its own (its stream was declared in the
+                # old part), and a part read alone (the archive's conversion) would drop it.
+                batch = self._redeclare(batch)
             if batch:
                 buf = b"".join(batch)
                 view = memoryview(buf)
