@@ -51,7 +51,7 @@ def test_lost_markers_are_nan(tmp_path):
 def test_bad_files(tmp_path):
     f = tmp_path / "x.c3d"
     f.write_bytes(b"\x02\x50" + b"\x00" * 100)
-    with pytest.raises(InputError, match=r"x.c3d: not a readable C3D file"):
+    with pytest.raises(InputError, match=r"x.c3d: .*not a C3D file"):
         read_c3d(f)
     with pytest.raises(InputError, match="no such file"):
         read_c3d(tmp_path / "none.c3d")

@@ -225,10 +225,19 @@ def test_bad_packets_are_counted_and_dropped(setup):
     assert len(pl.push(unk)) == 1 and pl.stats.dropped_unknown_sensor == 1
     only_unknown = SensorPacket("w1", 0.02, 0.0, ("XYZ",), np.array([[1.0, 0, 0, 0]]), counter=2)
     assert pl.push(only_unknown) == [] and pl.stats.dropped_unknown_sensor == 2
-    # A sender restart (counter far behind) starts a new epoch instead of being "late".
-    assert len(pl.push(SensorPacket("w1", 100.0, 0.0, ids, rec.quat[5], counter=10_000))) == 1
-    assert len(pl.push(SensorPacket("w1", 0.0, 0.0, ids, rec.quat[6], counter=3))) == 1
+    # A lone counter far ahead of the stream (a garbage datagram) is dropped, not 9997 lost frames.
+    assert pl.push(SensorPacket("w1", 100.0, 0.0, ids, rec.quat[5], counter=10_000)) == []
+    assert len(pl.push(SensorPacket("w1", 0.03, 0.0, ids, rec.quat[3], counter=3))) == 1
+    assert pl.stats.counter_rejected == 1 and pl.workers["w1"].frames_lost == 1  # counter 2 had no known sensor
+    # A sender restart (its counter back to 0, then counting on) is a new epoch once
+    # confirmed by consecutive counters: its frames continue the worker's record.
+    for c in range(4, 40):
+        pl.push(SensorPacket("w1", c / 120, 0.0, ids, rec.quat[c], counter=c))
+    out = []
+    for c in range(6):
+        out += pl.push(SensorPacket("w1", 50.0 + c / 120, 0.0, ids, rec.quat[40 + c], counter=c))
     assert pl.stats.counter_resets == 1
+    assert [f.counter for f in out] == [40, 41, 42, 43, 44, 45] and pl.workers["w1"].frames_lost == 1
 
 
 def test_zone_config_from_toml(tmp_path):

@@ -109,35 +109,70 @@ class BodyCalibration:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any], where: str = "calibration") -> "BodyCalibration":
-        """Parse and validate a dictionary produced by :meth:`to_dict`."""
+        """Parse and validate a dictionary produced by :meth:`to_dict`.
+
+        Raises
+        ------
+        InputError
+            Naming ``where`` and the field: a document of the wrong shape (a list, a
+            number where an object belongs), a missing or non-unit quaternion, an
+            unknown format, version or heading method.
+        """
+        if not isinstance(d, dict):
+            raise InputError(f"{where}: expected a JSON object (a body calibration), got {type(d).__name__}")
         if d.get("format") != FORMAT:
-            raise InputError(f"{where}: field 'format' is {d.get('format')!r}, expected {FORMAT!r}")
-        if d.get("version") not in READABLE_VERSIONS:
-            raise InputError(f"{where}: field 'version' is {d.get('version')!r}; this ergocap reads versions "
+            raise InputError(f"{where}: field 'format' is {_short(d.get('format'))}, expected {FORMAT!r}")
+        version = d.get("version")
+        if isinstance(version, bool) or version not in READABLE_VERSIONS:
+            raise InputError(f"{where}: field 'version' is {_short(version)}; this ergocap reads versions "
                              f"{list(READABLE_VERSIONS)}")
 
         def quat(v: Any, field_name: str) -> np.ndarray:
-            a = np.asarray(v, dtype=float) if isinstance(v, list) else np.array([])
-            if a.shape != (4,) or not np.all(np.isfinite(a)) or abs(np.linalg.norm(a) - 1) > 1e-3:
-                raise InputError(f"{where}: field {field_name!r}: expected a unit quaternion [w, x, y, z], got {v!r}")
+            ok = isinstance(v, list) and len(v) == 4 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                             for x in v)
+            a = np.asarray(v, dtype=float) if ok else np.array([])
+            with np.errstate(over="ignore", invalid="ignore"):
+                good = ok and bool(np.all(np.isfinite(a))) and abs(float(np.linalg.norm(a)) - 1) <= 1e-3
+            if not good:
+                raise InputError(f"{where}: field {field_name!r}: expected a unit quaternion [w, x, y, z], got {_short(v)}")
             # Keep the stored bits when already unit (exact round trip); else renormalise.
             return a if abs(np.linalg.norm(a) - 1) < 1e-12 else normalize(a)
+
+        def obj(v: Any, field_name: str, kind: type = dict) -> Any:
+            if not isinstance(v, kind):
+                raise InputError(f"{where}: field {field_name!r} must be {'an object' if kind is dict else 'a list'}, "
+                                 f"got {_short(v)}")
+            return v
 
         segs = d.get("segments")
         if not isinstance(segs, dict) or not segs:
             raise InputError(f"{where}: field 'segments' must be a non-empty object")
+        segments = {}
+        for k, v in segs.items():
+            v = obj(v, f"segments.{k}")
+            method = v.get("method", "")
+            if not isinstance(method, str):
+                raise InputError(f"{where}: field 'segments.{k}.method' must be a string, got {_short(method)}")
+            segments[k] = SegmentCalibration(quat(v.get("q_TRF_BCS"), f"segments.{k}.q_TRF_BCS"), method,
+                                             dict(obj(v.get("quality", {}), f"segments.{k}.quality")))
+        vcs = dict(obj(d.get("vcs", {}), "vcs"))
+        body = dict(obj(d.get("body", {}), "body"))
+        for key, lo, hi in (("height_m", 0.5, 2.6), ("mass_kg", 10.0, 400.0)):
+            x = body.get(key)
+            if x is not None and (isinstance(x, bool) or not isinstance(x, (int, float)) or not lo <= x <= hi):
+                raise InputError(f"{where}: field 'body.{key}' is {_short(x)}; expected a number from {lo:g} to {hi:g}")
+        if "lengths_m" in body:
+            obj(body["lengths_m"], "body.lengths_m")
+        created = d.get("created", "")
         return cls(
             q_ECS_VCS=quat(d.get("q_ECS_VCS"), "q_ECS_VCS"),
-            segments={
-                k: SegmentCalibration(quat(v.get("q_TRF_BCS"), f"segments.{k}.q_TRF_BCS"), str(v.get("method", "")), dict(v.get("quality", {})))
-                for k, v in segs.items()
-            },
-            vcs=dict(d.get("vcs", {})),
-            sources=list(d.get("sources", [])),
-            body=dict(d.get("body", {})),
-            created=str(d.get("created", "")),
-            domain=(CalibrationDomain.from_dict(d.get("domain"), where) if d["version"] >= 2
-                    else _v1_domain(d.get("vcs", {}), where)),
+            segments=segments,
+            vcs=vcs,
+            sources=list(obj(d.get("sources", []), "sources", list)),
+            body=body,
+            created=created if isinstance(created, str) else str(created)[:64],
+            domain=(CalibrationDomain.from_dict(d.get("domain"), where) if version >= 2
+                    else _v1_domain(vcs, where)),
         )
 
     @classmethod
@@ -145,6 +180,12 @@ class BodyCalibration:
         """Read an artifact written by :meth:`save`."""
         d = read_json_file(path, "calibration file")
         return cls.from_dict(d, where=f"calibration file {path}")
+
+
+def _short(v: Any) -> str:
+    """``repr`` of a value for a message, cut short (a field may hold a whole document)."""
+    r = repr(v)
+    return r if len(r) <= 80 else r[:77] + "..."
 
 
 def _v1_domain(vcs: Any, where: str) -> CalibrationDomain:

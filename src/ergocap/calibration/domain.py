@@ -224,8 +224,11 @@ class CalibrationDomain:
             raise InputError(f"{where}: field 'domain.body_frame' is {bf!r}, expected 'TRF' or 'BCS'")
         ids = d.get("sensor_ids", {})
         rate = d.get("rate_hz")
-        if not isinstance(ids, Mapping) or (rate is not None and not isinstance(rate, (int, float))):
-            raise InputError(f"{where}: field 'domain': sensor_ids must be an object and rate_hz a number")
+        if not isinstance(ids, Mapping) or (rate is not None and (isinstance(rate, bool) or not isinstance(rate, (int, float))
+                                                                 or not 0 < rate < 1e6)):
+            raise InputError(f"{where}: field 'domain': sensor_ids must be an object and rate_hz a positive number")
+        if d.get("format") is not None and not isinstance(d.get("format"), str):
+            raise InputError(f"{where}: field 'domain.format' must be a string")
         return cls(EarthFrame.from_dict(d.get("earth", {}), f"{where}: field 'domain.earth'"), spec, bf,
                    {str(k): str(v) for k, v in ids.items()}, None if rate is None else float(rate),
                    None if d.get("format") is None else str(d.get("format")))

@@ -101,6 +101,8 @@ _KEYS = {"name", "load_kg", "horizontal_cm", "vertical_cm", "travel_cm", "asymme
 
 
 def _lift(d: Mapping[str, Any], where: str) -> LiftingTask:
+    if not isinstance(d, Mapping):
+        raise ConfigError(f"{where}: expected a [[lifts]] table, got {type(d).__name__}")
     bad = sorted(set(d) - _KEYS)
     if bad:
         raise ConfigError(f"{where}: unknown key(s) {', '.join(map(repr, bad))} (allowed: {', '.join(sorted(_KEYS))})")
@@ -115,12 +117,15 @@ def _lift(d: Mapping[str, Any], where: str) -> LiftingTask:
     if vals["asymmetry_deg"] > 180:
         raise ConfigError(f"{where}.asymmetry_deg: must be <= 180, got {vals['asymmetry_deg']:g}")
     dur = d.get("duration", "long")
-    if dur not in _DUR:
+    if not isinstance(dur, str) or dur not in _DUR:
         raise ConfigError(f"{where}.duration: must be one of {', '.join(_DUR)}, got {dur!r}")
     cp = d.get("coupling", "fair")
-    if cp not in _CM:
+    if not isinstance(cp, str) or cp not in _CM:
         raise ConfigError(f"{where}.coupling: must be one of {', '.join(_CM)}, got {cp!r}")
-    return LiftingTask(duration=dur, coupling=cp, name=str(d.get("name", "lift")), **vals)
+    name = d.get("name", "lift")
+    if not isinstance(name, str):
+        raise ConfigError(f"{where}.name: expected a string, got {name!r}")
+    return LiftingTask(duration=dur, coupling=cp, name=name, **vals)
 
 
 def load_lifting_tasks(path: str | Path) -> list[LiftingTask]:

@@ -194,7 +194,7 @@ def task_from_dict(d: Mapping[str, Any], source: str = "<task>") -> TaskFile:
     c = _Ctx(source)
     c.keys(d, _TOP, "top level")
     ver = d.get("table_version", "iso11228-3:2007")
-    if ver not in TABLES:
+    if not isinstance(ver, str) or ver not in TABLES:
         raise c.err("table_version", f"unknown {ver!r}; known: {', '.join(TABLES)}")
     interp = d.get("force_interpolation", "linear")
     if interp not in ("linear", "column"):

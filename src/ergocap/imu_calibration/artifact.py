@@ -269,9 +269,15 @@ class ImuCalibration:
                     raise InputError(f"{where}: {e}") from None
                 if not model.unit or not model.raw_unit:
                     raise InputError(f"{where}: field 'sensors.{sid}.{k}': 'unit' and 'raw_unit' are required")
-                sensors[sid][k] = InstrumentCalibration(model, str(v.get("method", "")), dict(v.get("source", {}) or {}),
-                                                        dict(v.get("quality", {}) or {}))
-        return cls(sensors, list(d.get("sources", []) or []), str(d.get("created", "")))
+                src, qual, method = v.get("source", {}) or {}, v.get("quality", {}) or {}, v.get("method", "")
+                if not isinstance(src, dict) or not isinstance(qual, dict) or not isinstance(method, str):
+                    raise InputError(f"{where}: field 'sensors.{sid}.{k}': 'source' and 'quality' must be objects "
+                                     "and 'method' a string")
+                sensors[sid][k] = InstrumentCalibration(model, method, dict(src), dict(qual))
+        sources = d.get("sources", []) or []
+        if not isinstance(sources, list):
+            raise InputError(f"{where}: field 'sources' must be a list")
+        return cls(sensors, list(sources), str(d.get("created", ""))[:64])
 
     @classmethod
     def load(cls, path: str | Path) -> "ImuCalibration":

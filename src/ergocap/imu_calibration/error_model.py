@@ -120,6 +120,9 @@ class SensorErrorModel:
         if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) <= 0:
             raise ValueError("rotation must be a proper 3x3 rotation matrix")
         self.rotation = R
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            if not np.all(np.isfinite(self.matrix())):
+                raise ValueError(f"scale factors {self.scale} give a non-finite calibration matrix")
         for name in ("scale_u", "bias_u", "theta_u"):
             v = getattr(self, name)
             if v is not None:
@@ -257,29 +260,63 @@ class SensorErrorModel:
         ValueError
             Naming ``where`` and the field when something is missing or malformed.
         """
+        if not isinstance(d, dict):
+            raise ValueError(f"{where}: expected an object, got {type(d).__name__}")
         try:
             par = d.get("parameters")
-            unit, raw_unit = str(d.get("unit", "")), str(d.get("raw_unit", ""))
+            unit, raw_unit = d.get("unit", ""), d.get("raw_unit", "")
+            if not isinstance(unit, str) or not isinstance(raw_unit, str):
+                raise ValueError("'unit' and 'raw_unit' must be strings")
+            if par is not None and not isinstance(par, dict):
+                raise ValueError("'parameters' must be an object")
             if par:
+                def entry(k: str) -> dict[str, Any]:
+                    e = par[k]
+                    if not isinstance(e, dict):
+                        raise ValueError(f"parameters.{k} must be an object with 'value'")
+                    return e
+
                 def val(k: str) -> Any:
-                    return par[k]["value"]
+                    return _numeric(entry(k)["value"], f"parameters.{k}.value")
 
                 def unc(k: str) -> Any:
-                    return par[k].get("uncertainty")
+                    u = entry(k).get("uncertainty")
+                    return None if u is None else _numeric(u, f"parameters.{k}.uncertainty")
 
                 tu = [unc(k) for k in ("theta_yz", "theta_zy", "theta_zx")]
                 m = cls(
                     scale=val("scale"), bias=val("bias"), theta_yz=val("theta_yz"), theta_zy=val("theta_zy"),
-                    theta_zx=val("theta_zx"), rotation=np.asarray(par.get("rotation", {}).get("value", np.eye(3))),
+                    theta_zx=val("theta_zx"),
+                    rotation=np.asarray(_numeric(entry("rotation")["value"], "parameters.rotation.value")
+                                        if "rotation" in par else np.eye(3), dtype=float),
                     unit=unit, raw_unit=raw_unit, scale_u=unc("scale"), bias_u=unc("bias"),
                     theta_u=None if any(t is None for t in tu) else tu,
                 )
-                if "matrix" in d and not np.allclose(m.matrix(), np.asarray(d["matrix"], float), rtol=1e-9, atol=1e-12):
+                if "matrix" in d and not np.allclose(m.matrix(), np.asarray(_numeric(d["matrix"], "matrix"), float),
+                                                     rtol=1e-9, atol=1e-12):
                     raise ValueError("'matrix' disagrees with 'parameters' (edited by hand?)")
                 return m
-            return cls.from_matrix(np.asarray(d["matrix"], float), np.asarray(d["bias"], float), unit, raw_unit)
-        except (KeyError, TypeError, ValueError) as e:
+            return cls.from_matrix(np.asarray(_numeric(d["matrix"], "matrix"), float),
+                                   np.asarray(_numeric(d["bias"], "bias"), float), unit, raw_unit)
+        except KeyError as e:
+            raise ValueError(f"{where}: missing field {e.args[0]!r}") from None
+        except (TypeError, ValueError, AttributeError, np.linalg.LinAlgError) as e:
             raise ValueError(f"{where}: {e}") from None
+
+
+def _numeric(v: Any, name: str) -> Any:
+    """``v`` if it is a number or a (nested) list of numbers of one shape, else ValueError naming ``name``."""
+    if isinstance(v, bool):
+        raise ValueError(f"{name}: expected numbers, got {v!r}")
+    if isinstance(v, (int, float)):
+        return v
+    if isinstance(v, list) and len(v) <= 16:
+        items = [_numeric(x, name) for x in v]
+        shapes = {np.shape(x) for x in items}
+        if len(shapes) > 1:
+            raise ValueError(f"{name}: rows of different lengths")
+        return items
+    raise ValueError(f"{name}: expected numbers, got {str(v)[:60]!r}")
 
 
 def _plain(v: Any) -> Any:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import gzip
 import io
+import itertools
+import zlib
 from pathlib import Path
 from typing import IO, Sequence
 
@@ -13,6 +15,17 @@ from numpy.typing import NDArray
 from .recording import UNIT_NORM_TOLERANCE, InputError, check_quaternions
 
 GZIP_MAGIC = b"\x1f\x8b"
+
+#: Largest text a reader takes in (after decompression): a full-day export of one
+#: sensor is a few hundred MB; a larger input, or a gzip bomb, is refused before it is
+#: held in memory.
+MAX_TEXT_BYTES = 2 * 1024**3
+#: A numeric cell longer than this is not a number (a float needs at most ~25 characters):
+#: refused before it is copied into a fixed-width array of that width for every cell.
+MAX_NUMBER_CHARS = 64
+
+#: What reading a damaged (gzipped) file may raise besides OSError.
+READ_ERRORS = (OSError, EOFError, zlib.error, gzip.BadGzipFile)
 
 
 def is_float(x: str) -> bool:
@@ -47,13 +60,45 @@ def open_text(path: str | Path) -> IO[str]:
     return io.TextIOWrapper(raw, encoding="utf-8", errors="replace", newline=None)
 
 
-def read_lines(path: str | Path) -> list[str]:
-    """All lines of a (possibly gzipped) text file, without line endings."""
+def read_bytes(path: str | Path, limit: int = MAX_TEXT_BYTES) -> bytes:
+    """The bytes of a (possibly gzipped) file, at most ``limit`` of them.
+
+    Raises
+    ------
+    InputError
+        Missing or unreadable file, a damaged gzip stream, or more than ``limit`` bytes.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file")
     try:
-        with open_text(path) as f:
-            return f.read().splitlines()
-    except (OSError, EOFError) as e:  # truncated gzip stream, unreadable file
+        with open(path, "rb") as f:
+            gz = f.read(2) == GZIP_MAGIC
+            f.seek(0)
+            if not gz:
+                size = path.stat().st_size
+                if size > limit:
+                    raise InputError(f"{path}: {size} bytes, more than the {limit} a reader takes in; refused")
+                return f.read()
+            parts, n = [], 0
+            with gzip.GzipFile(fileobj=f) as g:
+                while chunk := g.read(1 << 20):  # in chunks: a gzip bomb stops at the limit
+                    n += len(chunk)
+                    if n > limit:
+                        raise InputError(f"{path}: more than {limit} bytes once decompressed; refused")
+                    parts.append(chunk)
+            return b"".join(parts)
+    except READ_ERRORS as e:  # truncated or corrupt gzip stream, unreadable file
         raise InputError(f"{path}: cannot read: {e}") from None
+
+
+def read_lines(path: str | Path) -> list[str]:
+    """All lines of a (possibly gzipped) text file, without line endings.
+
+    Bytes that are not UTF-8 become U+FFFD (Movella exports carry a Latin-1 "©" in their
+    header): a stray byte in a number is then reported by the numeric parser, with its line.
+    """
+    return read_bytes(path).decode("utf-8", errors="replace").splitlines()
 
 
 def head_text(path: str | Path, n_bytes: int = 4096) -> str:
@@ -61,7 +106,7 @@ def head_text(path: str | Path, n_bytes: int = 4096) -> str:
     try:
         with open_text(path) as f:
             return f.read(n_bytes)
-    except (OSError, EOFError):
+    except (*READ_ERRORS, InputError):
         return ""
 
 
@@ -106,6 +151,12 @@ def parse_numbers(
     k = len(names)
     if len(cells) == 0:
         return np.empty((0, k))
+    if max(map(len, itertools.chain.from_iterable(cells)), default=0) > MAX_NUMBER_CHARS:
+        for i, row in enumerate(cells):
+            for j, c in enumerate(row):
+                if len(c) > MAX_NUMBER_CHARS:
+                    raise InputError(f"{where}: line {lines[i]}: column {names[j]!r}: expected a number, got "
+                                     f"{len(c)} characters ({str(c)[:40]!r}…)")
     a = np.char.strip(np.asarray(cells, dtype=str))
     a = np.where(a == "", "nan", a)
     try:
@@ -128,8 +179,9 @@ def parse_numbers(
 
 def checked_quaternions(q: NDArray[np.float64], lines: Sequence[int], where: str) -> NDArray[np.float64]:
     """:func:`check_quaternions` with the file line of each row (rows need not be consecutive lines)."""
-    n = np.linalg.norm(q, axis=-1)
-    bad = np.argwhere(np.isfinite(n) & (np.abs(n - 1.0) > UNIT_NORM_TOLERANCE))
+    with np.errstate(over="ignore", invalid="ignore"):
+        n = np.linalg.norm(q, axis=-1)
+    bad = np.argwhere(np.all(np.isfinite(q), axis=-1) & ~(np.abs(n - 1.0) <= UNIT_NORM_TOLERANCE))
     if bad.size:
         i = int(bad[0][0])
         check_quaternions(q[i : i + 1], where, first_line=int(lines[i]))  # raises with that line

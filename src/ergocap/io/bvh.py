@@ -25,12 +25,15 @@ from numpy.typing import ArrayLike, NDArray
 from ..rotations import as_euler, conjugate, from_axis_angle, identity, multiply
 from ._text import is_float as _is_float
 from ._text import read_lines
-from .recording import InputError
+from .recording import InputError, check_rate
 
 __all__ = ["write_bvh", "read_bvh", "BvhMotion"]
 
 Array = NDArray[np.float64]
 _SCALE = {"cm": 100.0, "m": 1.0}
+#: Limits of a hierarchy: a body has tens of joints (deep nesting would exhaust the parser).
+MAX_JOINTS = 1000
+MAX_JOINT_DEPTH = 100
 _AXIS = {"X": np.array([1.0, 0, 0]), "Y": np.array([0, 1.0, 0]), "Z": np.array([0, 0, 1.0])}
 
 
@@ -242,9 +245,17 @@ def read_bvh(path: str | Path, length_unit: Literal["cm", "m"] = "cm") -> BvhMot
     def number() -> float:
         tok, ln = take()
         try:
-            return float(tok)
+            v = float(tok)
         except ValueError:
             raise InputError(f"{where}: line {ln}: expected a number, got {tok!r}") from None
+        if not np.isfinite(v):
+            raise InputError(f"{where}: line {ln}: expected a finite number, got {tok!r}")
+        return v
+
+    def count(tok: str, ln: int, what: str) -> int:
+        if not (tok.isascii() and tok.isdigit()) or len(tok) > 9:
+            raise InputError(f"{where}: line {ln}: {what}: expected a count, got {tok!r}")
+        return int(tok)
 
     names: list[str] = []
     parents: list[str | None] = []
@@ -252,8 +263,13 @@ def read_bvh(path: str | Path, length_unit: Literal["cm", "m"] = "cm") -> BvhMot
     channels: list[list[str]] = []
     ends: dict[str, Array] = {}
 
-    def joint(parent: str | None) -> None:
-        name, _ = take()
+    def joint(parent: str | None, depth: int = 0) -> None:
+        name, ln = take()
+        if depth > MAX_JOINT_DEPTH or len(names) >= MAX_JOINTS:
+            raise InputError(f"{where}: line {ln}: more than {MAX_JOINTS} joints or a chain deeper than "
+                             f"{MAX_JOINT_DEPTH}; not a body hierarchy")
+        if name in names:
+            raise InputError(f"{where}: line {ln}: joint name {name!r} used twice; expected unique names")
         take("{")
         names.append(name)
         parents.append(parent)
@@ -261,9 +277,10 @@ def read_bvh(path: str | Path, length_unit: Literal["cm", "m"] = "cm") -> BvhMot
         offsets.append([number() for _ in range(3)])
         take("CHANNELS")
         tok, ln = take()
-        if not tok.isdigit():
-            raise InputError(f"{where}: line {ln}: CHANNELS: expected a count, got {tok!r}")
-        ch = [take()[0] for _ in range(int(tok))]
+        n_ch = count(tok, ln, "CHANNELS")
+        if n_ch > 6:
+            raise InputError(f"{where}: line {ln}: CHANNELS {n_ch}: at most 6 (3 positions, 3 rotations)")
+        ch = [take()[0] for _ in range(n_ch)]
         for c in ch:
             if c not in ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation"):
                 raise InputError(f"{where}: line {ln}: unknown channel {c!r}")
@@ -275,7 +292,7 @@ def read_bvh(path: str | Path, length_unit: Literal["cm", "m"] = "cm") -> BvhMot
             if tok == "}":
                 return
             if tok == "JOINT":
-                joint(name)
+                joint(name, depth + 1)
             elif tok == "End":
                 take("Site")
                 take("{")
@@ -291,14 +308,13 @@ def read_bvh(path: str | Path, length_unit: Literal["cm", "m"] = "cm") -> BvhMot
     take("MOTION")
     take("Frames:")
     tok, ln = take()
-    if not tok.isdigit():
-        raise InputError(f"{where}: line {ln}: Frames: expected a frame count, got {tok!r}")
-    n = int(tok)
+    n = count(tok, ln, "Frames")
     take("Frame")
     take("Time:")
     frame_time = number()
     if not frame_time > 0:
         raise InputError(f"{where}: Frame Time: expected a positive number, got {frame_time}")
+    rate = check_rate(1.0 / frame_time, f"{where}: Frame Time {frame_time}")
     width = sum(len(c) for c in channels)
     first_line = tokens[pos][1] if pos < len(tokens) else len(lines) + 1
     data_lines = [(i + 1, lines[i].split()) for i in range(first_line - 1, len(lines)) if lines[i].strip()]
@@ -313,6 +329,8 @@ def read_bvh(path: str | Path, length_unit: Literal["cm", "m"] = "cm") -> BvhMot
         except ValueError:
             bad = next(x for x in parts if not _is_float(x))
             raise InputError(f"{where}: line {ln}: expected a number, got {bad!r}") from None
+        if np.isinf(vals[r]).any():
+            raise InputError(f"{where}: line {ln}: an infinite channel value; expected numbers (nan for a gap)")
 
     k = len(names)
     q = np.empty((n, k, 4))
@@ -336,7 +354,7 @@ def read_bvh(path: str | Path, length_unit: Literal["cm", "m"] = "cm") -> BvhMot
         offsets_m=np.array(offsets) / scale,
         q_VCS_BCS=q,
         root_position_m=root_pos,
-        rate_hz=1.0 / frame_time,
+        rate_hz=rate,
         end_offsets_m=ends,
     )
 

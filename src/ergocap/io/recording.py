@@ -17,13 +17,30 @@ from numpy.typing import NDArray
 from ..errors import InputError
 from ..frames import EarthFrame
 
-__all__ = ["Recording", "MarkerRecording", "Gap", "InputError", "check_quaternions"]
+__all__ = ["Recording", "MarkerRecording", "Gap", "InputError", "check_quaternions", "check_rate", "RATE_RANGE_HZ"]
 
 Array = NDArray[np.float64]
 
 #: Quaternions whose norm is further than this from 1 are rejected, not renormalised:
 #: text exports round to ~1e-6, anything much larger is a wrong column or a corrupt row.
 UNIT_NORM_TOLERANCE = 1e-2
+
+#: Sample rates a reader accepts, Hz: wearable IMUs and optical systems run between a
+#: few Hz and a few kHz; a rate outside this range is a corrupt header or counter (a
+#: ``frameRate="1e12"`` would make every time stamp zero), refused, never rescaled.
+RATE_RANGE_HZ = (0.01, 100_000.0)
+
+
+def check_rate(rate_hz: float, where: str) -> float:
+    """``rate_hz`` as a float if it is a plausible sample rate, else :class:`InputError` naming ``where``."""
+    try:
+        r = float(rate_hz)
+    except (TypeError, ValueError):
+        raise InputError(f"{where}: sample rate {rate_hz!r}: expected a number of Hz") from None
+    lo, hi = RATE_RANGE_HZ
+    if not lo <= r <= hi:
+        raise InputError(f"{where}: sample rate {r:g} Hz: expected {lo:g} to {hi:g} Hz (a corrupt header or counter?)")
+    return r
 
 
 @dataclass(frozen=True)
@@ -57,8 +74,11 @@ def check_quaternions(q: Array, where: str, first_line: int | None = None) -> Ar
         Unit quaternions (NaN where the input had NaN).
     """
     q = np.asarray(q, dtype=float)
-    n = np.linalg.norm(q, axis=-1)
-    bad = np.isfinite(n) & (np.abs(n - 1.0) > UNIT_NORM_TOLERANCE)
+    with np.errstate(over="ignore", invalid="ignore"):
+        n = np.linalg.norm(q, axis=-1)
+    # A row of finite numbers is judged even when its norm overflows (1e200 ...): only a
+    # row with a NaN in it is a gap.
+    bad = np.all(np.isfinite(q), axis=-1) & ~(np.abs(n - 1.0) <= UNIT_NORM_TOLERANCE)
     if np.any(bad):
         idx = int(np.argwhere(bad)[0][0])
         line = f"line {first_line + idx}" if first_line is not None else f"sample {idx}"
@@ -66,7 +86,7 @@ def check_quaternions(q: Array, where: str, first_line: int | None = None) -> Ar
             f"{where}: {line}: quaternion norm {n.flat[np.argmax(bad.ravel())]:.4g}, expected a unit "
             f"quaternion [w, x, y, z] (norm 1 ± {UNIT_NORM_TOLERANCE})"
         )
-    partial = ~np.isfinite(n)
+    partial = ~np.all(np.isfinite(q), axis=-1)
     with np.errstate(invalid="ignore", divide="ignore"):
         out = q / n[..., None]
     out[partial] = np.nan

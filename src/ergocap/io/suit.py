@@ -180,43 +180,78 @@ def load_suit(path: str | Path) -> Suit:
     """
     path = Path(path)
     data = read_toml_file(path, "suit file")
+    where = f"suit file {path}"
+
+    def table(d: Any, key: str) -> dict[str, Any]:
+        v = d.get(key, {})
+        if not isinstance(v, dict):
+            raise ConfigError(f"{where}: [{key}] must be a table, got {type(v).__name__}")
+        return v
+
+    def text(d: Any, key: str, default: str | None, field_name: str | None = None) -> str | None:
+        v = d.get(key, default)
+        if v is not None and not isinstance(v, str):
+            raise ConfigError(f"{where}: {field_name or key} = {v!r}: expected a string")
+        return v
+
     segs = data.get("segments")
     if not isinstance(segs, dict) or not segs:
-        raise ConfigError(f"suit file {path}: needs a [segments] table mapping segment names to sensor ids or globs")
+        raise ConfigError(f"{where}: needs a [segments] table mapping segment names to sensor ids or globs")
     for seg, pat in segs.items():
         if seg not in SEGMENTS:
-            raise ConfigError(f"suit file {path}: segments.{seg}: unknown segment; expected one of {list(SEGMENTS)}")
+            raise ConfigError(f"{where}: segments.{seg}: unknown segment; expected one of {list(SEGMENTS)}")
         if not isinstance(pat, str) or not pat:
-            raise ConfigError(f"suit file {path}: segments.{seg}: expected a sensor id or file glob string")
-    ecs = str(data.get("ecs", "ENU")).upper()
+            raise ConfigError(f"{where}: segments.{seg}: expected a sensor id or file glob string")
+    ecs = str(text(data, "ecs", "ENU")).upper()
     if ecs not in ECS_UP:
-        raise ConfigError(f"suit file {path}: ecs = {ecs!r}: expected one of {list(ECS_UP)}")
-    vcs = data.get("vcs", {})
-    vseg = vcs.get("segment", "pelvis" if "pelvis" in segs else "chest")
+        raise ConfigError(f"{where}: ecs = {ecs!r}: expected one of {list(ECS_UP)}")
+    vcs = table(data, "vcs")
+    vseg = text(vcs, "segment", "pelvis" if "pelvis" in segs else "chest", "vcs.segment")
     if vseg not in segs:
-        raise ConfigError(f"suit file {path}: vcs.segment = {vseg!r} has no sensor in [segments]")
-    fwd = parse_axis(vcs.get("forward_axis", "x"), where=f"suit file {path}: vcs.forward_axis")
-    heading = vcs.get("heading")
+        raise ConfigError(f"{where}: vcs.segment = {vseg!r} has no sensor in [segments]")
+    fwd = vcs.get("forward_axis", "x")
+    if not isinstance(fwd, (str, list)):
+        raise ConfigError(f"{where}: vcs.forward_axis = {fwd!r}: expected x, y, z, -x, -y, -z or 3 numbers")
+    try:
+        fwd = parse_axis(fwd, where=f"{where}: vcs.forward_axis")
+    except (TypeError, ValueError) as e:
+        if isinstance(e, ConfigError):
+            raise
+        raise ConfigError(f"{where}: vcs.forward_axis = {fwd!r}: expected x, y, z, -x, -y, -z or 3 numbers") from None
+    if not np.all(np.isfinite(fwd)):
+        raise ConfigError(f"{where}: vcs.forward_axis: expected finite numbers")
+    heading = text(vcs, "heading", None, "vcs.heading")
     if heading is not None and heading not in _HEADING_MOVEMENTS:
-        raise ConfigError(f"suit file {path}: vcs.heading = {heading!r}: expected one of {list(_HEADING_MOVEMENTS)}")
-    alignment = str(data.get("heading_alignment", "none"))
+        raise ConfigError(f"{where}: vcs.heading = {heading!r}: expected one of {list(_HEADING_MOVEMENTS)}")
+    alignment = text(data, "heading_alignment", "none")
     if alignment not in HEADING_ALIGNMENTS:
-        raise ConfigError(f"suit file {path}: heading_alignment = {alignment!r}: expected one of {list(HEADING_ALIGNMENTS)}")
-    subject = data.get("subject", {})
-    if not isinstance(subject, dict):
-        raise ConfigError(f"suit file {path}: [subject] must be a table")
-    for seg in subject.get("lengths_m", {}):
+        raise ConfigError(f"{where}: heading_alignment = {alignment!r}: expected one of {list(HEADING_ALIGNMENTS)}")
+    fmt = text(data, "format", None)
+    name = text(data, "name", path.stem)
+    subject = table(data, "subject")
+    lengths = subject.get("lengths_m", {})
+    if not isinstance(lengths, dict):
+        raise ConfigError(f"{where}: subject.lengths_m must be a table of segment lengths in metres")
+    for seg, v in lengths.items():
         if seg not in SEGMENTS:
-            raise ConfigError(f"suit file {path}: subject.lengths_m.{seg}: unknown segment")
+            raise ConfigError(f"{where}: subject.lengths_m.{seg}: unknown segment")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 < v < 3.0:
+            raise ConfigError(f"{where}: subject.lengths_m.{seg} = {v!r}: expected a length in metres (0-3)")
+    for key, lo, hi in (("height_m", 0.5, 2.6), ("mass_kg", 10.0, 400.0)):
+        v = subject.get(key)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float)) or not lo <= v <= hi):
+            raise ConfigError(f"{where}: subject.{key} = {v!r}: expected a number from {lo:g} to {hi:g}")
+    if "model" in subject and not isinstance(subject["model"], str):
+        raise ConfigError(f"{where}: subject.model = {subject['model']!r}: expected a model name")
     return Suit(
-        name=str(data.get("name", path.stem)),
+        name=str(name),
         segments=dict(segs),
         ecs=ecs,
         vcs_segment=vseg,
         vcs_forward_axis=fwd,
         vcs_heading=heading,
         heading_alignment=alignment,
-        format=data.get("format"),
+        format=fmt,
         subject=subject,
         path=path,
     )

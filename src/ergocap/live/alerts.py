@@ -127,49 +127,84 @@ class Rule:
                 f"for more than {self.for_s:g} s")
 
 
+def _rule_number(r: Mapping[str, Any], key: str, w: str, default: float | None = None, lo: float | None = None,
+                 hi: float | None = None, lo_open: bool = False) -> float:
+    """A finite number field of a rule (no NaN: a NaN threshold would never fire)."""
+    if key not in r:
+        if default is None:
+            raise KeyError(key)
+        return default
+    v = r[key]
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ConfigError(f"{w}: {key} = {v!r}: expected a finite number")
+    v = float(v)
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        raise ConfigError(f"{w}: {key} = {v:g}: expected {'>' if lo_open else '>='} {lo:g}")
+    if hi is not None and v > hi:
+        raise ConfigError(f"{w}: {key} = {v:g}: expected <= {hi:g}")
+    return v
+
+
+def _rule_text(r: Mapping[str, Any], key: str, w: str, default: str | None = None) -> str:
+    if key not in r:
+        if default is None:
+            raise KeyError(key)
+        return default
+    v = r[key]
+    if not isinstance(v, str) or len(v) > 1000:
+        raise ConfigError(f"{w}: {key} = {str(v)[:60]!r}: expected a string")
+    return v
+
+
 def rules_from_dicts(items: Iterable[Mapping[str, Any]], where: str = "rules") -> list[Rule]:
-    """Parse rule tables (see the module docstring); errors name the rule and the field."""
+    """Parse rule tables (see the module docstring); errors name the rule and the field.
+
+    Numbers must be finite (a ``nan`` threshold would never fire), durations and
+    shares non-negative, texts strings.
+    """
     out: list[Rule] = []
     seen: set[str] = set()
+    if not isinstance(items, (list, tuple)):
+        raise ConfigError(f"{where}: expected a list of [[rule]] tables, got {type(items).__name__}")
     for i, r in enumerate(items):
-        w = f"{where}: rule[{i}]" + (f" ({r.get('id')})" if isinstance(r, Mapping) and r.get("id") else "")
+        rid = r.get("id") if isinstance(r, Mapping) else None
+        w = f"{where}: rule[{i}]" + (f" ({str(rid)[:60]})" if rid else "")
         if not isinstance(r, Mapping):
             raise ConfigError(f"{w}: expected a table")
         kind = r.get("kind")
-        if kind not in KINDS:
-            raise ConfigError(f"{w}: kind = {kind!r}: expected one of {KINDS}")
+        if not isinstance(kind, str) or kind not in KINDS:
+            raise ConfigError(f"{w}: kind = {str(kind)[:60]!r}: expected one of {KINDS}")
         try:
             if kind == "posture":
-                target, thr = str(r["angle"]), float(r["above_deg"])
+                target, thr = _rule_text(r, "angle", w), _rule_number(r, "above_deg", w)
             elif kind == "torque":
-                target, thr = str(r["joint"]), float(r["share"])
+                target, thr = _rule_text(r, "joint", w), _rule_number(r, "share", w, lo=0.0, lo_open=True)
             elif kind == "exposure":
-                target, thr = str(r["angle"]), float(r["max_share"])
+                target, thr = _rule_text(r, "angle", w), _rule_number(r, "max_share", w, lo=0.0, hi=1.0)
             else:
-                target = str(r["score"])
+                target = _rule_text(r, "score", w)
                 if "below" in r and "above" in r:
                     raise ConfigError(f"{w}: give above or below, not both")
-                thr = float(r["below"]) if "below" in r else float(r["above"])
+                thr = _rule_number(r, "below", w) if "below" in r else _rule_number(r, "above", w)
             rule = Rule(
-                id=str(r.get("id", f"{kind}_{target}_{i}")),
+                id=_rule_text(r, "id", w, f"{kind}_{target}_{i}"),
                 kind=kind,
                 target=target,
                 threshold=thr,
-                for_s=float(r.get("for_s", 0.0)),
-                clear=float(r["clear"]) if "clear" in r else None,
-                absolute=bool(r.get("absolute", False)),
-                beyond_deg=float(r.get("beyond_deg", 0.0)),
-                min_time_s=float(r.get("min_time_s", 0.0)),
-                severity=str(r.get("severity", "warning")),
-                message=str(r.get("message", "")),
+                for_s=_rule_number(r, "for_s", w, 0.0, lo=0.0),
+                clear=_rule_number(r, "clear", w) if "clear" in r else None,
+                absolute=bool(r.get("absolute", False)) if isinstance(r.get("absolute", False), bool) else
+                _bad_bool(w, "absolute", r.get("absolute")),
+                beyond_deg=_rule_number(r, "beyond_deg", w, 0.0),
+                min_time_s=_rule_number(r, "min_time_s", w, 0.0, lo=0.0),
+                severity=_rule_text(r, "severity", w, "warning"),
+                message=_rule_text(r, "message", w, ""),
                 below=kind == "score" and "below" in r,
             )
         except KeyError as e:
             need = {"posture": "angle, above_deg", "torque": "joint, share", "exposure": "angle, beyond_deg, max_share",
                     "score": "score, above (or below)"}[kind]
             raise ConfigError(f"{w}: missing {e.args[0]!r}; a {kind} rule needs {need}") from None
-        except (TypeError, ValueError) as e:
-            raise ConfigError(f"{w}: {e}") from None
         if kind == "exposure" and "beyond_deg" not in r:
             raise ConfigError(f"{w}: an exposure rule needs beyond_deg (the posture threshold in degrees)")
         if rule.id in seen:
@@ -181,6 +216,10 @@ def rules_from_dicts(items: Iterable[Mapping[str, Any]], where: str = "rules") -
     return out
 
 
+def _bad_bool(w: str, key: str, v: Any) -> bool:
+    raise ConfigError(f"{w}: {key} = {str(v)[:60]!r}: expected true or false")
+
+
 def load_rules(path: str | Path) -> list[Rule]:
     """Rules from a TOML (``[[rule]]`` tables) or JSON (``{"rules": [...]}`` or a list) file."""
     p = Path(path)
@@ -188,7 +227,8 @@ def load_rules(path: str | Path) -> list[Rule]:
         data = read_json_file(p, "rules file")
     else:
         data = read_mapping_file(p, "config file")
-    items = data if isinstance(data, list) else (data.get("rule") or data.get("rules") or [])
+    items = data if isinstance(data, list) else (data.get("rule") or data.get("rules") or []
+                                                  if isinstance(data, dict) else data)
     return rules_from_dicts(items, where=str(p))
 
 

@@ -27,6 +27,7 @@ batch commands run.
 from __future__ import annotations
 
 import fnmatch
+import math
 import time
 from typing import Any, Callable, Mapping, Sequence
 
@@ -57,6 +58,8 @@ Array = NDArray[np.float64]
 ScoreStage = Callable[[Sequence[WorkerState], Sequence[FrameResult], Array, Sequence[str]], None]
 
 _RAW = ("acc", "gyr", "mag")
+#: Longest worker name accepted (a name is a dictionary key, a JSON field and a topic).
+MAX_WORKER_NAME = 128
 
 
 def identity_calibration(segments: Sequence[str], body_frame: str = "BCS") -> BodyCalibration:
@@ -138,6 +141,7 @@ class LivePipeline:
         self.clock = clock
         self.sensor_segments = dict(sensor_segments or {})
         self._sensor_cache: dict[str, int | None] = {}
+        self._allowed: dict[str, bool] = {}
         self._models: dict[int, tuple[BodyCalibration, KinematicsModel]] = {}
         self._exposures: dict[int, ExposureModel] = {}
         self._stores: dict[int, tuple[ExposureModel, ExposureStore]] = {}
@@ -147,7 +151,9 @@ class LivePipeline:
         self._row_cache: dict[tuple[str, ...], tuple[NDArray[np.int64], NDArray[np.int64], int, Any]] = {}
         self._suit_heading = suit_heading(suit)
         self.worker_models = WorkerModels(self._model_for, self._exposure_for, self._exposure_store,
-                                          self._heading_for, self.segments, self.config.rate_hz)
+                                          self._heading_for, self.segments, self.config.rate_hz,
+                                          jump_frames=self.config.reset_frames,
+                                          confirm_frames=self.config.epoch_confirm_frames)
         probe = self._model_for(self._ident)
         self.angle_names: tuple[str, ...] = probe.angle_names
         self.point_names: tuple[str, ...] = probe.point_names
@@ -208,7 +214,8 @@ class LivePipeline:
                         seg = s
                         break
         out = self._seg_index.get(seg) if seg is not None else None
-        self._sensor_cache[sensor] = out
+        if len(self._sensor_cache) < 4096:  # bounded: garbage may name a new sensor in every packet
+            self._sensor_cache[sensor] = out
         return out
 
     def _rows(self, sensors: tuple[str, ...]) -> tuple[NDArray[np.int64], NDArray[np.int64], int, NDArray[np.int64] | None]:
@@ -325,7 +332,13 @@ class LivePipeline:
             t = float(pkt.sample_time_s)
             arrival = float(pkt.arrival_time_s)
             w_name = pkt.worker if type(pkt.worker) is str else str(pkt.worker)
-        except (TypeError, ValueError, AttributeError):
+            if counter_in is not None:
+                counter_in = int(counter_in)
+            elif not math.isfinite(t):
+                raise ValueError
+            if len(w_name) > MAX_WORKER_NAME:
+                raise ValueError
+        except (TypeError, ValueError, AttributeError, OverflowError):
             st.dropped_malformed += 1
             return
         rows, segs, unknown, whole = self._rows(sensors)
@@ -335,6 +348,14 @@ class LivePipeline:
             return
         w = self.workers.get(w_name)
         if w is None:
+            # A new worker costs state (its counters, exposure row, stages): only the
+            # allowed ones, and not more than the configured number.
+            if not self._worker_allowed(w_name):
+                st.dropped_unknown_worker += 1
+                return
+            if len(self.workers) >= cfg.max_workers:
+                st.dropped_worker_limit += 1
+                return
             w = self.worker(w_name)
             if pkt.segment_level:
                 # Segment-level streams (MVN) are calibrated by the sender: no sensor-to-segment step.
@@ -348,18 +369,60 @@ class LivePipeline:
             # No sender counter: derive one from the time stamp (needs a rate).
             if w.rate_hz is None:
                 w.rate_hz = cfg.rate_hz or 100.0
-            counter = int(round(t * w.rate_hz))
+            try:
+                counter = int(round(t * w.rate_hz))
+            except (OverflowError, ValueError):
+                st.dropped_malformed += 1
+                return
         else:
-            counter = int(counter_in)
+            counter = counter_in
+        if pre is None:
+            q_in = q
+        else:
+            q_in = None
+        item = (pkt, pre, sensors, q_in, t, arrival, rows, segs, whole, frame_kind)
+        # The sender's counter -> the worker's: wrap-around, restarts (new epochs), garbage.
+        ce = w.counters
+        eff = ce.next_frame(counter, t)  # the common case, cheaply: the frame after the newest
+        if eff is not None:
+            self._place(w, eff, item)
+            return
+        placed = ce.place(counter, t, item, w.known, w.rate_hz or cfg.rate_hz)
+        for why, _ in placed.dropped:
+            if why == "duplicate":
+                st.dropped_duplicate += 1
+            else:
+                st.counter_rejected += 1
+        if placed.wrapped:
+            st.counter_wraps += 1
+        if placed.new_epoch and placed.accept:
+            st.counter_resets += 1
+            first = placed.accept[0]
+            for c, p in w.restart(first[0], first[1][4], cfg.max_gap_spans):
+                self._queue_partial(w, c, p, p.late)
+        for eff, it in placed.accept:
+            self._place(w, eff, it)
+
+    def _worker_allowed(self, name: str) -> bool:
+        allow = self.config.workers
+        if allow is None:
+            return True
+        hit = self._allowed.get(name)
+        if hit is None:
+            hit = any(name == a or fnmatch.fnmatchcase(name, a) for a in allow)
+            if len(self._allowed) < 4096:
+                self._allowed[name] = hit
+        return hit
+
+    def _place(self, w: WorkerState, counter: int, item: tuple) -> None:
+        """A packet placed at (worker) counter ``counter``: order, validation, assembly, queue."""
+        pkt, pre, sensors, q, t, arrival, rows, segs, whole, frame_kind = item
+        st = self.stats
+        cfg = self.config
         # Ordering by counter first: duplicates and too-late packets go before any work.
-        state = w.classify(counter, cfg.late_frames, cfg.reset_frames)
+        state = w.classify(counter, cfg.late_frames)
         if w.c_max is None:
             w.start(counter)
-        elif state == "restart":
-            st.counter_resets += 1
-            for c, p in w.restart(counter, cfg.max_gap_spans, cfg.rate_hz is not None):
-                self._queue_partial(w, c, p, p.late)
-            state = "new"
         elif state == "too_late":
             st.dropped_late += 1
             return

@@ -96,12 +96,22 @@ class PipelineStats:
     quat_nan: int = 0
     quat_nonunit: int = 0
     counter_resets: int = 0
+    counter_wraps: int = 0
+    #: Packets whose counter was implausible (far ahead of the worker's stream and never
+    #: confirmed by the counters after it: a garbage datagram), dropped.
+    counter_rejected: int = 0
+    #: Packets of workers outside the allow-list (``LiveConfig.workers``) or beyond
+    #: ``LiveConfig.max_workers``, dropped before any state is made for them.
+    dropped_unknown_worker: int = 0
+    dropped_worker_limit: int = 0
     heading_gaps: int = 0
 
     @property
     def frames_dropped(self) -> int:
-        """Frames received but not processed (duplicates, too late, malformed, wrong body frame)."""
-        return self.dropped_duplicate + self.dropped_late + self.dropped_malformed + self.dropped_frame_mismatch
+        """Frames received but not processed (duplicates, too late, malformed, wrong body frame,
+        implausible counters, workers refused)."""
+        return (self.dropped_duplicate + self.dropped_late + self.dropped_malformed + self.dropped_frame_mismatch
+                + self.counter_rejected + self.dropped_unknown_worker + self.dropped_worker_limit)
 
 
 def validate_quats(q: Array, tol: float) -> tuple[Array, Any, Any]:

@@ -2,8 +2,10 @@
 
 One :class:`WorkerState` per worker (suit) a source sends. It owns:
 
-- **frame order** by counter: duplicates, late frames that fill a *missing span*, sender
-  restarts (a counter far behind the newest opens a new epoch);
+- **frame order** by counter: the sender's counters become one increasing counter per
+  worker (:class:`~ergocap.io.counters.CounterEpochs`: wrap-around, sender restarts as new
+  epochs confirmed by consecutive counters, lone implausible counters dropped), then
+  duplicates, late frames that fill a *missing span*;
 - **assembly** of frames from per-sensor packets (:class:`Partial`);
 - **coverage**: lost-frame spans and per-segment sensor gaps, for the report;
 - its row of the **exposure** counts and its calibration's kinematics model;
@@ -26,6 +28,7 @@ from numpy.typing import NDArray
 from ..calibration.artifact import BodyCalibration
 from ..calibration.domain import HeadingSpec, HeadingStream, heading_stream
 from ..frames import EarthFrame
+from ..io.counters import CounterEpochs
 from ..kinematics.motion import KinematicsModel
 from .exposure import Exposure, ExposureModel, ExposureStore
 
@@ -78,6 +81,10 @@ class WorkerModels:
     heading_for: Callable[[BodyCalibration | None], HeadingSpec]
     segments: tuple[str, ...]
     rate_hz: float | None = None
+    #: Counter epochs (:class:`~ergocap.io.counters.CounterEpochs`): the largest forward
+    #: jump believed at once, and the consecutive counters that confirm a new epoch.
+    jump_frames: int = 2000
+    confirm_frames: int = 4
     _empty: ExposureStore = field(default_factory=lambda: ExposureStore(0, 0, capacity=1))
 
 
@@ -99,7 +106,9 @@ class WorkerState:
         k = len(self.segments)
         self.rate_hz: float | None = models.rate_hz
         self._t_first: tuple[int, float] | None = None
-        # Counter bookkeeping: base of the epoch, newest counter, missing spans [a, b).
+        # Counter bookkeeping: sender counters -> the worker's counter; base of the epoch,
+        # newest counter, missing spans [a, b).
+        self.counters = CounterEpochs(models.jump_frames, models.confirm_frames)
         self.c_first: int | None = None
         self.c_max: int | None = None
         self.missing: list[list[int]] = []
@@ -216,19 +225,21 @@ class WorkerState:
         return self._t_first[1] + (counter - self._t_first[0]) / self.rate_hz
 
     # -- frame order ---------------------------------------------------------------------------
-    def classify(self, counter: int, late_frames: int, reset_frames: int) -> str:
-        """Where a packet's counter falls: ``new``, ``partial`` (a frame being assembled),
-        ``restart`` (far behind the newest: the sender restarted), ``late`` (fills a missing
-        span), ``too_late`` or ``duplicate``. Nothing is changed."""
+    def classify(self, counter: int, late_frames: int) -> str:
+        """Where a (worker) counter falls: ``new``, ``partial`` (a frame being assembled),
+        ``late`` (fills a missing span), ``too_late`` or ``duplicate``. Nothing is changed."""
         if self.c_max is None or counter > self.c_max:
             return "new"
         if counter in self.partials:
             return "partial"
-        if counter < self.c_max - reset_frames:
-            return "restart"
         if any(a <= counter < b for a, b in self.missing):
             return "too_late" if counter < self.c_max - late_frames else "late"
         return "duplicate"
+
+    def known(self, counter: int) -> bool:
+        """A counter at or behind the newest that this epoch can still place (a frame being
+        assembled, or one of a missing span, even too late): not a repeat, not a restart."""
+        return counter in self.partials or any(a <= counter < b for a, b in self.missing)
 
     def start(self, counter: int) -> None:
         """The first frame of the worker: it opens no missing span."""
@@ -262,19 +273,22 @@ class WorkerState:
                 self.frames_lost -= 1
                 return
 
-    def restart(self, counter: int, max_spans: int, keep_rate: bool) -> list[tuple[int, Partial]]:
-        """The sender restarted (or its counter wrapped): a new epoch; old spans are closed.
+    def restart(self, counter: int, t: float, max_spans: int) -> list[tuple[int, Partial]]:
+        """The sender restarted: a new epoch from (worker) counter ``counter``, which
+        continues the worker's counter (:class:`~ergocap.io.counters.CounterEpochs`), so
+        the heading filter, the OCRA chunks and the exposure carry on with no gap rows.
+        Old missing spans are closed (their frames cannot come any more).
 
         Returns the frames still being assembled, to be queued as they are."""
         for a, b in self.missing:
             self._close_span(a, b, max_spans)
         self.missing.clear()
         done = [(c, self.partials.pop(c)) for c in sorted(self.partials)]
-        self.c_max = counter - 1
+        self.c_max = max(self.c_max if self.c_max is not None else counter - 1, counter - 1)
         self.c_first = counter
-        self.heading_counter = None  # the heading filter carries on; the new epoch opens no gap rows
-        if not keep_rate:
-            self._t_first = None
+        # The sender's clock may have restarted too: times of this epoch count from its first frame.
+        if math.isfinite(t):
+            self._t_first = (counter, t)
         return done
 
     def expire_partials(self, assembly_frames: int) -> list[tuple[int, Partial]]:

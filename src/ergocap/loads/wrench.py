@@ -29,6 +29,7 @@ each).
 from __future__ import annotations
 
 import csv
+import io
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -119,10 +120,18 @@ def read_wrench_csv(path: str | Path) -> WrenchSeries:
     """
     path = Path(path)
     try:
-        with open(path, newline="") as fh:
-            rows = list(csv.reader(fh))
+        raw = path.read_bytes()
     except OSError as e:
         raise InputError(f"{path}: cannot read the wrench file ({e.strerror})") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = raw.count(b"\n", 0, e.start) + 1
+        raise InputError(f"{path}: line {line} (byte {e.start}): not UTF-8 text; expected a CSV file") from None
+    try:
+        rows = list(csv.reader(io.StringIO(text, newline="")))
+    except csv.Error as e:  # a NUL byte, a field above the csv module's limit
+        raise InputError(f"{path}: not a readable CSV file: {e}") from None
     rows = [r for r in rows if r and any(c.strip() for c in r)]
     if not rows:
         raise InputError(f"{path}: empty file, expected a header time_s,{','.join(WRENCH_COLUMNS)}")
@@ -197,7 +206,7 @@ def read_ft_pose(path: str | Path) -> FtPose:
     if unknown:
         raise InputError(f"{path}: unknown keys {unknown}; expected 'measures' and [hands.right] / [hands.left] tables")
     measures = d.get("measures", "load_on_hand")
-    if measures not in _MEASURES:
+    if not isinstance(measures, str) or measures not in _MEASURES:
         raise InputError(f"{path}: measures = {measures!r}; expected one of {list(_MEASURES)}")
     hands = d.get("hands")
     if not isinstance(hands, dict) or not hands:
