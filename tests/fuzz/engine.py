@@ -33,7 +33,8 @@ from typing import Callable
 
 REPO = Path(__file__).resolve().parents[2]
 DEFECTS = ("unnamed", "violation", "unexpected", "hang", "crash")
-OUTCOMES = ("clean", "accepted") + DEFECTS
+#: ``harness``: the case could not be built (a bug of the fuzzer, not of the reader).
+OUTCOMES = ("clean", "accepted", "harness") + DEFECTS
 
 #: Mutated inputs are capped at this size (a depth bomb or a repeated line stays small).
 MAX_CASE_BYTES = 2_000_000
@@ -216,7 +217,7 @@ def _json_tree(rng: random.Random, d: bytes) -> bytes:
     t = _text(d)
     try:
         doc = json.loads(t) if t is not None else None
-    except ValueError:
+    except (ValueError, RecursionError):  # already a depth bomb, or not JSON any more
         doc = None
     if doc is None:
         return _nest(rng, d)
@@ -255,7 +256,10 @@ def _json_tree(rng: random.Random, d: bytes) -> bytes:
             parent[rng.choice(("extra", "__proto__", "", "x" * 300))] = rng.choice(_JSON_VALUES)
         else:
             parent[k] = new if op != 2 else rng.choice(_JSON_VALUES)
-    s = json.dumps(doc)
+    try:
+        s = json.dumps(doc)
+    except (ValueError, RecursionError, TypeError):
+        return d
     if '"__DEEP__"' in s:
         depth = rng.choice((50, 500, 5000, 100_000))
         s = s.replace('"__DEEP__"', "[" * depth + "]" * depth, 1)

@@ -82,7 +82,15 @@ def main() -> None:
             name, number = line.split()
             t = TARGETS[name]
             try:
-                rec = run_case(t, build_case(t, int(number), seed), root)
+                case = build_case(t, int(number), seed)
+            except Exception as e:  # noqa: BLE001 - a fuzzer bug must not count against the reader
+                rec = {"target": name, "case": int(number), "outcome": "harness", "type": type(e).__name__,
+                       "message": str(e)[:200]}
+                out.write(json.dumps(rec) + "\n")
+                out.flush()
+                continue
+            try:
+                rec = run_case(t, case, root)
             except MemoryError:
                 rec = {"target": name, "case": int(number), "outcome": "unexpected", "type": "MemoryError",
                        "message": "while building or classifying the case"}

@@ -47,7 +47,8 @@ def test_simulate_suit_mvn_with_faults_is_counted_by_the_source():
     src, got, s = asyncio.run(main())
     assert s["samples"] == 120 and {p.worker for p in got} == {"mvn0", "mvn1"}
     assert len(got) == s["messages"] == 120 - s["injected"]["injected_loss"]
-    assert src.stats.dropped_oversize == s["oversize"] and src.stats.dropped_malformed == s["malformed"]
+    kernel = src.kernel_drops() or 0  # what the socket filter dropped before it was read
+    assert src.stats.dropped_oversize == s["oversize"] and src.stats.dropped_malformed + kernel == s["malformed"]
     assert s["oversize"] + s["malformed"] > 0
 
 

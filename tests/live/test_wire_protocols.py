@@ -88,7 +88,7 @@ def test_mvn_over_udp_several_avatars_faults_and_burst():
         async def consume():
             async for p in src.packets():
                 got.append(p)
-                if len(got) >= 1005:
+                if len(got) >= 1000:
                     return
 
         task = asyncio.create_task(consume())
@@ -110,6 +110,7 @@ def test_mvn_over_udp_several_avatars_faults_and_burst():
             if k % 100 == 0:
                 await asyncio.sleep(0)
         await asyncio.wait_for(task, 5.0)
+        await asyncio.sleep(0.05)
         await src.close()
         tx.close()
         return src, got, sent, n_bad
@@ -122,9 +123,15 @@ def test_mvn_over_udp_several_avatars_faults_and_burst():
         assert p.raw == sent[(p.worker, p.counter)]  # byte for byte what was sent
     w1 = [p for p in real if p.worker == "mvn1"]
     assert [p.counter for p in w1] == list(range(500))
-    assert st.dropped_oversize == n_bad["oversize"] and st.dropped_malformed == n_bad["malformed"]
+    # Garbage is dropped and counted: by the kernel's socket filter (what does not even look
+    # like MXTP02) or by the decoder; nothing of it reaches the consumer.
+    kernel = src.kernel_drops() or 0
+    assert st.dropped_oversize == n_bad["oversize"]
+    assert st.dropped_malformed + kernel == n_bad["malformed"] and (kernel > 0) == src.kernel_filter
     assert st.dropped_unknown_sensor == 5
     assert sum(n_bad.values()) == 10
+    # Avatar 5's lone samples (counters 10**6 + k, a hundred apart) never make a worker.
+    assert {p.worker for p in got} == {"mvn0", "mvn1"} and st.extra["dropped_unconfirmed_worker"] + src.gate.holding == 5
 
 
 def test_mvn_burst_decoder_equals_one_by_one():
@@ -156,7 +163,8 @@ def test_mvn_arrival_is_the_kernel_receive_time():
         first = asyncio.ensure_future(it.__anext__())
         await asyncio.sleep(0.05)
         t_send = time.monotonic()
-        tx.send(sim.make_packet(0, 0, 0.0))
+        for k in range(src.gate.confirm):  # a new avatar becomes a worker once it streams
+            tx.send(sim.make_packet(0, k, 0.0))
         time.sleep(0.02)  # the loop is busy: the datagram waits in the socket buffer
         pkts, quat = await asyncio.wait_for(first, 5.0)
         t_read = time.monotonic()
@@ -166,7 +174,8 @@ def test_mvn_arrival_is_the_kernel_receive_time():
         return src, pkts, t_send, t_read
 
     src, pkts, t_send, t_read = asyncio.run(main())
-    (p,) = pkts
+    p = pkts[0]
+    assert [x.counter for x in pkts] == list(range(src.gate.confirm))
     if src.kernel_timestamps:
         # Stamped on arrival, not when the busy loop got round to it 20 ms later.
         assert t_send - 0.002 <= p.arrival_time_s <= t_send + 0.010 < t_read

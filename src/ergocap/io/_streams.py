@@ -24,12 +24,21 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .recording import InputError, Recording
+from .recording import InputError, Recording, check_rate
 
 Array = NDArray[np.float64]
 
 #: Sample rates Movella DOT and Xsens MTw can output; an estimated rate within 1 % of one
 #: of these is taken to be it (the device clocks drift by tens of ppm, not percent).
+#: A file's samples may spread over at most this many times their number on the sample
+#: grid, plus this many seconds of gaps: a counter or time stamp beyond that is corrupt
+#: (one PacketCounter cell of 20000000 in a 38-row file would make 2·10⁷ rows of gaps).
+MAX_SPAN_FACTOR = 10
+MAX_GAP_S = 600.0
+#: Most samples (rows × sensors) a take may have on its grid (an 8-hour 17-IMU take at
+#: 100 Hz has 4.9·10⁷).
+MAX_GRID_SAMPLES = 100_000_000
+
 STANDARD_RATES_HZ = (1.0, 4.0, 10.0, 12.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0, 60.0, 75.0, 80.0, 100.0, 120.0, 200.0, 240.0, 400.0, 1000.0)
 
 
@@ -90,7 +99,8 @@ def estimate_rate(streams: list[Stream]) -> float:
         )
     rate = 1.0 / float(np.median(slopes))
     near = min(STANDARD_RATES_HZ, key=lambda r: abs(r - rate))
-    return near if abs(near - rate) <= 0.01 * near else rate
+    rate = near if abs(near - rate) <= 0.01 * near else rate
+    return check_rate(rate, f"{streams[0].file}: rate estimated from the time stamps")
 
 
 def _check_increasing(ticks: NDArray[np.int64], s: Stream, what: str) -> None:
@@ -160,6 +170,20 @@ def _ticks(streams: list[Stream], rate_hz: float) -> tuple[list[NDArray[np.int64
     )
 
 
+def _check_span(s: Stream, ticks: NDArray[np.int64], rate_hz: float) -> None:
+    """Refuse a file whose samples spread over far more grid slots than it has samples."""
+    if ticks.size < 2:
+        return
+    span = int(ticks[-1]) - int(ticks[0]) + 1
+    if span <= MAX_SPAN_FACTOR * s.n + MAX_GAP_S * rate_hz:
+        return
+    i = int(np.argmax(np.diff(ticks))) + 1
+    raise InputError(
+        f"{s.file}: line {s.lines[i]}: the sample counter (or time stamp) jumps by {int(ticks[i] - ticks[i - 1])} "
+        f"samples; {s.n} rows would span {span} samples at {rate_hz:g} Hz — a corrupt counter, not lost packets"
+    )
+
+
 def _place(values: np.ndarray, idx: NDArray[np.int64], keep: NDArray[np.bool_], n: int) -> np.ndarray:
     out = np.full((n,) + values.shape[1:], np.nan)
     out[idx[keep]] = values[keep]
@@ -195,12 +219,17 @@ def align(streams: list[Stream], fmt: str, ecs: str | None = None, source: dict[
         raise InputError(f"files of one take disagree on the sample rate: {sorted(rates)} Hz in {[s.file for s in streams]}")
     rate = rates.pop() if rates else estimate_rate(streams)
     ticks, method = _ticks(streams, rate)
+    for st, t in zip(streams, ticks):
+        _check_span(st, t, rate)
     lo = max(int(t[0]) for t in ticks)
     hi = min(int(t[-1]) for t in ticks)
     if hi < lo:
         spans = {s.file: (int(t[0]), int(t[-1])) for s, t in zip(streams, ticks)}
         raise InputError(f"the files of this take do not overlap in time (sample ranges {spans})")
     n = hi - lo + 1
+    if n * len(streams) > MAX_GRID_SAMPLES:
+        raise InputError(f"{[s.file for s in streams]}: {n} samples × {len(streams)} sensors on the common grid, more "
+                         f"than {MAX_GRID_SAMPLES}; refused")
     rows = []
     for t in ticks:
         idx = t - lo
@@ -261,7 +290,7 @@ def header_rate_hz(info: dict[str, str], key: str, where: str) -> float | None:
     """
     if key not in info:
         return None
-    m = re.match(r"\s*([0-9.]+)", info[key])
+    m = re.match(r"\s*([0-9]+(?:\.[0-9]*)?)", info[key])
     if not m:
         raise InputError(f"{where}: header field {key!r}: expected a rate such as '60Hz', got {info[key]!r}")
-    return float(m.group(1))
+    return check_rate(float(m.group(1)), f"{where}: header field {key!r}")

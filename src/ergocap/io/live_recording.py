@@ -41,8 +41,10 @@ from typing import Any, Iterator
 
 import numpy as np
 
+from .counters import CounterEpochs
+from .files import parse_json_text, read_json_file
 from .packets import SensorPacket
-from .recording import UNIT_NORM_TOLERANCE, InputError, Recording
+from .recording import RATE_RANGE_HZ, UNIT_NORM_TOLERANCE, InputError, Recording, check_rate
 
 __all__ = [
     "FORMAT_NAME", "MAGIC", "SYNC", "MANIFEST", "LiveRecordingData", "RecordedEvent",
@@ -195,6 +197,14 @@ class LiveRecordingData:
         return [e.data for e in self.events if e.kind == "C"]
 
 
+def _manifest(path: Path) -> dict[str, Any]:
+    """The manifest document (an object), through the JSON limits of :mod:`ergocap.io.files`."""
+    doc = read_json_file(path, "live recording manifest")
+    if not isinstance(doc, dict):
+        raise InputError(f"{path}: expected a JSON object (the live recording manifest), got {type(doc).__name__}")
+    return doc
+
+
 def is_live_recording(path: str | Path) -> bool:
     """True if ``path`` is a folder with a live-recording manifest (or, after a crash, parts)."""
     p = Path(path)
@@ -203,8 +213,8 @@ def is_live_recording(path: str | Path) -> bool:
     m = p / MANIFEST
     if m.is_file():
         try:
-            return json.loads(m.read_text()).get("format") == FORMAT_NAME
-        except (OSError, ValueError, AttributeError):
+            return _manifest(m).get("format") == FORMAT_NAME
+        except InputError:
             return False
     return any(p.glob("part-*.ecr"))
 
@@ -218,7 +228,10 @@ def iter_part(path: Path, skipped: dict[str, int] | None = None) -> Iterator[byt
     skipped : dict, optional
         Receives ``{part name: bytes skipped}``.
     """
-    data = path.read_bytes()
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise InputError(f"{path}: cannot read: {e.strerror or e}") from None
     bad = 0
     if not data.startswith(MAGIC):
         # A part created but killed before its magic reached the disk, or not ours at all:
@@ -231,7 +244,7 @@ def iter_part(path: Path, skipped: dict[str, int] | None = None) -> Iterator[byt
         if data[pos:pos + 2] == SYNC and pos + _FRAME.size <= n:
             _, length, crc = _FRAME.unpack_from(data, pos)
             end = pos + _FRAME.size + length
-            if length <= MAX_RECORD_BYTES and end <= n:
+            if 0 < length <= MAX_RECORD_BYTES and end <= n:
                 payload = data[pos + _FRAME.size:end]
                 if zlib.crc32(payload) == crc:
                     yield payload
@@ -243,6 +256,28 @@ def iter_part(path: Path, skipped: dict[str, int] | None = None) -> Iterator[byt
         pos = nxt
     if skipped is not None and bad:
         skipped[path.name] = skipped.get(path.name, 0) + bad
+
+
+#: Limits of a schema record (a worker name is a dictionary key; a suit has tens of sensors).
+_MAX_NAME = 256
+_MAX_SENSORS = 4096
+
+
+def _schema(payload: bytes, where: str) -> dict[str, Any]:
+    sch = parse_json_text(payload[1:], where)
+    if not isinstance(sch, dict):
+        raise InputError(f"{where}: schema record is not an object")
+    sid, worker, sensors = sch.get("id"), sch.get("worker"), sch.get("sensors")
+    if isinstance(sid, bool) or not isinstance(sid, int) or not 0 <= sid < 2**32:
+        raise InputError(f"{where}: schema record: id {sid!r} is not a stream number")
+    if not isinstance(worker, str) or not 0 < len(worker) <= _MAX_NAME:
+        raise InputError(f"{where}: schema record {sid}: worker {str(worker)[:40]!r} is not a worker name")
+    if not isinstance(sensors, list) or len(sensors) > _MAX_SENSORS or \
+            not all(isinstance(x, str) and len(x) <= _MAX_NAME for x in sensors):
+        raise InputError(f"{where}: schema record {sid}: sensors must be a list of names")
+    if not isinstance(sch.get("segment_level", False), bool):
+        raise InputError(f"{where}: schema record {sid}: segment_level must be true or false")
+    return sch
 
 
 def _decode_packet(payload: bytes, schemas: dict[int, dict[str, Any]], where: str):
@@ -280,6 +315,10 @@ def _decode_packet(payload: bytes, schemas: dict[int, dict[str, Any]], where: st
     )
 
 
+#: What one unusable record may raise (it is skipped and its bytes counted).
+_RECORD_ERRORS = (InputError, ValueError, KeyError, TypeError, struct.error, OverflowError, MemoryError)
+
+
 def read_live_recording(path: str | Path) -> LiveRecordingData:
     """Read every record of a live recording folder.
 
@@ -291,23 +330,23 @@ def read_live_recording(path: str | Path) -> LiveRecordingData:
     Returns
     -------
     LiveRecordingData
+        A record whose CRC is right but whose content is unusable (a schema that is not
+        one, a packet shorter than its arrays) is skipped and its bytes counted in
+        ``skipped_bytes``, like a torn one.
 
     Raises
     ------
     InputError
-        If the folder is not a live recording.
+        If the folder is not a live recording, or its manifest is unreadable.
     """
     p = Path(path)
     if not p.is_dir():
         raise InputError(f"{p}: not a folder; expected a live recording folder (manifest.json, part-*.ecr)")
     manifest: dict[str, Any] = {}
     if (p / MANIFEST).is_file():
-        try:
-            manifest = json.loads((p / MANIFEST).read_text())
-        except ValueError as e:
-            raise InputError(f"{p / MANIFEST}: not valid JSON ({e})") from None
+        manifest = _manifest(p / MANIFEST)
         if manifest.get("format") != FORMAT_NAME:
-            raise InputError(f"{p / MANIFEST}: format {manifest.get('format')!r}, expected {FORMAT_NAME!r}")
+            raise InputError(f"{p / MANIFEST}: format {str(manifest.get('format'))[:60]!r}, expected {FORMAT_NAME!r}")
     parts = sorted(p.glob("part-*.ecr"))
     if not manifest and not parts:
         raise InputError(f"{p}: no manifest.json and no part-*.ecr files; not a live recording")
@@ -321,26 +360,46 @@ def read_live_recording(path: str | Path) -> LiveRecordingData:
                 if kind == "P":
                     out.packets.append(_decode_packet(payload, schemas, where))
                 elif kind == "S":
-                    sch = json.loads(payload[1:])
-                    schemas[int(sch["id"])] = sch
+                    sch = _schema(payload, where)
+                    schemas[sch["id"]] = sch
                 elif kind in "WCE":
-                    out.events.append(RecordedEvent(kind, json.loads(payload[1:]), f.name))
+                    ev = parse_json_text(payload[1:], where)
+                    if not isinstance(ev, dict):
+                        raise InputError(f"{where}: event record is not an object")
+                    out.events.append(RecordedEvent(kind, ev, f.name))
                 else:
                     out.skipped_bytes[f.name] = out.skipped_bytes.get(f.name, 0) + len(payload)
-            except (InputError, ValueError, KeyError, struct.error):
+            except _RECORD_ERRORS:
                 # A record with a valid CRC but unusable content (a writer bug, a newer version): skip it.
                 out.skipped_bytes[f.name] = out.skipped_bytes.get(f.name, 0) + len(payload)
     return out
+
+
+def _rate_guess(pk: list[SensorPacket]) -> float | None:
+    """The sender's rate from the first packets' counters and sample times (None if they do not say)."""
+    c = np.array([x.counter for x in pk[:400]], dtype=float)
+    t = np.array([x.sample_time_s for x in pk[:400]], dtype=float)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        dc, dt = np.diff(c), np.diff(t)
+        ok = (dc > 0) & (dc < 100) & np.isfinite(dt) & (dt > 0)
+        if ok.sum() < 3:
+            return None
+        r = float(np.median(dc[ok] / dt[ok]))
+    return r if RATE_RANGE_HZ[0] <= r <= RATE_RANGE_HZ[1] else None
 
 
 def read_live_recording_trial(path: str | Path, worker: str | None = None, rate_hz: float | None = None) -> Recording:
     """One worker's samples of a live recording as a :class:`Recording` (for the batch path).
 
     Samples are placed by the sender's counter when every packet has one (else by the
-    sample time on the nominal rate); a counter that was never received is a NaN gap
-    row, a duplicate is dropped (the first arrival wins), and a quaternion that is NaN or
-    not of unit norm (± :data:`~ergocap.io.recording.UNIT_NORM_TOLERANCE`) is a gap —
-    recorded as received, but never a number in the batch results.
+    sample time on the nominal rate), through the live engine's own counter rules
+    (:class:`~ergocap.io.counters.CounterEpochs`): a wrapped counter continues, a sender
+    restart is a new epoch that continues the record, and a lone counter far from the
+    stream (a garbage datagram) is dropped (``source["counter_rejected"]``). A counter
+    that was never received is a NaN gap row, a duplicate is dropped (the first arrival
+    wins), and a quaternion that is NaN or not of unit norm (±
+    :data:`~ergocap.io.recording.UNIT_NORM_TOLERANCE`, including one whose norm
+    overflows) is a gap — recorded as received, but never a number in the batch results.
 
     Parameters
     ----------
@@ -355,12 +414,13 @@ def read_live_recording_trial(path: str | Path, worker: str | None = None, rate_
     Recording
         ``source`` holds ``format="live_recording"``, ``worker``, ``segment_level``,
         per-sample ``arrival_time_s`` and ``sample_time_s`` (NaN in gaps),
-        ``duplicates``, ``rejected_quaternions`` and the recorded ``events``.
+        ``duplicates``, ``counter_rejected``, ``epochs`` (sender restarts),
+        ``rejected_quaternions`` and the recorded ``events``.
 
     Raises
     ------
     InputError
-        No packets, unknown worker, several workers and none chosen.
+        No packets, unknown worker, several workers and none chosen, no usable rate.
     """
     data = read_live_recording(path)
     workers = data.workers
@@ -376,29 +436,58 @@ def read_live_recording_trial(path: str | Path, worker: str | None = None, rate_
     if worker not in workers:
         raise InputError(f"{path}: no worker {worker!r}; the recording holds {workers}")
     pk = [x for x in data.packets if x.worker == worker]
+    manifest_rate = data.manifest.get("rate_hz")
+    if isinstance(manifest_rate, bool) or not isinstance(manifest_rate, (int, float)) \
+            or not RATE_RANGE_HZ[0] <= manifest_rate <= RATE_RANGE_HZ[1]:
+        manifest_rate = None
+    use_counter = all(x.counter is not None for x in pk)
+    dup = rejected_counters = epochs = 0
+    if use_counter:
+        guess = rate_hz or manifest_rate or _rate_guess(pk)
+        ce = CounterEpochs()
+        eff: dict[int, int] = {}  # packet index -> effective counter
+        seen: dict[int, set[str]] = {}
+        for i, x in enumerate(pk):
+            names = set(x.sensors)
+            placed = ce.place(int(x.counter), float(x.sample_time_s), i,  # type: ignore[arg-type]
+                              lambda e: not names <= seen.get(e, set()), guess)
+            for why, _ in placed.dropped:
+                if why == "duplicate":
+                    dup += 1
+                else:
+                    rejected_counters += 1
+            epochs += placed.new_epoch
+            for e, j in placed.accept:
+                eff[j] = e
+                seen.setdefault(e, set()).update(pk[j].sensors)
+        for why, _ in ce.drop_held():
+            if why == "duplicate":
+                dup += 1
+            else:
+                rejected_counters += 1
+        keep = sorted(eff)
+        pk = [pk[j] for j in keep]
+        keys = np.array([eff[j] for j in keep], dtype=np.int64)
+    else:
+        finite = [x for x in pk if np.isfinite(x.sample_time_s) and abs(x.sample_time_s) < 1e9]
+        rejected_counters = len(pk) - len(finite)  # no counter and no usable time: nowhere to put them
+        pk = finite
+    if not pk:
+        raise InputError(f"{path}: worker {worker!r}: no packet with a usable counter or sample time")
     sensors = list(dict.fromkeys(s for x in pk for s in x.sensors))
     col = {s: j for j, s in enumerate(sensors)}
     st = np.array([x.sample_time_s for x in pk])
-    use_counter = all(x.counter is not None for x in pk)
-    if use_counter:
-        # Counters restart when a sender restarts: continue after the previous epoch.
-        keys = np.empty(len(pk), dtype=np.int64)
-        offset, last = 0, None
-        for i, x in enumerate(pk):
-            c = int(x.counter)  # type: ignore[arg-type]
-            if last is not None and c + offset < last - 10_000:
-                offset = last + 1 - c
-            keys[i] = c + offset
-            last = max(last, keys[i]) if last is not None else keys[i]
     if rate_hz is None:
         if use_counter:
             order = np.argsort(keys, kind="stable")
-            dk, dt = np.diff(keys[order]), np.diff(st[order])
-            ok = (dk > 0) & np.isfinite(dt) & (dt > 0)
-            rate_hz = float(np.median(dk[ok] / dt[ok])) if ok.any() else float(data.manifest.get("rate_hz", 100.0))
+            with np.errstate(invalid="ignore", over="ignore"):
+                dk, dt = np.diff(keys[order]), np.diff(st[order])
+                ok = (dk > 0) & np.isfinite(dt) & (dt > 0)
+                rate_hz = float(np.median(dk[ok] / dt[ok])) if ok.any() else (manifest_rate or 100.0)
         else:
-            dt = np.diff(np.unique(st[np.isfinite(st)]))
-            rate_hz = float(1.0 / np.median(dt)) if dt.size else float(data.manifest.get("rate_hz", 100.0))
+            dt = np.diff(np.unique(st))
+            rate_hz = float(1.0 / np.median(dt)) if dt.size else (manifest_rate or 100.0)
+    rate_hz = check_rate(rate_hz, f"{path}: worker {worker!r}")
     if not use_counter:
         keys = np.round(st * rate_hz).astype(np.int64)
     uniq = np.unique(keys)
@@ -418,15 +507,14 @@ def read_live_recording_trial(path: str | Path, worker: str | None = None, rate_
     mag = np.full((n, s, 3), np.nan) if has_mag else None
     arrival = np.full(n, np.nan)
     sample_t = np.full(n, np.nan)
-    seen = np.zeros((n, s), dtype=bool)
-    dup = 0
+    seen_rows = np.zeros((n, s), dtype=bool)
     for x, k in zip(pk, keys):
         i = index[int(k)]
         cols = [col[c] for c in x.sensors]
-        if seen[i, cols].all():
+        if seen_rows[i, cols].all():
             dup += 1
             continue
-        fresh = [j for j, c in enumerate(cols) if not seen[i, c]]
+        fresh = [j for j, c in enumerate(cols) if not seen_rows[i, c]]
         cj = [cols[j] for j in fresh]
         quat[i, cj] = x.quat[fresh]
         if x.acc is not None and acc is not None:
@@ -435,15 +523,20 @@ def read_live_recording_trial(path: str | Path, worker: str | None = None, rate_
             gyr[i, cj] = x.gyr[fresh]
         if x.mag is not None and mag is not None:
             mag[i, cj] = x.mag[fresh]
-        seen[i, cj] = True
+        seen_rows[i, cj] = True
         if np.isnan(arrival[i]):
             arrival[i], sample_t[i] = x.arrival_time_s, x.sample_time_s
-    norm = np.linalg.norm(quat, axis=-1)
-    bad = np.isfinite(norm) & (np.abs(norm - 1.0) > UNIT_NORM_TOLERANCE)
-    rejected = int(bad.sum()) + int((seen & ~np.isfinite(norm)).sum())
-    quat[bad] = np.nan
+    with np.errstate(over="ignore", invalid="ignore"):
+        norm = np.linalg.norm(quat, axis=-1)
+    finite_rows = np.all(np.isfinite(quat), axis=-1)
+    bad = finite_rows & ~(np.abs(norm - 1.0) <= UNIT_NORM_TOLERANCE)  # an overflowing norm (1e300) too
+    rejected = int(bad.sum()) + int((seen_rows & ~finite_rows).sum())
+    quat[bad | ~finite_rows] = np.nan
     with np.errstate(invalid="ignore", divide="ignore"):
         quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+    for a in (acc, gyr, mag):
+        if a is not None:
+            a[~np.isfinite(a)] = np.nan  # an infinite reading is a gap too
     time_s = (rows - k0) / rate_hz
     return Recording(
         time_s=time_s, sensor_ids=tuple(sensors), quat=quat, rate_hz=rate_hz, acc=acc, gyr=gyr, mag=mag,
@@ -452,6 +545,7 @@ def read_live_recording_trial(path: str | Path, worker: str | None = None, rate_
             "format": "live_recording", "path": str(path), "worker": worker, "workers": workers,
             "segment_level": any(x.segment_level for x in pk), "ecs": data.manifest.get("ecs"),
             "arrival_time_s": arrival, "sample_time_s": sample_t, "duplicates": dup,
+            "counter_rejected": rejected_counters, "epochs": epochs,
             "rejected_quaternions": rejected, "skipped_bytes": dict(data.skipped_bytes),
             "events": [{"kind": e.kind, **e.data} for e in data.events],
         },

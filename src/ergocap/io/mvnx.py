@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from ._streams import Stream, align
 from ._text import is_float as _is_float
 from ._text import open_text
-from .recording import UNIT_NORM_TOLERANCE, InputError, Recording, check_quaternions
+from .recording import UNIT_NORM_TOLERANCE, InputError, Recording, check_quaternions, check_rate
 
 __all__ = ["read_mvnx", "read_mvnx_segments", "MvnxSegments", "looks_like_mvnx"]
 
@@ -141,8 +141,9 @@ def _numbers(where: str, frames: list[dict[str, Any]], tag: str, k: int, width: 
 
 def _unit(where: str, q: Array, frames: list[dict[str, Any]], tag: str, labels: list[str]) -> Array:
     """Reject non-unit quaternions naming the frame and item (MVNX has no useful line numbers)."""
-    n = np.linalg.norm(q, axis=-1)
-    bad = np.argwhere(np.isfinite(n) & (np.abs(n - 1.0) > UNIT_NORM_TOLERANCE))
+    with np.errstate(over="ignore", invalid="ignore"):
+        n = np.linalg.norm(q, axis=-1)
+    bad = np.argwhere(np.all(np.isfinite(q), axis=-1) & ~(np.abs(n - 1.0) <= UNIT_NORM_TOLERANCE))
     if bad.size:
         i, j = (int(x) for x in bad[0])
         raise InputError(
@@ -158,16 +159,28 @@ def _timing(where: str, p: dict[str, Any]) -> tuple[float, NDArray[np.int64], Ar
         rate = float(p["attrs"]["frameRate"])
     except (KeyError, ValueError):
         raise InputError(f"{where}: <subject frameRate=…>: expected the frame rate in Hz") from None
+    rate = check_rate(rate, f"{where}: <subject frameRate={p['attrs'].get('frameRate')!r}>")
     frames = p["frames"]
     try:
         t = np.array([float(fr["attrs"]["time"]) for fr in frames]) * 1e-3
     except (KeyError, ValueError):
         bad = next(fr for fr in frames if not _is_float(fr["attrs"].get("time", "")))
         raise InputError(f"{where}: frame {bad['n']}: time={bad['attrs'].get('time')!r}: expected milliseconds") from None
+    if not np.all(np.isfinite(t)):
+        bad = frames[int(np.argmax(~np.isfinite(t)))]
+        raise InputError(f"{where}: frame {bad['n']}: time={bad['attrs'].get('time')!r}: expected finite milliseconds")
     if all("index" in fr["attrs"] for fr in frames):
+        for fr in frames:
+            v = fr["attrs"]["index"]
+            if not (v.isascii() and v.strip().lstrip("-").isdigit()) or len(v) > 12:
+                raise InputError(f"{where}: frame {fr['n']}: index={v!r}: expected a frame number")
         idx = np.array([int(fr["attrs"]["index"]) for fr in frames], dtype=np.int64)
     else:
-        idx = np.round((t - t[0]) * rate).astype(np.int64)
+        with np.errstate(invalid="ignore", over="ignore"):
+            steps = (t - t[0]) * rate
+        if np.abs(steps).max(initial=0) > 1e12:
+            raise InputError(f"{where}: frame times span {np.ptp(t):g} s at {rate:g} Hz; expected a take")
+        idx = np.round(steps).astype(np.int64)
     return rate, idx, t
 
 

@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._text import checked_quaternions, parse_numbers, read_lines
-from .recording import InputError, Recording
+from .recording import InputError, Recording, check_rate
 
 __all__ = [
     "OpenSimTable",
@@ -267,8 +267,9 @@ def read_quaternion_sto(path: str | Path) -> Recording:
             rate = float(header["DataRate"])
         except ValueError:
             raise InputError(f"{where}: DataRate={header['DataRate']!r}: expected a number") from None
+        rate = check_rate(rate, f"{where}: DataRate={header['DataRate']}")
     elif len(t) > 1:
-        rate = 1.0 / float(np.median(np.diff(t)))
+        rate = check_rate(1.0 / float(np.median(np.diff(t))), f"{where}: rate from the times")
     else:
         raise InputError(f"{where}: one row and no DataRate: cannot tell the sample rate")
     return Recording(

@@ -17,7 +17,8 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .recording import InputError, Recording
+from .files import parse_json_text
+from .recording import InputError, Recording, check_quaternions, check_rate
 
 __all__ = ["write_recording_parquet", "read_recording_parquet", "write_table_parquet", "read_table_parquet"]
 
@@ -128,16 +129,23 @@ def _read(path: str | Path, kind: str) -> tuple[Any, dict[str, Any]]:
         raise InputError(f"{where}: no such file")
     try:
         table = pq.read_table(str(path))
-    except Exception as e:  # pyarrow raises ArrowInvalid/OSError on non-Parquet input
-        raise InputError(f"{where}: not a readable Parquet file ({e})") from None
+    except MemoryError:  # a damaged footer can declare more data than the file holds
+        raise InputError(f"{where}: not a readable Parquet file (its metadata asks for more memory than there is)") from None
+    except Exception as e:  # pyarrow raises ArrowInvalid/OSError/... on non-Parquet input
+        raise InputError(f"{where}: not a readable Parquet file ({str(e)[:200]})") from None
     raw = (table.schema.metadata or {}).get(_KEY)
     if raw is None:
         if kind == "table":
             return table, {}
         raise InputError(f"{where}: no 'ergocap' schema metadata; expected a file written by write_recording_parquet")
-    meta = json.loads(raw)
+    try:
+        meta = parse_json_text(raw, f"{where}: 'ergocap' metadata")
+    except UnicodeDecodeError:
+        raise InputError(f"{where}: 'ergocap' metadata is not UTF-8 JSON") from None
+    if not isinstance(meta, dict):
+        raise InputError(f"{where}: 'ergocap' metadata is not a JSON object")
     if meta.get("kind") != kind:
-        raise InputError(f"{where}: holds a {meta.get('kind')!r}, expected a {kind!r}")
+        raise InputError(f"{where}: holds a {str(meta.get('kind'))[:40]!r}, expected a {kind!r}")
     return table, meta
 
 
@@ -160,20 +168,50 @@ def read_recording_parquet(path: str | Path) -> Recording:
     """
     where = str(path)
     table, meta = _read(path, "recording")
+    try:
+        return _recording(where, table, meta)
+    except InputError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError, OverflowError, MemoryError) as e:
+        # Metadata of the wrong shape (edited by hand, or damaged with a valid footer).
+        raise InputError(f"{where}: 'ergocap' metadata or columns do not describe a recording "
+                         f"({type(e).__name__}: {str(e)[:120]})") from None
+
+
+def _recording(where: str, table: Any, meta: dict[str, Any]) -> Recording:
+    import pyarrow as pa
+
     names = set(table.column_names)
 
     def col(name: str) -> np.ndarray:
         if name not in names:
             raise InputError(f"{where}: column {name!r} missing; expected it from the metadata")
-        return table.column(name).to_numpy()
+        c = table.column(name)
+        if not (pa.types.is_floating(c.type) or pa.types.is_integer(c.type)):
+            raise InputError(f"{where}: column {name!r} is {c.type}, expected numbers")
+        return c.to_numpy()
 
     ids = meta["sensor_ids"]
+    if not isinstance(ids, list) or not all(isinstance(x, str) for x in ids):
+        raise InputError(f"{where}: metadata 'sensor_ids' must be a list of names")
+    for k in ("channels", "source_order"):
+        if not isinstance(meta.get(k, []), list):
+            raise InputError(f"{where}: metadata {k!r} must be a list")
+    if not isinstance(meta.get("source", {}), dict) or not isinstance(meta.get("source_arrays", {}), dict):
+        raise InputError(f"{where}: metadata 'source' and 'source_arrays' must be objects")
+    unknown = [m for m in meta["channels"] if m not in _AXES]
+    if unknown:
+        raise InputError(f"{where}: metadata 'channels' {unknown}: expected some of {list(_AXES)}")
     quat = np.stack([np.stack([col(f"{s}_q{c}") for c in "wxyz"], -1) for s in ids], 1) if ids else None
     chans = {
         m: np.stack([np.stack([col(f"{s}_{m}_{c}") for c in _AXES[m]], -1) for s in ids], 1)
         for m in meta["channels"]
     }
     t = col("time_s")
+    if not np.all(np.isfinite(t)):
+        raise InputError(f"{where}: column 'time_s' holds non-finite times")
+    if quat is not None:
+        quat = _unit(quat, where)
     source = {k: _decode(v) for k, v in meta["source"].items()}
     for key, spec in meta["source_arrays"].items():
         flat = np.stack([col(c) for c in spec["columns"]], -1).astype(np.dtype(spec["dtype"]))
@@ -184,13 +222,26 @@ def read_recording_parquet(path: str | Path) -> Recording:
         time_s=t,
         sensor_ids=tuple(ids),
         quat=quat if quat is not None else np.empty((t.shape[0], 0, 4)),
-        rate_hz=meta["rate_hz"],
+        rate_hz=check_rate(meta["rate_hz"], f"{where}: metadata 'rate_hz'"),
         acc=chans.get("acc"),
         gyr=chans.get("gyr"),
         mag=chans.get("mag"),
         packet_counter=col("packet_counter") if "packet_counter" in names else None,
         source={k: source[k] for k in order},
     )
+
+
+def _unit(q: np.ndarray, where: str) -> np.ndarray:
+    """Quaternions as stored when already unit to 1e-12 (write -> read stays exact), others
+    renormalised or refused (:func:`~ergocap.io.recording.check_quaternions`)."""
+    q = np.asarray(q, dtype=float)
+    with np.errstate(over="ignore", invalid="ignore"):
+        off = ~(np.abs(np.linalg.norm(q, axis=-1) - 1.0) <= 1e-12)
+    if not off.any():
+        return q
+    out = q.copy()
+    out[off] = check_quaternions(q[off], f"{where}: quaternion columns")
+    return out
 
 
 def write_table_parquet(path: str | Path, table: Mapping[str, ArrayLike], metadata: Mapping[str, Any] | None = None) -> None:
@@ -231,5 +282,10 @@ def read_table_parquet(
     dict of str to numpy.ndarray, or (dict, dict) with ``with_metadata``
     """
     table, meta = _read(path, "table")
-    out = {name: table.column(name).to_numpy(zero_copy_only=False) for name in table.column_names}
-    return (out, _decode(meta.get("metadata", {}))) if with_metadata else out
+    try:
+        out = {name: table.column(name).to_numpy(zero_copy_only=False) for name in table.column_names}
+        return (out, _decode(meta.get("metadata", {}))) if with_metadata else out
+    except (KeyError, TypeError, ValueError, AttributeError, OverflowError, MemoryError) as e:
+        raise InputError(f"{path}: not a readable table ({type(e).__name__}: {str(e)[:120]})") from None
+    except Exception as e:  # pyarrow's own errors while converting a damaged column
+        raise InputError(f"{path}: not a readable table ({str(e)[:120]})") from None

@@ -148,13 +148,21 @@ class OcraStage:
             buf = keep
         if not buf:
             return
+        # One frame per counter: the worker's counters only move forward (new epochs
+        # continue them), but a repeat must never make a negative gap (np.repeat raises).
+        uniq = [buf[0]]
+        for x in buf[1:]:
+            if x[0] != uniq[-1][0]:
+                uniq.append(x)
+        s.late_skipped += len(buf) - len(uniq)
+        buf = uniq
         # One angle block for every limb, NaN rows where counters are missing (lost frames).
         c = np.array([x[0] for x in buf])
         a = np.stack([x[1] for x in buf])
         start = c[0] if last is None else last + 1
         jumps = np.diff(np.concatenate(([start - 1], c))) - 1
         if jumps.any():
-            gaps = np.minimum(jumps, self.max_lost_rows)
+            gaps = np.clip(jumps, 0, self.max_lost_rows)
             pos = np.repeat(np.arange(len(buf)), gaps)  # NaN rows go before the frame after the gap
             a = np.insert(a, pos, np.nan, axis=0)
         else:

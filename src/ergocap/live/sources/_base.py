@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import asyncio
 import collections
+import fnmatch
 import threading
 import time
-from typing import Any, AsyncIterator, Iterable
+from typing import Any, AsyncIterator, Iterable, Sequence
 
 from ..types import SensorPacket, SourceStats
 
-__all__ = ["QueueSource", "MAX_MESSAGE_BYTES", "MAX_BACKLOG"]
+__all__ = ["QueueSource", "MAX_MESSAGE_BYTES", "MAX_BACKLOG", "WorkerGate", "AddressBudget"]
 
 #: Messages above this size are counted as ``dropped_oversize`` and dropped. The largest
 #: legitimate message of the supported streams is far smaller (an MVN datagram holds at
@@ -20,6 +21,144 @@ MAX_MESSAGE_BYTES = 64 * 1024
 #: Packets waiting for a slow consumer beyond this are dropped (and counted in
 #: ``stats.extra["dropped_backlog"]``) so that a stalled pipeline cannot exhaust memory.
 MAX_BACKLOG = 200_000
+
+
+class WorkerGate:
+    """Which workers a source lets through: an allow-list, a bound, and a probation for new ones.
+
+    A stray or hostile datagram can name any worker (an MVN avatar id is one byte), and
+    each new worker costs the engine state. So a worker is let through when it is on the
+    allow-list (at once: the operator vouched for it), or, without an allow-list, once
+    it has sent ``confirm`` samples whose counters continue each other (a real sender
+    streams; garbage does not). Its held samples are then released in order — nothing
+    of a real worker is lost, its first samples are only ``confirm - 1`` frames late.
+    At most ``max_workers`` are let through; the rest is dropped and counted.
+
+    Parameters
+    ----------
+    stats : SourceStats
+        ``extra`` receives ``dropped_unknown_worker`` (not on the allow-list),
+        ``dropped_worker_limit`` and ``dropped_unconfirmed_worker`` (samples of a worker
+        that never confirmed).
+    allow : sequence of str, optional
+        Worker names or globs.
+    max_workers : int
+    confirm : int
+        Samples with continuing counters that admit a new worker (1: at once).
+    """
+
+    #: Workers on probation at most (the oldest is forgotten first), samples held per worker.
+    MAX_PENDING = 64
+
+    def __init__(self, stats: SourceStats, allow: Sequence[str] | None = None, max_workers: int = 64,
+                 confirm: int = 3) -> None:
+        self.stats = stats
+        self.allow = tuple(allow) if allow else None
+        self.max_workers = max(1, int(max_workers))
+        self.confirm = max(1, int(confirm))
+        self.admitted: set[str] = set()
+        self._pending: collections.OrderedDict[str, list[SensorPacket]] = collections.OrderedDict()
+
+    def _count(self, key: str, n: int = 1) -> None:
+        self.stats.extra[key] = self.stats.extra.get(key, 0) + n
+
+    @property
+    def holding(self) -> int:
+        """Samples held for workers on probation."""
+        return sum(len(v) for v in self._pending.values())
+
+    def _allowed(self, worker: str) -> bool:
+        return self.allow is None or any(worker == a or fnmatch.fnmatchcase(worker, a) for a in self.allow)
+
+    def passes(self, packets: list[SensorPacket]) -> list[SensorPacket] | None:
+        """None when every packet is of an admitted worker (the common case: nothing to do)."""
+        adm = self.admitted
+        for p in packets:
+            if p.worker not in adm:
+                return self.filter(packets)
+        return None
+
+    def filter(self, packets: Iterable[SensorPacket]) -> list[SensorPacket]:
+        """The packets let through (held ones released in order when their worker confirms)."""
+        out: list[SensorPacket] = []
+        for p in packets:
+            w = p.worker
+            if w in self.admitted:
+                out.append(p)
+                continue
+            if not self._allowed(w):
+                self._count("dropped_unknown_worker")
+                continue
+            if len(self.admitted) >= self.max_workers:
+                self._count("dropped_worker_limit")
+                continue
+            if self.allow is not None or self.confirm <= 1:
+                self.admitted.add(w)
+                out.append(p)
+                continue
+            held = self._pending.get(w)
+            if held is None:
+                held = self._pending[w] = []
+                if len(self._pending) > self.MAX_PENDING:
+                    _, old = self._pending.popitem(last=False)
+                    self._count("dropped_unconfirmed_worker", len(old))
+            elif not _continues(held[-1], p):
+                self._count("dropped_unconfirmed_worker", len(held))
+                held.clear()
+            held.append(p)
+            if len(held) >= self.confirm:
+                del self._pending[w]
+                self.admitted.add(w)
+                out.extend(held)
+        return out
+
+
+def _continues(a: SensorPacket, b: SensorPacket) -> bool:
+    """``b`` is one of the next few samples after ``a`` (by counter, else by sample time)."""
+    if a.counter is not None and b.counter is not None:
+        return 0 < b.counter - a.counter <= 8
+    return 0 < b.sample_time_s - a.sample_time_s <= 1.0
+
+
+class AddressBudget:
+    """A token bucket of malformed messages per sender address.
+
+    A sender whose messages keep failing to decode spends its budget (``burst``
+    messages, refilled at ``rate_per_s``); once it is spent, everything from that
+    address is dropped unread for ``mute_s`` — a dictionary look-up per datagram instead
+    of a decode — so a flood of garbage costs the valid senders as little as possible.
+    """
+
+    def __init__(self, rate_per_s: float = 200.0, burst: float = 1000.0, mute_s: float = 1.0,
+                 max_addresses: int = 4096) -> None:
+        self.rate, self.burst, self.mute_s = float(rate_per_s), float(burst), float(mute_s)
+        self.max_addresses = max_addresses
+        self._tokens: dict[Any, tuple[float, float]] = {}  # addr -> (tokens, time)
+        self.muted: dict[Any, float] = {}  # addr -> until
+        self.dropped = 0
+
+    def is_muted(self, addr: Any, now: float) -> bool:
+        until = self.muted.get(addr)
+        if until is None:
+            return False
+        if now >= until:
+            del self.muted[addr]
+            self._tokens.pop(addr, None)
+            return False
+        self.dropped += 1
+        return True
+
+    def spend(self, addr: Any, now: float, n: int = 1) -> None:
+        """``n`` malformed messages from ``addr``."""
+        tok, t0 = self._tokens.get(addr, (self.burst, now))
+        tok = min(self.burst, tok + (now - t0) * self.rate) - n
+        if tok < 0:
+            self.muted[addr] = now + self.mute_s
+            self._tokens.pop(addr, None)
+            return
+        if len(self._tokens) >= self.max_addresses and addr not in self._tokens:
+            self._tokens.clear()  # a spray from many addresses: start counting afresh
+        self._tokens[addr] = (tok, now)
 
 
 class QueueSource:

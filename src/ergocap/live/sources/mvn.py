@@ -23,13 +23,13 @@ import socket
 import struct
 import time
 from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
 from ..types import SensorPacket
-from ._base import QueueSource
+from ._base import AddressBudget, QueueSource, WorkerGate
 
 __all__ = [
     "HEADER", "ITEM", "MVN_MAX_BYTES", "MVN_SEGMENTS", "MVN_TO_ERGOCAP", "DEFAULT_PORT", "MvnPose", "encode_pose", "decode_datagram",
@@ -254,71 +254,179 @@ class MvnAssembler:
         ``packets[b].quat``) so the pipeline validates them in one pass. Anything else is
         decoded datagram by datagram (and the second value is None).
         """
+        bursts = self.feed_bursts(datagrams, arrivals)
+        if len(bursts) == 1:
+            return bursts[0][0], bursts[0][1]
+        order: list[tuple[int, SensorPacket]] = [x for b in bursts for x in zip(b[2], b[0])]
+        order.sort(key=lambda x: x[0])
+        return [p for _, p in order], None
+
+    def feed_bursts(self, datagrams: Sequence[bytes], arrivals: Sequence[float]
+                    ) -> list[tuple[list[SensorPacket], NDArray[np.float64] | None, list[int]]]:
+        """Decode a burst as groups: ``(packets, stacked quaternions or None, datagram indices)``.
+
+        Whole-sample datagrams that share one segment-id layout (every datagram of every
+        suit of a tick, normally) form one group decoded with one ``frombuffer``; the
+        others — continuations, other layouts, garbage — are decoded one by one into a
+        last group, so that a stray datagram in a burst costs itself, not the whole
+        burst (it used to send every datagram of the burst down the slow path).
+        Within a group the order of arrival is kept; each worker's datagrams are in one
+        group unless it mixes layouts.
+        """
         n = len(datagrams)
         if n == 0:
-            return [], None
+            return [([], None, [])]
         hs, cap = HEADER.size, self.max_bytes
         unpack = HEADER.unpack_from
-        heads = []
-        n0 = -1
-        for d in datagrams:
-            if len(d) > cap or len(d) < hs:
-                heads = None
-                break
-            h = unpack(d)
-            # Only whole samples of one item count, with the size fields consistent.
-            if h[0] != b"MXTP02" or h[2] != LAST_DATAGRAM or (n0 >= 0 and h[3] != n0) or len(d) - hs < h[3] * ITEM.size \
-                    or h[10] not in (0, h[3] * ITEM.size):
-                heads = None
-                break
-            n0 = h[3]
-            heads.append(h)
-        if heads is None or n0 <= 0:
-            out = []
-            for d, a in zip(datagrams, arrivals):
-                pkt = self.feed(d, a)
-                if pkt is not None:
-                    out.append(pkt)
-            return out, None
-        width = hs + n0 * ITEM.size
-        body = b"".join(d[hs:width] for d in datagrams)
-        it = np.frombuffer(body, dtype=_ITEM_DT).reshape(n, n0)
-        ids = it["id"]
-        limits = np.array([max(h[6] + h[7] + h[8], len(MVN_SEGMENTS)) if h[6] + h[7] + h[8] else len(MVN_SEGMENTS)
-                           for h in heads])
-        id0 = ids[0]
-        if not ((ids == id0).all() and ((ids >= 1) & (ids <= limits[:, None])).all()
-                and np.unique(id0).size == id0.size):
-            out = []
-            for d, a in zip(datagrams, arrivals):
-                pkt = self.feed(d, a)
-                if pkt is not None:
-                    out.append(pkt)
-            return out, None
-        key = id0.tobytes()
-        sensors = self._tuples.get(key)
-        if sensors is None:
-            sensors = tuple(self._name(int(i)) for i in id0)
-            if len(self._tuples) < 256:
-                self._tuples[key] = sensors
-        quat = it["q"].astype(np.float64)
-        workers = self._workers
+        by_n: dict[int, list[int]] = {}
+        heads: list = [None] * n
+        slow: list[int] = []
+        for i, d in enumerate(datagrams):
+            if hs <= len(d) <= cap:
+                h = unpack(d)
+                # Only whole samples of one datagram count, with the size fields consistent.
+                if h[0] == b"MXTP02" and h[2] == LAST_DATAGRAM and h[3] > 0 and len(d) - hs >= h[3] * ITEM.size \
+                        and h[10] in (0, h[3] * ITEM.size):
+                    heads[i] = h
+                    by_n.setdefault(h[3], []).append(i)
+                    continue
+            slow.append(i)
         out = []
-        for b, h in enumerate(heads):
-            av = h[5]
-            wn = workers.get(av)
-            if wn is None:
-                wn = workers[av] = f"mvn{av}"
-            out.append(SensorPacket(wn, h[4] / 1000.0, arrivals[b], sensors, quat[b], counter=h[1], segment_level=True,
-                                    raw=datagrams[b]))
-        self.stats.received += n
-        return out, quat
+        for n0, idx in by_n.items():
+            width = hs + n0 * ITEM.size
+            body = b"".join(datagrams[i][hs:width] for i in idx)
+            it = np.frombuffer(body, dtype=_ITEM_DT).reshape(len(idx), n0)
+            ids = it["id"]
+            hd = [heads[i] for i in idx]
+            limits = np.array([max(h[6] + h[7] + h[8], len(MVN_SEGMENTS)) if h[6] + h[7] + h[8] else len(MVN_SEGMENTS)
+                               for h in hd])
+            in_range = ((ids >= 1) & (ids <= limits[:, None])).all(axis=1)
+            if (ids == ids[0]).all():
+                layouts = [np.arange(len(idx))] if in_range.all() else [np.flatnonzero(in_range)]
+                if not in_range.all():
+                    slow.extend(idx[j] for j in np.flatnonzero(~in_range))
+            else:  # several layouts (or a garbled one): one group per layout
+                key = np.ascontiguousarray(ids).view(np.dtype((np.void, 4 * n0))).ravel()
+                _, inv = np.unique(key, return_inverse=True)
+                layouts = [np.flatnonzero((inv == g) & in_range) for g in range(inv.max() + 1)]
+                slow.extend(idx[j] for j in np.flatnonzero(~in_range))
+            for rows in layouts:
+                if rows.size == 0:
+                    continue
+                id0 = ids[rows[0]]
+                if np.unique(id0).size != id0.size:  # a segment twice: malformed, the slow path counts it
+                    slow.extend(idx[j] for j in rows)
+                    continue
+                key0 = id0.tobytes()
+                sensors = self._tuples.get(key0)
+                if sensors is None:
+                    sensors = tuple(self._name(int(i)) for i in id0)
+                    if len(self._tuples) < 256:
+                        self._tuples[key0] = sensors
+                quat = it["q"][rows].astype(np.float64)
+                workers = self._workers
+                pk = []
+                for j in rows.tolist():
+                    h = hd[j]
+                    av = h[5]
+                    wn = workers.get(av)
+                    if wn is None:
+                        wn = workers[av] = f"mvn{av}"
+                    b = idx[j]
+                    pk.append(SensorPacket(wn, h[4] / 1000.0, arrivals[b], sensors, quat[len(pk)], counter=h[1],
+                                           segment_level=True, raw=datagrams[b]))
+                self.stats.received += len(pk)
+                out.append((pk, quat, [idx[j] for j in rows.tolist()]))
+        if slow:
+            slow.sort()
+            pk, where = [], []
+            for i in slow:
+                p = self.feed(datagrams[i], arrivals[i])
+                if p is not None:
+                    pk.append(p)
+                    where.append(i)
+            if pk:
+                out.append((pk, None, where))
+        out = [b for b in out if b[0]] or [([], None, [])]
+        return out
 
 
 #: ``SO_TIMESTAMPNS`` (Linux; Python's socket module does not name it): the kernel stamps
 #: each datagram with its arrival time (CLOCK_REALTIME, ns), read with ``recvmsg``.
 _SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
 _TIMESPEC = struct.Struct("@qq")
+#: ``SO_RXQ_OVFL`` (Linux): every datagram read carries the socket's drop counter (u32).
+_SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)
+_SO_ATTACH_FILTER = getattr(socket, "SO_ATTACH_FILTER", 26)
+
+
+def attach_mxtp02_filter(sock: socket.socket) -> bool:
+    """Attach a classic BPF socket filter that keeps only MXTP02 datagrams of consistent length.
+
+    The program sees the UDP header (8 bytes) before the payload; it passes a datagram
+    when its payload starts with ``MXTP02`` and is at least the 24-byte header plus
+    32 bytes per item the header counts. Returns False where socket filters are not
+    available (not Linux); the user-space checks then do all the work.
+    """
+    import ctypes
+    import sys
+
+    if not sys.platform.startswith("linux"):
+        return False
+    ld_w_abs, ld_h_abs, ld_b_abs, ld_len, ldx_len = 0x20, 0x28, 0x30, 0x80, 0x81
+    alu_mul_k, alu_add_k = 0x24, 0x04
+    jge_k, jeq_k, jgt_x, ret_k = 0x35, 0x15, 0x2D, 0x06
+    # Jump offsets count from the next instruction; instruction 12 drops, 11 accepts.
+    prog = [
+        (ld_len, 0, 0, 0),
+        (jge_k, 0, 10, 8 + HEADER.size),  # shorter than UDP + MVN headers: drop
+        (ld_w_abs, 0, 0, 8),
+        (jeq_k, 0, 8, 0x4D585450),  # "MXTP"
+        (ld_h_abs, 0, 0, 12),
+        (jeq_k, 0, 6, 0x3032),  # "02"
+        (ld_b_abs, 0, 0, 8 + 11),  # number of items
+        (alu_mul_k, 0, 0, ITEM.size),
+        (alu_add_k, 0, 0, 8 + HEADER.size),
+        (ldx_len, 0, 0, 0),
+        (jgt_x, 1, 0, 0),  # needed > length: drop
+        (ret_k, 0, 0, 0xFFFFFFFF),
+        (ret_k, 0, 0, 0),
+    ]
+
+    class _Insn(ctypes.Structure):
+        _fields_ = [("code", ctypes.c_uint16), ("jt", ctypes.c_uint8), ("jf", ctypes.c_uint8), ("k", ctypes.c_uint32)]
+
+    insns = (_Insn * len(prog))(*[_Insn(*x) for x in prog])
+    fprog = struct.pack("HL", len(prog), ctypes.addressof(insns))  # struct sock_fprog {len; filter*}
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, _SO_ATTACH_FILTER, fprog)  # the kernel copies the program
+    except OSError:
+        return False
+    return True
+
+
+def _inode(sock: socket.socket) -> int | None:
+    import os
+
+    try:
+        return os.fstat(sock.fileno()).st_ino
+    except OSError:
+        return None
+
+
+def proc_udp_drops(inode: int) -> int | None:
+    """The ``drops`` column of ``/proc/net/udp`` (and ``udp6``) for the socket with this inode."""
+    for name in ("/proc/net/udp", "/proc/net/udp6"):
+        try:
+            with open(name) as f:
+                next(f, None)
+                for line in f:
+                    parts = line.split()
+                    if len(parts) >= 13 and parts[9] == str(inode):
+                        return int(parts[12])
+        except (OSError, ValueError):
+            continue
+    return None
 
 
 class MvnUdpSource(QueueSource):
@@ -327,14 +435,26 @@ class MvnUdpSource(QueueSource):
     The socket is bound on construction (so ``port=0`` picks a free port, then read
     :attr:`port`) with a raised ``SO_RCVBUF``. It is read **on the event loop**
     (``loop.add_reader``): each time it is readable, every queued datagram is drained
-    and decoded in one pass (:meth:`MvnAssembler.feed_many`) and handed to the consumer
-    as one burst. A receive thread would compete with the event loop for the GIL and,
+    and decoded in one pass (:meth:`MvnAssembler.feed_bursts`) and handed to the consumer
+    as bursts. A receive thread would compete with the event loop for the GIL and,
     on a one-core deployment, for the core. Where the loop cannot watch sockets
     (Windows' proactor loop) a receive thread is used instead.
 
     Arrival times are the kernel's receive time stamps (``SO_TIMESTAMPNS``, Linux) mapped
     onto ``time.monotonic()``: the latency the service reports then includes the time a
     datagram waited in the socket buffer, not only the time after it was read.
+
+    Hostile traffic (issue 11) is stopped as early as possible:
+
+    - in the kernel, a socket filter (classic BPF, Linux) passes only datagrams that
+      start with ``MXTP02`` and are as long as their item count says: other bytes never
+      reach the socket buffer, so they cannot push valid datagrams out of it;
+    - a sender address whose datagrams keep failing to decode is muted for a second
+      (:class:`~ergocap.live.sources._base.AddressBudget`);
+    - new avatars must stream before they become workers, or be on the allow-list, and
+      there are at most ``max_avatars`` (:class:`~ergocap.live.sources._base.WorkerGate`);
+    - the kernel's drop counter of the socket (``/proc/net/udp``, or ``SO_RXQ_OVFL``) is
+      :meth:`kernel_drops`, on ``/metrics``.
 
     Parameters
     ----------
@@ -344,13 +464,24 @@ class MvnUdpSource(QueueSource):
         Address to bind; loopback unless told otherwise.
     rcvbuf_bytes : int
         Requested receive buffer (the kernel may cap it at ``net.core.rmem_max``).
+    avatars : sequence of int, optional
+        Allow-list of avatar ids (workers ``mvn<id>``); others are dropped.
+    max_avatars : int
+        Workers this source creates at most.
+    confirm_samples : int
+        Consecutive samples a new avatar must send before it becomes a worker (when no
+        allow-list is given); its first samples are released then, in order.
+    kernel_filter : bool
+        Attach the socket filter (Linux; ignored elsewhere).
     """
 
     name = "mvn-udp"
     #: Datagrams read per readable event at most (then the loop serves others again).
     MAX_BURST = 2048
 
-    def __init__(self, port: int = DEFAULT_PORT, host: str = "127.0.0.1", rcvbuf_bytes: int = 8 * 1024 * 1024) -> None:
+    def __init__(self, port: int = DEFAULT_PORT, host: str = "127.0.0.1", rcvbuf_bytes: int = 8 * 1024 * 1024,
+                 avatars: Sequence[int] | None = None, max_avatars: int = 32, confirm_samples: int = 3,
+                 kernel_filter: bool = True) -> None:
         super().__init__()
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -358,16 +489,44 @@ class MvnUdpSource(QueueSource):
         except OSError:
             pass
         self.rcvbuf_bytes = self._sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+        self.kernel_filter = kernel_filter and attach_mxtp02_filter(self._sock)
         self._sock.bind((host, port))
         self.host, self.port = self._sock.getsockname()[:2]
         self.assembler = MvnAssembler(self.stats)
+        allow = None if avatars is None else [f"mvn{int(a)}" for a in avatars]
+        self.gate = WorkerGate(self.stats, allow, max_avatars, confirm_samples)
+        self.budget = AddressBudget()
         self.kernel_timestamps = False
         try:
             self._sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
             self.kernel_timestamps = True
         except OSError:
             pass
+        self.kernel_overflow = False
+        try:
+            self._sock.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
+            self.kernel_overflow = True
+        except OSError:
+            pass
+        self._ovfl = 0  # the kernel's drop counter as of the last datagram read
+        self._inode = _inode(self._sock)
         self._reader = False
+
+    def kernel_drops(self) -> int | None:
+        """Datagrams the kernel dropped for this socket since it was opened: receive buffer
+        full, or refused by the socket filter (``/proc/net/udp``'s ``drops``, else the
+        ``SO_RXQ_OVFL`` count of the last read; None if neither is available)."""
+        d = proc_udp_drops(self._inode) if self._inode is not None else None
+        if d is None:
+            return self._ovfl if self.kernel_overflow else None
+        return max(d, self._ovfl)
+
+    def _deliver(self, pkts: list[SensorPacket], quat: Any) -> None:
+        through = self.gate.passes(pkts)
+        if through is None:
+            self._accept(pkts, quat)
+        elif through:
+            self._accept(through, None)
 
     # -- event-loop reader ----------------------------------------------------------------
     def _start(self) -> None:
@@ -385,38 +544,62 @@ class MvnUdpSource(QueueSource):
             super()._start()
 
     def _on_readable(self) -> None:
-        sock, asm = self._sock, self.assembler
+        sock, asm, budget = self._sock, self.assembler, self.budget
         bufsize = asm.max_bytes + 1  # one byte more than the cap: a full read means oversize
-        data, arr = [], []
-        anc = socket.CMSG_SPACE(_TIMESPEC.size) if self.kernel_timestamps else 0
+        data, arr, src = [], [], []
+        anc = (socket.CMSG_SPACE(_TIMESPEC.size) if self.kernel_timestamps else 0) + \
+              (socket.CMSG_SPACE(4) if self.kernel_overflow else 0)
         # Kernel stamps are wall-clock: map them onto the monotonic clock once per burst.
         now = time.monotonic()
         off = time.time() - now
+        muted = budget.muted
         try:
             for _ in range(self.MAX_BURST):
                 try:
-                    if anc:
-                        d, cm, _, _ = sock.recvmsg(bufsize, anc)
-                        a = now
-                        for lvl, typ, raw in cm:
-                            if lvl == socket.SOL_SOCKET and typ == _SO_TIMESTAMPNS and len(raw) >= _TIMESPEC.size:
-                                sec, ns = _TIMESPEC.unpack_from(raw)
-                                a = min(sec + ns * 1e-9 - off, now)
-                    else:
-                        d = sock.recv(bufsize)
-                        a = time.monotonic()
+                    d, cm, _, addr = sock.recvmsg(bufsize, anc)
                 except (BlockingIOError, InterruptedError):
                     break
+                if muted and budget.is_muted(addr, now):
+                    continue
+                a = now
+                for lvl, typ, raw in cm:
+                    if lvl == socket.SOL_SOCKET:
+                        if typ == _SO_TIMESTAMPNS and len(raw) >= _TIMESPEC.size:
+                            sec, ns = _TIMESPEC.unpack_from(raw)
+                            a = min(sec + ns * 1e-9 - off, now)
+                        elif typ == _SO_RXQ_OVFL and len(raw) >= 4:
+                            self._ovfl = struct.unpack_from("I", raw)[0]
                 data.append(d)
                 arr.append(a)
+                src.append(addr)
         except OSError:
             if self._closed:
                 return
             self.stats.extra["socket_errors"] = self.stats.extra.get("socket_errors", 0) + 1
+        if budget.dropped:
+            self.stats.extra["dropped_rate_limited"] = budget.dropped
         if data:
-            pkts, quat = asm.feed_many(data, arr)
-            if pkts:
-                self._accept(pkts, quat)
+            bad0 = self.stats.dropped_malformed + self.stats.dropped_oversize
+            bursts = asm.feed_bursts(data, arr)
+            bad = self.stats.dropped_malformed + self.stats.dropped_oversize - bad0
+            if bad:
+                self._charge(data, src, bursts, now)
+            for pkts, quat, _ in bursts:
+                if pkts:
+                    self._deliver(pkts, quat)
+
+    def _charge(self, data: list[bytes], src: list[Any], bursts: list, now: float) -> None:
+        """Charge the malformed datagrams of a burst to their senders' budgets."""
+        ok = set()
+        for _, _, idx in bursts:
+            ok.update(idx)
+        multi = {i for i, d in enumerate(data) if len(d) > 10 and d[:6] == b"MXTP02" and d[10] != LAST_DATAGRAM}
+        per: dict[Any, int] = {}
+        for i, addr in enumerate(src):
+            if i not in ok and i not in multi:  # continuation datagrams of a split sample are not garbage
+                per[addr] = per.get(addr, 0) + 1
+        for addr, k in per.items():
+            self.budget.spend(addr, now, k)
 
     # -- receive thread (loops that cannot watch sockets) -------------------------------------
     def _run(self) -> None:
@@ -437,7 +620,7 @@ class MvnUdpSource(QueueSource):
             pkt = asm.feed(data, time.monotonic())
             if pkt is not None:
                 batch.append(pkt)
-            self._push(batch)
+            self._push(self.gate.filter(batch))
 
     def _release(self) -> None:
         if self._reader and self._loop is not None:
