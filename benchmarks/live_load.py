@@ -76,7 +76,7 @@ async def _serve(n: int, seconds: float, port: int, suit: Path) -> dict:
     from ergocap.live.sources.mvn import MvnUdpSource
 
     src = MvnUdpSource(port)
-    svc = LiveService(ServiceSettings(suit=suit, source=f"mvn-udp:{port}", token="bench"), source=src)
+    svc = LiveService(ServiceSettings(suit=suit, source=f"mvn-udp:{port}", token="bench-token-0123456789"), source=src)
     svc.pipeline.config.rate_hz = RATE_HZ
     await svc.start()
     expected = n * int(seconds * RATE_HZ)

@@ -21,7 +21,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 EX = ROOT / "examples" / "upperlimb_imu_optical"
 BROWSER = Path(__file__).with_name("browser")
-TOKEN = "browser-token"
+TOKEN = "browser-token-for-the-test"
 
 
 def _chromium() -> str | None:

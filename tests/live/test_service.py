@@ -21,7 +21,7 @@ from ergocap.live.types import SensorPacket, SourceStats  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 EX = ROOT / "examples" / "upperlimb_imu_optical"
-TOKEN = "s3cret-token"
+TOKEN = "s3cret-token-for-the-tests"
 H = {"Authorization": f"Bearer {TOKEN}"}
 
 
@@ -82,6 +82,7 @@ def _settings(tmp_path, calibration=None, **kw):
     rules = tmp_path / "rules.toml"
     rules.write_text('[[rule]]\nid = "elbow_up"\nkind = "posture"\nangle = "right_elbow_flexion"\nabove_deg = 30\n'
                      'for_s = 0.1\n')
+    kw.setdefault("allowed_hosts", ("testserver",))  # the test client's Host
     return ServiceSettings(suit=EX / "suit.toml", source="test", calibration=calibration, token=TOKEN, rules=rules, **kw)
 
 
@@ -131,20 +132,23 @@ def test_token_health_metrics_and_websocket(tmp_path, calibration):
         assert w["calibrated"] and w["coverage"]["frames"] == 600
         assert w["exposure"]["right_elbow_flexion"]["covered_s"] == pytest.approx(600 / rec.rate_hz)
         assert c.get("/api/workers/nobody", headers=H).status_code == 404
-        alerts = c.get("/api/alerts", params={"token": TOKEN}).json()
+        assert c.get("/api/alerts", params={"token": TOKEN}).status_code == 401  # query tokens: the page only
+        alerts = c.get("/api/alerts", headers=H).json()
         assert any(a["rule"] == "elbow_up" and a["state"] == "raised" for a in alerts["recent"])
-        # The page and its files with the token as a query parameter.
+        # The page with the token as a query parameter: exchanged for the session cookie,
+        # and its files load by that cookie, with no token in any URL.
         page = c.get("/dashboard/", params={"token": TOKEN})
-        assert page.status_code == 200 and f"app.js?token={TOKEN}" in page.text and "__TOKEN__" not in page.text
+        assert page.status_code == 200 and "app.js" in page.text and "__TOKEN__" not in page.text
+        assert "?token=" not in page.text and page.history and page.history[0].status_code == 303
         assert "http://" not in page.text and "https://" not in page.text  # nothing from the network
-        js = c.get("/dashboard/app.js", params={"token": TOKEN})
+        js = c.get("/dashboard/app.js")
         assert js.status_code == 200 and "https://" not in js.text
-        assert c.get("/dashboard/..%2Fservice.py", params={"token": TOKEN}).status_code == 404
-        # WebSocket: refused without the token; with it, hello then frames and warnings.
+        assert c.get("/dashboard/..%2Fservice.py").status_code == 404
+        # WebSocket: refused without the cookie or header; with the page's cookie, hello then frames and warnings.
         with pytest.raises(Exception):
-            with c.websocket_connect("/ws") as ws:
+            with TestClient(app).websocket_connect(f"/ws?token={TOKEN}") as ws:
                 ws.receive_text()
-        with c.websocket_connect(f"/ws?token={TOKEN}") as ws:
+        with c.websocket_connect("/ws") as ws:
             hello = json.loads(ws.receive_text())
             assert hello["type"] == "hello" and "right_elbow_flexion" in hello["model"]["angle_names"]
             assert hello["model"]["bones"] and hello["model"]["zones"]

@@ -9,7 +9,7 @@ from typing import Optional
 
 import typer
 
-from ._common import console, errors
+from ._common import console, errors, fail, warn
 from .main import app
 
 
@@ -30,7 +30,8 @@ def serve(
     record: Optional[Path] = typer.Option(None, "--record", help="Folder of the append-only recording of everything received."),
     host: str = typer.Option("127.0.0.1", "--host", help="Address to bind (loopback unless told otherwise)."),
     port: int = typer.Option(8000, "--port", help="HTTP port."),
-    token: Optional[str] = typer.Option(None, "--token", help="Bearer token (default $ERGOCAP_TOKEN, else a random one, printed)."),
+    token: Optional[str] = typer.Option(None, "--token", help="Bearer token (visible in the process list: prefer --token-file or $ERGOCAP_TOKEN; at least 16 characters)."),
+    token_file: Optional[Path] = typer.Option(None, "--token-file", help="File whose first line is the bearer token."),
     rules: Optional[Path] = typer.Option(None, "--rules", help="Warning rules, TOML or JSON."),
     config: Optional[Path] = typer.Option(None, "--config", help="Pipeline settings and posture zones, TOML or JSON."),
     mqtt: Optional[str] = typer.Option(None, "--mqtt", help="HOST:PORT of an MQTT broker for the warnings."),
@@ -42,17 +43,23 @@ def serve(
     """Serve live monitoring: stream in, same stages as the batch path, dashboard and warnings out."""
     from ..service import ServiceSettings, create_app
 
-    tok = token or os.environ.get("ERGOCAP_TOKEN")
+    if token is not None and token_file is not None:
+        fail("give --token or --token-file, not both")
+    given = token is not None or token_file is not None or os.environ.get("ERGOCAP_TOKEN") is not None
     settings = ServiceSettings(suit=suit, source=source, calibration=calibration, record=record, host=host, port=port,
-                               token=tok, rules=rules, pipeline_config=config, mqtt=mqtt, mqtt_prefix=mqtt_prefix,
-                               lsl_markers=lsl_markers, height_m=height_m, ft=ft)
+                               token=token, token_file=token_file, rules=rules, pipeline_config=config, mqtt=mqtt,
+                               mqtt_prefix=mqtt_prefix, lsl_markers=lsl_markers, height_m=height_m, ft=ft)
     with errors():
+        settings.resolved_token()  # a blank or short token is refused before anything starts
         application = create_app(settings)
+    if token is not None:
+        warn("--token is visible to every user of this machine in the process list; prefer --token-file or "
+             "$ERGOCAP_TOKEN")
     if not _is_loopback(host):
         console.print(f"[yellow]warning:[/] binding to {host}: the service is reachable from other machines "
                       "(every endpoint but /health needs the token)")
     url = f"http://{host if ':' not in host else '[' + host + ']'}:{port}/dashboard/"
-    console.print(f"dashboard: {url}?token={settings.token}" if not tok else f"dashboard: {url}?token=<your token>")
+    console.print(f"dashboard: {url}?token={settings.token}" if not given else f"dashboard: {url}?token=<your token>")
     import uvicorn
 
     uvicorn.run(application, host=host, port=port, log_level="warning", ws_max_size=settings.max_request_bytes)

@@ -4,8 +4,23 @@
 :func:`create_app`; tests build the settings (and may inject a source object)
 themselves. Routes only read and steer :class:`~ergocap.service.live_service.LiveService`.
 
-Endpoints (all but ``GET /health`` need ``Authorization: Bearer <token>`` or, for the
-browser page, ``?token=<token>``; 401 otherwise):
+Authentication (401 otherwise, on every endpoint but ``GET /health``):
+
+- ``Authorization: Bearer <token>`` on any request;
+- ``?token=<token>`` on the dashboard page only (``GET /`` and ``GET /dashboard/``): it
+  is exchanged for a session cookie (HttpOnly, SameSite=Strict) and the browser is sent
+  on to the page without the token in its address; never accepted on ``/metrics``, the
+  API, the WebSocket or a POST;
+- the session cookie on GET requests and the WebSocket (a POST needs the header, which
+  the page's script sends: a cross-site form cannot);
+- the WebSocket also refuses a page of another origin (``Origin``) and, bound to
+  loopback, a ``Host`` that is not a loopback name (DNS rebinding).
+
+Request bodies are limited while they stream in (``max_request_bytes``): a declared
+``Content-Length`` above it is refused before anything is read, a chunked body once it
+passes it.
+
+Endpoints:
 
 - ``GET /health`` — ``{"status": "ok"}``
 - ``GET /metrics`` — Prometheus text
@@ -21,6 +36,9 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import hashlib
+import hmac
+import ipaddress
 import json
 import secrets
 from pathlib import Path
@@ -71,20 +89,57 @@ def create_app(settings: ServiceSettings, source: Source | None = None, service:
     app = FastAPI(title="ergocap live", lifespan=lifespan, docs_url=None, redoc_url=None, openapi_url=None)
     app.state.service = svc
     token = svc.token
+    # The cookie carries a value derived from the token, not the token: it opens the page,
+    # the GET API and the WebSocket, never a POST.
+    session = hmac.new(token.encode(), b"ergocap-dashboard-session", hashlib.sha256).hexdigest()
+    limit = settings.max_request_bytes
+    app.add_middleware(_BodyLimit, limit=limit)
 
     def _ok(given: str | None) -> bool:
         return bool(given) and secrets.compare_digest(given.encode(), token.encode())
 
+    def _bearer(headers: Any) -> str | None:
+        h = headers.get("authorization", "")
+        return h[7:].strip() if h[:7].lower() == "bearer " else None
+
+    def _cookie_ok(cookies: Any) -> bool:
+        c = cookies.get(COOKIE)
+        return bool(c) and secrets.compare_digest(c.encode(), session.encode())
+
+    def _deny() -> HTTPException:
+        return HTTPException(401, "missing or wrong token", headers={"WWW-Authenticate": "Bearer"})
+
     async def auth(request: Request) -> None:
-        h = request.headers.get("authorization", "")
-        given = h[7:].strip() if h[:7].lower() == "bearer " else request.query_params.get("token")
-        if not _ok(given):
-            raise HTTPException(401, "missing or wrong token", headers={"WWW-Authenticate": "Bearer"})
+        """GET: the bearer header or the session cookie."""
+        if _ok(_bearer(request.headers)) or (request.method in ("GET", "HEAD") and _cookie_ok(request.cookies)):
+            return
+        raise _deny()
+
+    async def auth_post(request: Request) -> None:
+        """POST: the bearer header only (a cross-site form cannot send it)."""
+        if not _ok(_bearer(request.headers)):
+            raise _deny()
+
+    def _page_auth(request: Request) -> str:
+        """The dashboard page: header, cookie, or ``?token=`` (then exchanged for the cookie)."""
+        if _ok(_bearer(request.headers)) or _cookie_ok(request.cookies):
+            return "ok"
+        if _ok(request.query_params.get("token")):
+            return "exchange"
+        raise _deny()
+
+    def _with_cookie(resp: Response) -> Response:
+        resp.set_cookie(COOKIE, session, httponly=True, samesite="strict", path="/")
+        return resp
 
     async def body_json(request: Request) -> dict[str, Any]:
-        raw = await request.body()
-        if len(raw) > settings.max_request_bytes:
-            raise HTTPException(413, f"request body above {settings.max_request_bytes} bytes")
+        parts, n = [], 0
+        async for chunk in request.stream():  # streamed: a huge body stops at the limit, unread
+            n += len(chunk)
+            if n > limit:
+                raise HTTPException(413, f"request body above {limit} bytes")
+            parts.append(chunk)
+        raw = b"".join(parts)
         if not raw:
             return {}
         try:
@@ -96,6 +151,7 @@ def create_app(settings: ServiceSettings, source: Source | None = None, service:
         return d
 
     guard = [Depends(auth)]
+    guard_post = [Depends(auth_post)]
 
     @app.get("/health")
     async def health() -> dict[str, Any]:
@@ -106,16 +162,24 @@ def create_app(settings: ServiceSettings, source: Source | None = None, service:
     async def metrics() -> Response:
         return PlainTextResponse(svc.metrics_text(), media_type="text/plain; version=0.0.4")
 
-    @app.get("/", dependencies=guard)
-    async def root() -> Response:
-        return RedirectResponse(f"/dashboard/?token={quote(token)}")
+    @app.get("/")
+    async def root(request: Request) -> Response:
+        how = _page_auth(request)
+        resp = RedirectResponse("/dashboard/", status_code=303)
+        return _with_cookie(resp) if how == "exchange" or _ok(_bearer(request.headers)) else resp
 
-    @app.get("/dashboard/", dependencies=guard)
-    async def dashboard_index() -> Response:
-        # The page's own requests carry the token as a query parameter; it is the service's
+    @app.get("/dashboard/")
+    async def dashboard_index(request: Request) -> Response:
+        if _page_auth(request) == "exchange":
+            # The token leaves the address bar (and the history): the cookie carries on.
+            return _with_cookie(RedirectResponse("/dashboard/", status_code=303))
+        # The page's script calls the API with the token in a header; its files and the
+        # WebSocket go by the cookie, so the token is in no URL. It is the service's own
         # token (already checked), URL-quoted, so nothing from the request is echoed.
-        html = (DASHBOARD_DIR / "index.html").read_text().replace("__TOKEN__", quote(token, safe=""))
-        return HTMLResponse(html, headers={"Cache-Control": "no-store"})
+        html = (DASHBOARD_DIR / "index.html").read_text()
+        html = html.replace("?token=__TOKEN__", "").replace("__TOKEN__", quote(token, safe=""))
+        resp = HTMLResponse(html, headers={"Cache-Control": "no-store", "Referrer-Policy": "no-referrer"})
+        return _with_cookie(resp) if _ok(_bearer(request.headers)) else resp
 
     @app.get("/dashboard/{name}", dependencies=guard)
     async def dashboard_file(name: str) -> Response:
@@ -172,7 +236,7 @@ def create_app(settings: ServiceSettings, source: Source | None = None, service:
         s = svc.calibrations.get(name)
         return jsonable(s.status()) if s is not None else {"worker": name, "steps": [], "done": False}
 
-    @app.post("/api/workers/{name}/calibration/start", dependencies=guard)
+    @app.post("/api/workers/{name}/calibration/start", dependencies=guard_post)
     async def cal_start(name: str, request: Request) -> dict[str, Any]:
         _worker(name)
         body = await body_json(request)
@@ -183,7 +247,7 @@ def create_app(settings: ServiceSettings, source: Source | None = None, service:
         svc.calibrations[name] = CalibrationSession(svc.pipeline, name, steps)
         return svc.calibrations[name].status()
 
-    @app.post("/api/workers/{name}/calibration/capture/{step}", dependencies=guard)
+    @app.post("/api/workers/{name}/calibration/capture/{step}", dependencies=guard_post)
     async def cal_capture(name: str, step: str) -> dict[str, Any]:
         s = _session(name)
         try:
@@ -192,7 +256,7 @@ def create_app(settings: ServiceSettings, source: Source | None = None, service:
             raise HTTPException(422, str(e)) from None
         return s.status()
 
-    @app.post("/api/workers/{name}/calibration/stop", dependencies=guard)
+    @app.post("/api/workers/{name}/calibration/stop", dependencies=guard_post)
     async def cal_stop(name: str) -> dict[str, Any]:
         s = _session(name)
         try:
@@ -201,7 +265,7 @@ def create_app(settings: ServiceSettings, source: Source | None = None, service:
             raise HTTPException(409, str(e)) from None
         return s.status()
 
-    @app.post("/api/workers/{name}/calibration/finish", dependencies=guard)
+    @app.post("/api/workers/{name}/calibration/finish", dependencies=guard_post)
     async def cal_finish(name: str) -> Response:
         s = _session(name)
         try:
@@ -218,7 +282,7 @@ def create_app(settings: ServiceSettings, source: Source | None = None, service:
             cal.save(Path(settings.record) / f"calibration_{name}.json")
         return JSONResponse(jsonable(s.status()))
 
-    @app.post("/api/workers/{name}/calibration/cancel", dependencies=guard)
+    @app.post("/api/workers/{name}/calibration/cancel", dependencies=guard_post)
     async def cal_cancel(name: str) -> dict[str, Any]:
         s = svc.calibrations.pop(name, None)
         if s is not None and s.current is not None:
@@ -226,15 +290,40 @@ def create_app(settings: ServiceSettings, source: Source | None = None, service:
         return {"worker": name, "cancelled": s is not None}
 
     # -- WebSocket --------------------------------------------------------------------------------
+    allowed_hosts = settings.allowed_hosts
+    if allowed_hosts is None and _is_loopback(settings.host):
+        allowed_hosts = ("localhost", "127.0.0.1", "::1", "[::1]", settings.host)
+
+    def _host_ok(host: str) -> bool:
+        if allowed_hosts is None or not host:
+            return True
+        name = host.rsplit(":", 1)[0] if not host.endswith("]") else host
+        return host in allowed_hosts or name in allowed_hosts or name.strip("[]") in allowed_hosts
+
+    def _origin_ok(origin: str | None, host: str) -> bool:
+        if origin is None:
+            return True  # not a browser page (a browser always sends Origin on a WebSocket)
+        if origin in settings.allowed_origins:
+            return True
+        return origin in (f"http://{host}", f"https://{host}")
+
+    async def _refuse(websocket: WebSocket, status: int, why: str) -> None:
+        try:  # an HTTP answer to the handshake where the server supports it (uvicorn does)
+            await websocket.send_denial_response(PlainTextResponse(why, status_code=status))
+        except Exception:
+            await websocket.close(code=1008)  # else a refused handshake (HTTP 403)
+
     @app.websocket("/ws")
     async def ws(websocket: WebSocket) -> None:
-        h = websocket.headers.get("authorization", "")
-        given = h[7:].strip() if h[:7].lower() == "bearer " else websocket.query_params.get("token")
-        if not _ok(given):
-            try:  # an HTTP 401 answer to the handshake where the server supports it (uvicorn does)
-                await websocket.send_denial_response(PlainTextResponse("missing or wrong token", status_code=401))
-            except Exception:
-                await websocket.close(code=1008)  # else a refused handshake (HTTP 403)
+        host = websocket.headers.get("host", "")
+        if not _host_ok(host):
+            await _refuse(websocket, 403, f"Host {host!r} not accepted")
+            return
+        if not _origin_ok(websocket.headers.get("origin"), host):
+            await _refuse(websocket, 403, "cross-origin WebSocket refused")
+            return
+        if not (_ok(_bearer(websocket.headers)) or _cookie_ok(websocket.cookies)):
+            await _refuse(websocket, 401, "missing or wrong token")
             return
         await websocket.accept()
         await websocket.send_text(json.dumps({"type": "hello", "model": svc.model_info(),
@@ -252,3 +341,41 @@ def create_app(settings: ServiceSettings, source: Source | None = None, service:
             svc.clients.discard(websocket)
 
     return app
+
+
+#: The dashboard's session cookie.
+COOKIE = "ergocap_session"
+
+
+def _is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+class _BodyLimit:
+    """ASGI middleware: a request whose ``Content-Length`` is above ``limit`` gets 413 before
+    any of its body is read (bodies without one are limited where they are read)."""
+
+    def __init__(self, app: Any, limit: int) -> None:
+        self.app = app
+        self.limit = limit
+
+    async def __call__(self, scope: dict, receive: Any, send: Any) -> None:
+        if scope["type"] == "http":
+            for k, v in scope.get("headers", ()):
+                if k == b"content-length":
+                    try:
+                        n = int(v)
+                    except ValueError:
+                        n = -1
+                    if n < 0 or n > self.limit:
+                        resp = PlainTextResponse(f"request body above {self.limit} bytes" if n > 0 else
+                                                 "bad Content-Length", status_code=413 if n > 0 else 400,
+                                                 headers={"Connection": "close"})
+                        await resp(scope, receive, send)
+                        return
+        await self.app(scope, receive, send)

@@ -85,6 +85,22 @@ def metrics_text(svc: Any) -> str:
         "unknown_sensor": st.dropped_unknown_sensor, "source_oversize": src_drop["oversize"],
         "source_malformed": src_drop["malformed"], "source_unknown_sensor": src_drop["unknown_sensor"]})
     counter("ergocap_packets_total", "Packets handed to the pipeline.", st.packets)
+    counter("ergocap_counter_events_total",
+            "Worker counter events: sender restarts (new epochs), wrap-arounds, implausible counters dropped.",
+            {"restart": st.counter_resets, "wrap": st.counter_wraps, "rejected": st.counter_rejected}, label="event")
+    counter("ergocap_workers_refused_total", "Packets of workers refused, by reason (pipeline and source).", {
+        "not_allowed": st.dropped_unknown_worker + (ss.extra.get("dropped_unknown_worker", 0) if ss else 0),
+        "limit": st.dropped_worker_limit + (ss.extra.get("dropped_worker_limit", 0) if ss else 0),
+        "unconfirmed": ss.extra.get("dropped_unconfirmed_worker", 0) if ss else 0})
+    counter("ergocap_source_rate_limited_total",
+            "Datagrams dropped unread from senders whose messages kept failing to decode.",
+            ss.extra.get("dropped_rate_limited", 0) if ss else 0)
+    kd = getattr(svc.source, "kernel_drops", None)
+    drops = kd() if callable(kd) else None
+    if drops is not None:
+        counter("ergocap_source_kernel_drops_total",
+                "Datagrams the kernel dropped for the source's socket: receive buffer full, or refused by its "
+                "socket filter (not MXTP02).", drops)
     counter("ergocap_source_received_total", "Messages the source received.", ss.received if ss is not None else 0)
     counter("ergocap_frames_lost_total", "Frames never received (counter gaps), as of now.", st.frames_lost)
     counter("ergocap_frames_late_total", "Frames received out of order and still processed.", st.frames_late)

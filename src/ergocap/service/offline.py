@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import asyncio
 import math
+import secrets
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -191,7 +192,8 @@ def run_offline(pipeline: Pipeline, recording: Recording, wrench: WrenchSeries |
     if pipeline.calibration is None:
         raise UsageError("--live needs a body calibration (--calibration)")
     ws = read_wrench_csv(wrench) if isinstance(wrench, (str, Path)) else wrench
-    settings = ServiceSettings(suit=pipeline.suit.path or Path(pipeline.suit.name), source="offline", token="offline-run",
+    settings = ServiceSettings(suit=pipeline.suit.path or Path(pipeline.suit.name), source="offline",
+                               token="offline-" + secrets.token_hex(12),  # no HTTP here; a token all the same
                                rules=Path(rules) if rules is not None else None, collect=True)
     holder: dict[str, Any] = {}
     per_frame = resample_wrench(ws, recording.time_s).wrench if ws is not None else None

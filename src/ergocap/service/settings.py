@@ -8,7 +8,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-__all__ = ["ServiceSettings"]
+from ..errors import ConfigError
+
+__all__ = ["ServiceSettings", "MIN_TOKEN_CHARS", "check_token"]
 
 
 @dataclass
@@ -28,7 +30,17 @@ class ServiceSettings:
     host, port : str, int
         Loopback unless told otherwise.
     token : str, optional
-        Bearer token; ``ERGOCAP_TOKEN`` when None; a random one is made (and logged) if neither.
+        Bearer token (at least :data:`MIN_TOKEN_CHARS` characters, no spaces); else read
+        from ``token_file``, else ``ERGOCAP_TOKEN``; a random one is made if none is given.
+    token_file : Path, optional
+        File holding the token (its first line): keeps it out of the process list.
+    allowed_origins : tuple of str
+        Origins (``https://host:port``) whose pages may open the WebSocket besides the
+        service's own; a browser page of any other origin is refused.
+    allowed_hosts : tuple of str, optional
+        ``Host`` header values the WebSocket accepts (``host`` or ``host:port``); by
+        default the loopback names when bound to loopback (a DNS-rebinding page then
+        cannot reach it), anything otherwise.
     rules : Path, optional
         Warning rules (TOML/JSON); default :data:`~ergocap.live.alerts.DEFAULT_RULES`.
     pipeline_config : Path, optional
@@ -62,6 +74,9 @@ class ServiceSettings:
     host: str = "127.0.0.1"
     port: int = 8000
     token: str | None = None
+    token_file: Path | None = None
+    allowed_origins: tuple[str, ...] = ()
+    allowed_hosts: tuple[str, ...] | None = None
     rules: Path | None = None
     pipeline_config: Path | None = None
     mqtt: str | None = None
@@ -76,7 +91,47 @@ class ServiceSettings:
     extra: dict[str, Any] = field(default_factory=dict)
 
     def resolved_token(self) -> str:
-        """The token in force (argument, then ``ERGOCAP_TOKEN``, then a random one, kept)."""
-        if not self.token:
-            self.token = os.environ.get("ERGOCAP_TOKEN") or secrets.token_urlsafe(18)
+        """The token in force: the argument, else ``token_file``, else ``ERGOCAP_TOKEN``, else a
+        random one (kept).
+
+        Raises
+        ------
+        ConfigError
+            A given token that is blank, shorter than :data:`MIN_TOKEN_CHARS`, or holds
+            spaces or control characters; an unreadable token file.
+        """
+        if self.token is not None:
+            self.token = check_token(self.token, "--token")
+            return self.token
+        if self.token_file is not None:
+            try:
+                text = Path(self.token_file).read_text(encoding="utf-8")
+            except (OSError, UnicodeDecodeError) as e:
+                raise ConfigError(f"token file {self.token_file}: cannot read: {e}") from None
+            lines = text.splitlines()
+            self.token = check_token(lines[0] if lines else "", f"token file {self.token_file}")
+            return self.token
+        env = os.environ.get("ERGOCAP_TOKEN")
+        if env is not None:
+            self.token = check_token(env, "ERGOCAP_TOKEN")
+            return self.token
+        self.token = secrets.token_urlsafe(24)
         return self.token
+
+
+#: Shortest token accepted: a guessable token is no authentication.
+MIN_TOKEN_CHARS = 16
+
+
+def check_token(token: str, where: str) -> str:
+    """The token if it can authenticate, else :class:`~ergocap.errors.ConfigError` naming ``where``."""
+    t = token.strip()
+    if not t:
+        raise ConfigError(f"{where}: the token is empty; give at least {MIN_TOKEN_CHARS} characters")
+    if len(t) < MIN_TOKEN_CHARS:
+        raise ConfigError(f"{where}: the token has {len(t)} characters; at least {MIN_TOKEN_CHARS} are needed")
+    if any(c.isspace() or ord(c) < 32 or ord(c) == 127 for c in t):
+        raise ConfigError(f"{where}: the token holds spaces or control characters")
+    if t != token:
+        raise ConfigError(f"{where}: the token starts or ends with spaces")
+    return t

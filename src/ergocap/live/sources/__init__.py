@@ -5,7 +5,10 @@
 =====================  ==============================================================
 ``replay:PATH[@SPEED]``  :class:`ReplaySource` — a take (anything ``read_trial`` reads) or a
                        live recording folder; SPEED 1 (default), 10, ``max``
-``mvn-udp:[HOST:]PORT``  :class:`MvnUdpSource` — Xsens MVN network stream (MXTP02)
+``mvn-udp:[HOST:]PORT``  :class:`MvnUdpSource` — Xsens MVN network stream (MXTP02); options
+                       ``avatars=0,1,4-6`` (allow-list), ``max_avatars=32``, ``confirm=3``
+                       (samples a new avatar streams before it is a worker), ``filter=0``
+                       (no kernel socket filter)
 ``motion-sdk:HOST:PORT`` :class:`MotionSdkSource` — Motion Shadow, Configurable service
 ``lsl:NAME``           :class:`LslSource` — a Lab Streaming Layer stream by name
 ``sim:N_WORKERS``      :class:`SimSource` — simulated 17-IMU suits at exactly 100 Hz
@@ -71,6 +74,23 @@ def _port(spec: str, text: str) -> int:
     return p
 
 
+def _id_list(text: str) -> list[int]:
+    """``"0,1,4-6"`` → ``[0, 1, 4, 5, 6]`` (avatar ids, 0-255)."""
+    out: list[int] = []
+    for part in text.replace(";", ",").split(","):
+        part = part.strip()
+        if not part:
+            continue
+        a, dash, b = part.partition("-")
+        lo, hi = int(a), int(b) if dash else int(a)
+        if not 0 <= lo <= hi <= 255:
+            raise ValueError(f"avatar ids {part!r}: expected 0-255")
+        out.extend(range(lo, hi + 1))
+    if not out:
+        raise ValueError("avatars: no id given")
+    return out
+
+
 def parse_source(spec: str, suit_format: str | None = None) -> Source:
     """Build the source a ``--source`` string names.
 
@@ -125,7 +145,21 @@ def parse_source(spec: str, suit_format: str | None = None) -> Source:
         from .mvn import MvnUdpSource
 
         host, _, port = rest.rpartition(":")
-        src = MvnUdpSource(_port(spec, port), host=host or "127.0.0.1")
+        kw = {}
+        try:
+            if "avatars" in opts:
+                kw["avatars"] = _id_list(opts.pop("avatars"))
+            if "max_avatars" in opts:
+                kw["max_avatars"] = int(opts.pop("max_avatars"))
+            if "confirm" in opts:
+                kw["confirm_samples"] = int(opts.pop("confirm"))
+            if "filter" in opts:
+                kw["kernel_filter"] = opts.pop("filter") not in ("0", "false", "no")
+        except ValueError as e:
+            raise _fail(spec, f"bad option value ({e})") from None
+        if kw.get("max_avatars", 1) < 1 or kw.get("confirm_samples", 1) < 1:
+            raise _fail(spec, "max_avatars and confirm must be at least 1")
+        src = MvnUdpSource(_port(spec, port), host=host or "127.0.0.1", **kw)
     elif kind == "motion-sdk":
         host, sep, port = rest.rpartition(":")
         if not sep or not host:

@@ -205,9 +205,13 @@
   }
 
   // ---------------------------------------------------------------- connection
+  // Auth (issue 11): the WebSocket goes by the page's session cookie, never a token in its URL.
+  function wsUrl() {
+    return `${location.protocol === "https:" ? "wss:" : "ws:"}//${location.host}/ws`;
+  }
+
   function connect() {
-    const proto = location.protocol === "https:" ? "wss:" : "ws:";
-    const ws = new WebSocket(`${proto}//${location.host}/ws?token=${encodeURIComponent(TOKEN)}`);
+    const ws = new WebSocket(wsUrl());
     state.ws = ws;
     ws.onopen = () => { state.connected = true; $("#conn").textContent = "live"; $("#conn").className = "pill on"; };
     ws.onclose = () => {
