@@ -1,3 +1,3 @@
-from .cli.main import app
+from .cli.main import main
 
-app()
+main()  # the console script's entry: an ErgocapError or OSError that escapes a command is one line

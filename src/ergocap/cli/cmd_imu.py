@@ -24,7 +24,7 @@ from rich.table import Table
 
 from ..io.recording import Recording
 from ..errors import ErgocapError
-from ._common import console
+from ._common import console, errors
 from ._common import fail as _fail
 from .main import app
 
@@ -47,8 +47,8 @@ def read_imu_input(path: Path, rate_hz: Optional[float] = None, acc_unit: str = 
     if suffix == ".csv":
         from ..imu_calibration.session import read_session_csv
 
-        with path.open() as f:
-            header = f.readline()
+        with path.open(errors="replace") as f:  # a binary file: the trial reader says what it is not
+            header = f.readline(65536)
         if "acc_x" in header and "gyr_x" in header:
             return read_session_csv(path, rate_hz=rate_hz, acc_unit=acc_unit, gyr_unit=gyr_unit, mag_unit=mag_unit)
     from ..io import read_trial
@@ -80,9 +80,10 @@ def calibrate_static_cmd(
         res = calibrate_static(rec, sec, g=g)
     except ErgocapError as e:
         _fail(str(e), e.exit_code)
-    output.parent.mkdir(parents=True, exist_ok=True)
     res.calibration.sources[0]["command"] = "ergocap calibrate-imu static"
-    res.calibration.save(output)
+    with errors():  # an output that is a folder or cannot be written: one line, exit 2
+        output.parent.mkdir(parents=True, exist_ok=True)
+        res.calibration.save(output)
     t = Table(title=f"static IMU calibration → {output}")
     for c in ("section", "samples", f"|a| raw ({acc_unit})", "|a| after (m/s²)", "rotation raw °", "rotation after °"):
         t.add_column(c)
@@ -116,8 +117,9 @@ def calibrate_magnetometer_cmd(
             cal = ImuCalibration.load(merge).merged(cal)
     except ErgocapError as e:
         _fail(str(e), e.exit_code)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    cal.save(output)
+    with errors():
+        output.parent.mkdir(parents=True, exist_ok=True)
+        cal.save(output)
     t = Table(title=f"magnetometer calibration → {output}")
     for c in ("sensor", "samples", "|m| mean", "|m| SD before", "|m| SD after", "field strength", "coverage"):
         t.add_column(c)
@@ -145,15 +147,16 @@ def apply_imu_calibration_cmd(
         out = cal.apply(rec)
     except ErgocapError as e:
         _fail(str(e), e.exit_code)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    if output.suffix == ".parquet":
-        from ..io import write_recording_parquet
+    if output.suffix != ".parquet" and len(out.sensor_ids) != 1:
+        _fail(f"CSV output holds one sensor; the recording has {len(out.sensor_ids)}: write .parquet")
+    with errors():  # an output that is a folder or cannot be written: one line, exit 2
+        output.parent.mkdir(parents=True, exist_ok=True)
+        if output.suffix == ".parquet":
+            from ..io import write_recording_parquet
 
-        write_recording_parquet(output, out)
-    else:
-        if len(out.sensor_ids) != 1:
-            _fail(f"CSV output holds one sensor; the recording has {len(out.sensor_ids)}: write .parquet")
-        _write_imu_csv(output, out)
+            write_recording_parquet(output, out)
+        else:
+            _write_imu_csv(output, out)
     console.print(f"{out.n_samples} samples calibrated ({', '.join(out.source['imu_calibration'][out.sensor_ids[0]])}) → {output}")
 
 
@@ -199,13 +202,14 @@ def fuse_cmd(
         _fail(str(e), e.exit_code)
     if len(res.recording.sensor_ids) != 1:
         _fail(f"the CSV output holds one sensor; the input has {len(res.recording.sensor_ids)}")
-    output.parent.mkdir(parents=True, exist_ok=True)
     q = res.recording.quat[:, 0]
-    np.savetxt(output, np.column_stack([res.recording.time_s, q]), delimiter=",", header="time_s,qw,qx,qy,qz",
-               comments="", fmt="%.9g")
-    if flags is not None:
-        np.savetxt(flags, np.column_stack([res.recording.time_s, res.mag_disturbed[:, 0], res.rest[:, 0]]).astype(float),
-                   delimiter=",", header="time_s,mag_disturbed,rest", comments="", fmt="%.9g")
+    with errors():  # an output that is a folder or cannot be written: one line, exit 2
+        output.parent.mkdir(parents=True, exist_ok=True)
+        np.savetxt(output, np.column_stack([res.recording.time_s, q]), delimiter=",", header="time_s,qw,qx,qy,qz",
+                   comments="", fmt="%.9g")
+        if flags is not None:
+            np.savetxt(flags, np.column_stack([res.recording.time_s, res.mag_disturbed[:, 0], res.rest[:, 0]]).astype(float),
+                       delimiter=",", header="time_s,mag_disturbed,rest", comments="", fmt="%.9g")
     dist = float(res.mag_disturbed.mean()) if mode == "9d" else 0.0
     console.print(f"{rec.n_samples} samples fused ({mode}, {'offline' if offline else 'online'} VQF) → {output}"
                   + (f"; magnetic disturbance flagged on {100 * dist:.1f} % of samples" if mode == "9d" else ""))

@@ -13,7 +13,7 @@ from typing import Optional
 import typer
 
 from ..errors import ErgocapError
-from ._common import console
+from ._common import console, errors
 from ._common import fail as _fail
 from .main import app
 
@@ -197,8 +197,9 @@ def export_recording(
         _fail(str(e), e.exit_code)
     if output.suffix != ".parquet":
         _fail(f"-o {output}: expected a .parquet file")
-    output.parent.mkdir(parents=True, exist_ok=True)
-    write_recording_parquet(output, r)
+    with errors():  # an output that is a folder or cannot be written: one line, exit 2
+        output.parent.mkdir(parents=True, exist_ok=True)
+        write_recording_parquet(output, r)
     gaps = int((~r.valid).sum())
     console.print(
         f"worker {r.source['worker']}: {r.n_samples} samples × {len(r.sensor_ids)} sensors at {r.rate_hz:.1f} Hz → {output}"

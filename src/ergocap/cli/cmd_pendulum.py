@@ -29,7 +29,7 @@ from ..imu_calibration.pendulum_identify import identify_pendulum, read_angles_c
 from ..io.recording import InputError
 from .cmd_imu import imu_app
 from ..errors import ErgocapError
-from ._common import console
+from ._common import console, errors
 from ._common import fail as _fail
 from .main import app
 
@@ -112,17 +112,18 @@ def simulate_cmd(
                          cfg.initial_angle_rad, encoder_counts_per_rev=encoder_cpr, encoder_noise_rad=encoder_noise_rad,
                          rng=np.random.default_rng(seed))
     tr = sim.trial
-    output.parent.mkdir(parents=True, exist_ok=True)
-    M = np.column_stack([tr.time_s, tr.angle_rad, tr.acc_raw, tr.gyr_raw])
-    header = "time_s,angle_rad,acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z"
-    np.savetxt(output, M, delimiter=",", header=header, comments="", fmt=["%.4f", "%.7f"] + ["%d"] * 6)
-    truth_path = output.with_suffix(".truth.json")
-    truth_path.write_text(json.dumps({
-        "axis": axis, "release_s": lead_in_s, "rho": rho, "eta_Nms": eta_Nms, "zg_m": zg_m,
-        "mounting_error_deg": np.degrees(err).tolist(), "known": cfg.to_dict(),
-        "encoder_counts_per_rev": encoder_cpr, "encoder_noise_rad": encoder_noise_rad,
-        "accelerometer": A.to_dict(), "gyroscope": G.to_dict(),
-    }, indent=2))
+    with errors():  # an output that is a folder or cannot be written: one line, exit 2
+        output.parent.mkdir(parents=True, exist_ok=True)
+        M = np.column_stack([tr.time_s, tr.angle_rad, tr.acc_raw, tr.gyr_raw])
+        header = "time_s,angle_rad,acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z"
+        np.savetxt(output, M, delimiter=",", header=header, comments="", fmt=["%.4f", "%.7f"] + ["%d"] * 6)
+        truth_path = output.with_suffix(".truth.json")
+        truth_path.write_text(json.dumps({
+            "axis": axis, "release_s": lead_in_s, "rho": rho, "eta_Nms": eta_Nms, "zg_m": zg_m,
+            "mounting_error_deg": np.degrees(err).tolist(), "known": cfg.to_dict(),
+            "encoder_counts_per_rev": encoder_cpr, "encoder_noise_rad": encoder_noise_rad,
+            "accelerometer": A.to_dict(), "gyroscope": G.to_dict(),
+        }, indent=2))
     console.print(f"{tr.time_s.size} samples ({axis} mounting) → {output}; truth → {truth_path}")
 
 
@@ -135,12 +136,13 @@ def simulate_static_cmd(
     A = SensorErrorModel(**THESIS_ACCELEROMETER, unit="m/s^2", raw_unit="LSB")
     G = SensorErrorModel(**THESIS_GYROSCOPE, unit="rad/s", raw_unit="LSB")
     rec, sections = simulate_static_session(A, G, rng=np.random.default_rng(seed))
-    output.parent.mkdir(parents=True, exist_ok=True)
-    M = np.column_stack([rec.time_s, rec.acc[:, 0], rec.gyr[:, 0]])
-    np.savetxt(output, M, delimiter=",", header="time_s,acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z", comments="",
-               fmt=["%.4f"] + ["%d"] * 6)
-    sec_path = output.with_suffix(".sections.json")
-    sec_path.write_text(json.dumps({k: {"start": a, "end": b} for k, (a, b) in sections.items()}, indent=2))
+    with errors():  # an output that is a folder or cannot be written: one line, exit 2
+        output.parent.mkdir(parents=True, exist_ok=True)
+        M = np.column_stack([rec.time_s, rec.acc[:, 0], rec.gyr[:, 0]])
+        np.savetxt(output, M, delimiter=",", header="time_s,acc_x,acc_y,acc_z,gyr_x,gyr_y,gyr_z", comments="",
+                   fmt=["%.4f"] + ["%d"] * 6)
+        sec_path = output.with_suffix(".sections.json")
+        sec_path.write_text(json.dumps({k: {"start": a, "end": b} for k, (a, b) in sections.items()}, indent=2))
     console.print(f"{rec.n_samples} samples → {output}; sections → {sec_path}")
 
 
@@ -158,9 +160,10 @@ def identify_cmd(
     except ErgocapError as e:
         _fail(str(e), e.exit_code)
     d = res.to_dict() | {"source": str(angles)}
-    if json_out is not None:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(d, indent=2))
+    with errors():  # an output that is a folder or cannot be written: one line, exit 2
+        if json_out is not None:
+            json_out.parent.mkdir(parents=True, exist_ok=True)
+            json_out.write_text(json.dumps(d, indent=2))
     tab = Table(title=f"pendulum identification ({angles.name}, {res.n_samples} samples, {res.duration_s:.1f} s)")
     for c in ("parameter", "value", "std. uncertainty"):
         tab.add_column(c)
@@ -255,8 +258,9 @@ def calibrate_pendulum_cmd(
     src = {"trials": [str(x_trial), str(y_trial), str(z_trial)], "pendulum": ident,
            "imu_distance_m": cfg.imu_distance_m, "window_s": window_s, "first_guess": guess}
     cal = out.calibration(sensor_id, src)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    cal.save(output)
+    with errors():  # an output that is a folder or cannot be written: one line, exit 2
+        output.parent.mkdir(parents=True, exist_ok=True)
+        cal.save(output)
     tab = Table(title=f"pendulum calibration → {output}")
     for c in ("instrument", "k (LSB/unit)", "b (LSB)", "θyz θzy θzx (mrad)"):
         tab.add_column(c)
