@@ -1,0 +1,219 @@
+"""Hostile traffic on a live MVN UDP service (issue 11), end to end over loopback.
+
+Two real suits stream; then, in separate runs:
+
+- **the counter-wrap datagram**: one well-formed MXTP02 datagram for avatar 0 with the
+  counter 2³²−1 (it added 4,294,958,095 lost frames and shifted the export by 497 days);
+- **a sender restart** within its first 2,000 frames: avatar 1's counter returns to 0
+  (every new frame used to be dropped as a duplicate);
+- **a garbage flood**: random bytes, well-formed datagrams of avatars that do not stream,
+  counters far from the stream, exact replays of real datagrams.
+
+Each run must leave every real worker's record complete and its figures right: the
+frames, the lost count, the posture-exposure counts and the running OCRA equal a clean
+run of the same samples; the recording read back is exactly the samples sent; no
+worker is made of garbage.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import random
+import struct
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from ergocap.io.live_recording import read_live_recording_trial
+from ergocap.live.sources import mvn
+from ergocap.live.sources.sim import SimSource
+from ergocap.live.types import SourceStats
+from ergocap.pipeline import Pipeline
+from ergocap.service import LiveService, ServiceSettings
+
+N = 700  # samples per real suit
+RATE = 100.0
+
+
+@pytest.fixture(scope="module")
+def suit(tmp_path_factory):
+    from ergocap.body.model import FULL_SUIT
+
+    p = tmp_path_factory.mktemp("suit") / "sim_suit.toml"
+    p.write_text('name = "sim17"\necs = "ENU"\n[vcs]\nsegment = "pelvis"\n[segments]\n'
+                 + "".join(f'{s} = "{s}"\n' for s in FULL_SUIT))
+    return p
+
+
+def _datagrams(counters: dict[int, list[int]]) -> dict[int, list[bytes]]:
+    """Real datagrams: avatar -> one per sample k = 0..N-1, with the given counter for each."""
+    sim = SimSource(2, rate_hz=RATE)
+    out = {}
+    for av, cs in counters.items():
+        dg = []
+        for k, c in enumerate(cs):
+            p = sim.make_packet(av, k, 0.0)
+            ids = [mvn.segment_id(s) for s in p.sensors]
+            dg += mvn.encode_pose(c, int(round(k * 1000 / RATE)), av, ids, p.quat)
+        out[av] = dg
+    return out
+
+
+def _reference(suit, real: dict[int, list[bytes]]):
+    """A clean run of the same samples (every counter in order, no fault), frame by frame."""
+    pl = Pipeline.from_files(suit).live()
+    pl.config.rate_hz = RATE
+    asm = mvn.MvnAssembler(SourceStats())
+    clean = {}
+    for av, dgs in real.items():
+        clean[av] = [asm.feed(d, 0.0) for d in dgs]
+    for k in range(N):
+        for av in sorted(clean):
+            p = clean[av][k]
+            p.counter = k  # the clean stream counts straight on
+            pl.ingest(p)
+        pl.flush()
+    pl.finish_stages()
+    return pl
+
+
+async def _serve(suit, record, plan, settle_s=1.0):
+    src = mvn.MvnUdpSource(0)
+    svc = LiveService(ServiceSettings(suit=suit, source="test", token="hostile-test-token-0123", record=record),
+                      source=src)
+    svc.pipeline.config.rate_hz = RATE
+    await svc.start()
+    done = threading.Event()
+    th = threading.Thread(target=plan, args=(src.port, done), daemon=True)
+    th.start()
+    while not done.is_set():
+        await asyncio.sleep(0.05)
+    t_end = time.monotonic() + 20
+    while time.monotonic() < t_end and svc.pipeline.stats.frames < 2 * N:
+        await asyncio.sleep(0.05)
+    await asyncio.sleep(settle_s)
+    await svc.stop()  # drains, finishes the stages, closes the recording
+    return svc, src
+
+
+def _paced(tx, items, per_s=3000.0):
+    t0 = time.perf_counter()
+    for i, d in enumerate(items):
+        dt = t0 + i / per_s - time.perf_counter()
+        if dt > 0:
+            time.sleep(dt)
+        tx.send_raw(d)
+
+
+def _check(svc, ref, record, real):
+    live = svc.pipeline
+    assert set(live.workers) == {"mvn0", "mvn1"}, list(live.workers)  # no worker made of garbage
+    for w in ("mvn0", "mvn1"):
+        a, b = live.workers[w], ref.workers[w]
+        assert a.frames == N and a.frames_lost == 0, (w, a.frames, a.frames_lost)
+        ea, eb = a.exposure(), b.exposure()
+        np.testing.assert_array_equal(ea.zone_frames, eb.zone_frames)
+        np.testing.assert_array_equal(ea.covered_frames, eb.covered_frames)
+        np.testing.assert_array_equal(ea.uncovered_frames, eb.uncovered_frames)
+        for side in ("right", "left"):
+            pa, pb = a.ocra[side]["posture"], b.ocra[side]["posture"]
+            assert pa["multiplier"] == pytest.approx(pb["multiplier"], abs=1e-12), (w, side)
+            assert pa["shares"] == pb["shares"]
+    # The recording holds what was received; read back, each worker is exactly the samples sent.
+    for av, w in ((0, "mvn0"), (1, "mvn1")):
+        rec = read_live_recording_trial(record, worker=w)
+        assert rec.n_samples == N and rec.valid.all()
+        sent = np.stack([np.frombuffer(d, dtype=mvn._ITEM_DT, offset=24)["q"].astype(float) for d in real[av]])
+        np.testing.assert_allclose(rec.quat, sent / np.linalg.norm(sent, axis=-1, keepdims=True), atol=1e-15)
+        assert rec.time_s[-1] == pytest.approx((N - 1) / RATE)
+
+
+def test_counter_wrap_datagram_and_sender_restart(suit, tmp_path):
+    half = N // 2
+    real = _datagrams({0: list(range(N)), 1: list(range(half)) + list(range(N - half))})  # avatar 1 restarts at 0
+    wrap = mvn.encode_pose(2**32 - 1, 1234, 0, [mvn.segment_id("pelvis")], np.array([[1.0, 0, 0, 0]]))[0]
+
+    def plan(port, done):
+        tx = mvn.MvnSender(port)
+        order = []
+        for k in range(N):
+            order += [real[0][k], real[1][k]]
+            if k == 300:
+                order.append(wrap)  # one datagram, mid-stream
+        _paced(tx, order)
+        tx.close()
+        done.set()
+
+    svc, src = asyncio.run(_serve(suit, tmp_path / "rec", plan))
+    st = svc.pipeline.stats
+    assert st.counter_rejected == 1 and st.counter_resets == 1, st
+    _check(svc, _reference(suit, real), tmp_path / "rec", real)
+    rec0 = read_live_recording_trial(tmp_path / "rec", worker="mvn0")
+    assert rec0.source["counter_rejected"] == 1  # the batch reader drops it the same way
+    assert read_live_recording_trial(tmp_path / "rec", worker="mvn1").source["epochs"] == 1
+
+
+def test_garbage_flood_costs_no_valid_data(suit, tmp_path):
+    real = _datagrams({0: list(range(N)), 1: list(range(N))})
+    rng = random.Random(11)
+
+    def garbage(i: int, sent: list[bytes]) -> bytes:
+        r = rng.random()
+        if r < 0.75:  # bytes that are not MVN at all (the kernel filter drops them)
+            return bytes(rng.randrange(256) for _ in range(rng.choice((4, 30, 300, 600))))
+        if r < 0.85:  # well-formed samples of avatars that do not stream
+            return mvn.encode_pose(rng.randrange(2**32), 0, rng.randrange(2, 256), [1, 2],
+                                   np.array([[1.0, 0, 0, 0], [0.0, 1, 0, 0]]))[0]
+        if r < 0.93:  # an exact replay of a real datagram already sent (picked when it goes)
+            return b"REPLAY"
+        av = rng.randrange(2)  # a real avatar with a counter far from its stream
+        return mvn.encode_pose(rng.randrange(10**6, 2**32), 0, av, [1], np.array([[1.0, 0, 0, 0]]))[0]
+
+    order = [d for k in range(N) for d in (real[0][k], real[1][k])]
+    pool = [garbage(i, []) for i in range(3000)]
+
+    def plan(port, done):
+        tx, junk = mvn.MvnSender(port), mvn.MvnSender(port)
+        sent: list[bytes] = []
+        stop = threading.Event()
+        n_junk = [0]
+
+        def flood():  # as fast as a thread can send, beside the real suits
+            i = 0
+            while not stop.is_set():
+                d = pool[i % len(pool)]
+                if d == b"REPLAY":
+                    if not sent:
+                        i += 1
+                        continue
+                    d = sent[(i * 7919) % len(sent)]
+                junk.send_raw(d)
+                i += 1
+                n_junk[0] = i
+
+        fl = threading.Thread(target=flood, daemon=True)
+        fl.start()
+        t0 = time.perf_counter()
+        for i, d in enumerate(order):
+            dt = t0 + i / 2000.0 - time.perf_counter()
+            if dt > 0:
+                time.sleep(dt)
+            tx.send_raw(d)
+            sent.append(d)
+        stop.set()
+        fl.join()
+        plan.n_junk = n_junk[0]
+        tx.close()
+        junk.close()
+        done.set()
+
+    svc, src = asyncio.run(_serve(suit, tmp_path / "rec", plan))
+    assert plan.n_junk > 5000, plan.n_junk
+    _check(svc, _reference(suit, real), tmp_path / "rec", real)
+    st, ss = svc.pipeline.stats, src.stats
+    assert st.dropped_duplicate > 0 and st.counter_rejected > 0  # replays and far counters: seen and dropped
+    assert ss.extra.get("dropped_unconfirmed_worker", 0) + src.gate.holding > 0
+    text = svc.metrics_text()
+    assert "ergocap_source_kernel_drops_total" in text and 'ergocap_workers_refused_total{reason="unconfirmed"}' in text
