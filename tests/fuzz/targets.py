@@ -360,6 +360,97 @@ def _imu_cal_seeds() -> dict[str, dict[str, bytes]]:
     return {"imu": _single("imu.json", json.dumps(cal.to_dict(), indent=1).encode())}
 
 
+_SEP = b"\n--datagram--\n"
+
+
+@lru_cache(maxsize=None)
+def _mvn_seeds() -> dict[str, dict[str, bytes]]:
+    from ergocap.live.sources import mvn
+    from ergocap.live.sources.sim import SimSource
+
+    sim = SimSource(2)
+    dgs = []
+    for k in range(6):
+        for w in range(2):
+            p = sim.make_packet(w, k, 0.0)
+            dgs += mvn.encode_pose(k, 10 * k, w, [mvn.segment_id(x) for x in p.sensors], p.quat,
+                                   max_items=44 if k != 3 else 8)  # one sample split over datagrams
+    return {"mvn": _single("burst.dg", _SEP.join(dgs))}
+
+
+_ENGINE: dict[str, Any] = {}
+
+
+def _engine():
+    """One live engine per worker process: every case's packets go into the same long session."""
+    if "pl" not in _ENGINE:
+        from ergocap.body.model import FULL_SUIT
+        from ergocap.io.suit import Suit
+        from ergocap.pipeline import Pipeline
+
+        suit = Suit("sim17", {s: s for s in FULL_SUIT}, vcs_segment="pelvis")
+        _ENGINE["pl"] = Pipeline.create(suit).live()
+    return _ENGINE["pl"]
+
+
+def read_mvn_burst(path: Path) -> Any:
+    """Datagrams -> the MVN decoder (burst and one by one) -> the live engine; nothing may raise."""
+    from ergocap.live.sources import mvn
+    from ergocap.live.sources._base import WorkerGate
+    from ergocap.live.types import SourceStats
+
+    dgs = path.read_bytes().split(_SEP)
+    st = SourceStats()
+    asm = mvn.MvnAssembler(st)
+    gate = WorkerGate(st, None, 32, 1)
+    pl = _engine()
+    for pkts, quat, _ in asm.feed_bursts(dgs, [0.0] * len(dgs)):
+        through = gate.passes(pkts)
+        pl.ingest_many(pkts if through is None else through, quat if through is None else None)
+    for d in dgs:
+        p = mvn.MvnAssembler(st).feed(d, 0.0)
+        if p is not None:
+            pl.ingest(p)
+    pl.flush()
+    return pl
+
+
+def read_motion_sdk(path: Path) -> Any:
+    """A Configurable payload -> the Motion SDK decoder -> the live engine; nothing may raise."""
+    from ergocap.live.sources.motion_sdk import MotionSdkSource
+
+    src = _ENGINE.setdefault("msdk", MotionSdkSource("127.0.0.1", 9, names={i: s for i, s in enumerate(
+        ("pelvis", "chest", "head", "right_upper_arm"))}))
+    p = src._decode(path.read_bytes(), 0.0)
+    pl = _engine()
+    if p is not None:
+        pl.ingest(p)
+        pl.flush()
+    return pl
+
+
+@lru_cache(maxsize=None)
+def _msdk_seeds() -> dict[str, dict[str, bytes]]:
+    from ergocap.live.sources.motion_sdk import encode_configurable
+
+    rng = np.random.default_rng(4)
+    q = rng.normal(size=(4, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    elems = {i: np.concatenate([q[i], rng.normal(size=3), rng.normal(size=3)]) for i in range(4)}
+    return {"configurable": _single("frame.msdk", encode_configurable(elems))}
+
+
+def check_engine(pl: Any, size: int) -> str | None:
+    if len(pl.workers) > pl.config.max_workers:
+        return f"{len(pl.workers)} workers, above max_workers"
+    for w in pl.workers.values():
+        if not 0 <= w.frames_lost < 10_000_000:
+            return f"worker {w.name}: frames_lost {w.frames_lost}"
+        if w.frames < 0 or len(w.partials) > 10_000:
+            return f"worker {w.name}: {w.frames} frames, {len(w.partials)} partial frames"
+    return None
+
+
 def _files(*paths: Path) -> Callable[[], dict[str, dict[str, bytes]]]:
     @lru_cache(maxsize=None)
     def seeds() -> dict[str, dict[str, bytes]]:
@@ -449,6 +540,8 @@ def _targets() -> dict[str, Target]:
         Target("alert_rules", load_rules, _text_seed("rules.toml", _RULES), check_rules, {".toml": "toml"}),
         Target("live_config", LiveConfig.load, _text_seed("live.toml", _LIVE_CONFIG), check_live_config,
                {".toml": "toml"}),
+        Target("mvn_datagrams_to_engine", read_mvn_burst, _mvn_seeds, check_engine),
+        Target("motion_sdk_to_engine", read_motion_sdk, _msdk_seeds, check_engine),
     ]
     return {t.name: t for t in ts}
 
