@@ -76,6 +76,13 @@ def main() -> None:
     out = sys.stdout
     with tempfile.TemporaryDirectory(prefix="ergocap-fuzz-") as d:
         root = Path(d) / "case"
+        # Warm up before the clock runs: seeds, lazy imports (pyarrow, the live engine) and the
+        # first call of every reader, so that a case's time is the reader's, not the setup's.
+        for t in TARGETS.values():
+            try:
+                run_case(t, build_case(t, 0, seed), root)
+            except Exception:  # noqa: BLE001 - the case itself is run (and judged) later
+                pass
         out.write(json.dumps({"ready": True}) + "\n")
         out.flush()
         for line in sys.stdin:

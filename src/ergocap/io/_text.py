@@ -60,8 +60,8 @@ def open_text(path: str | Path) -> IO[str]:
     return io.TextIOWrapper(raw, encoding="utf-8", errors="replace", newline=None)
 
 
-def read_bytes(path: str | Path, limit: int = MAX_TEXT_BYTES) -> bytes:
-    """The bytes of a (possibly gzipped) file, at most ``limit`` of them.
+def read_bytes(path: str | Path, limit: int | None = None) -> bytes:
+    """The bytes of a (possibly gzipped) file, at most ``limit`` of them (default :data:`MAX_TEXT_BYTES`).
 
     Raises
     ------
@@ -69,6 +69,7 @@ def read_bytes(path: str | Path, limit: int = MAX_TEXT_BYTES) -> bytes:
         Missing or unreadable file, a damaged gzip stream, or more than ``limit`` bytes.
     """
     path = Path(path)
+    limit = MAX_TEXT_BYTES if limit is None else limit
     if not path.is_file():
         raise InputError(f"{path}: no such file")
     try:

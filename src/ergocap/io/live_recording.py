@@ -76,9 +76,10 @@ def frame_record(payload: bytes) -> bytes:
 
 
 def _exact_f32(*arrays: np.ndarray | None) -> bool:
-    for a in arrays:
-        if a is not None and not np.array_equal(a.astype(np.float32).astype(np.float64), a, equal_nan=True):
-            return False
+    with np.errstate(over="ignore"):  # 1e300 does not fit float32: stored as float64, as received
+        for a in arrays:
+            if a is not None and not np.array_equal(a.astype(np.float32).astype(np.float64), a, equal_nan=True):
+                return False
     return True
 
 
