@@ -405,6 +405,15 @@ def attach_mxtp02_filter(sock: socket.socket) -> bool:
     return True
 
 
+def _set_flag(sock: socket.socket, option: int) -> bool:
+    """Turn a SOL_SOCKET flag on; False where the system does not have it."""
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, option, 1)
+        return True
+    except OSError:
+        return False
+
+
 def _inode(sock: socket.socket) -> int | None:
     import os
 
@@ -496,18 +505,8 @@ class MvnUdpSource(QueueSource):
         allow = None if avatars is None else [f"mvn{int(a)}" for a in avatars]
         self.gate = WorkerGate(self.stats, allow, max_avatars, confirm_samples)
         self.budget = AddressBudget()
-        self.kernel_timestamps = False
-        try:
-            self._sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
-            self.kernel_timestamps = True
-        except OSError:
-            pass
-        self.kernel_overflow = False
-        try:
-            self._sock.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
-            self.kernel_overflow = True
-        except OSError:
-            pass
+        self.kernel_timestamps = _set_flag(self._sock, _SO_TIMESTAMPNS)
+        self.kernel_overflow = _set_flag(self._sock, _SO_RXQ_OVFL)
         self._ovfl = 0  # the kernel's drop counter as of the last datagram read
         self._inode = _inode(self._sock)
         self._reader = False
