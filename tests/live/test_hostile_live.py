@@ -217,3 +217,53 @@ def test_garbage_flood_costs_no_valid_data(suit, tmp_path):
     assert ss.extra.get("dropped_unconfirmed_worker", 0) + src.gate.holding > 0
     text = svc.metrics_text()
     assert "ergocap_source_kernel_drops_total" in text and 'ergocap_workers_refused_total{reason="unconfirmed"}' in text
+
+
+def test_memory_per_worker_and_workers_are_bounded(suit):
+    """Hours of hostile packets for one admitted worker (random counters near and far, random
+    sensor subsets, NaN and huge quaternions, repeats) and thousands of would-be workers: the
+    engine's memory stops growing, and the worker bound holds."""
+    import tracemalloc
+
+    from ergocap.io.packets import SensorPacket
+    from ergocap.live.config import LiveConfig
+
+    pl = Pipeline.from_files(suit, live_config=None).live()
+    pl.config.max_workers = 8
+    pl.config.max_gap_spans = 50  # the span lists fill to their bound within the warm-up
+    segs = list(pl.segments)
+    rng = np.random.default_rng(2)
+
+    def burst(n, base):
+        out = []
+        for i in range(n):
+            k = rng.integers(1, len(segs) + 1)
+            names = tuple(rng.choice(segs, size=k, replace=False))
+            q = rng.normal(size=(k, 4))
+            q[rng.random(k) < 0.1] = np.nan
+            q[rng.random(k) < 0.05] *= 1e300
+            c = int(base + i + rng.choice([0, 0, 0, -3, 5, 10**6, -(10**6), 2**32 - 1]))
+            worker = "mvn0" if rng.random() < 0.9 else f"fake{rng.integers(10**6)}"
+            out.append(SensorPacket(worker, c / 100.0, 0.0, names, q, counter=c, segment_level=True))
+        return out
+
+    def run(n, base):
+        for j, p in enumerate(burst(n, base)):
+            pl.ingest(p)
+            if j % 200 == 199:
+                pl.flush()
+        pl.flush()
+
+    run(8_000, 0)
+    tracemalloc.start()
+    run(4_000, 8_000)
+    a = tracemalloc.get_traced_memory()[0]
+    run(16_000, 12_000)
+    b = tracemalloc.get_traced_memory()[0]
+    tracemalloc.stop()
+    assert len(pl.workers) <= 8 and pl.stats.dropped_worker_limit > 0
+    assert b - a < 1_000_000, f"{(b - a) / 1e6:.2f} MB more after 16,000 more hostile packets"
+    w = pl.workers["mvn0"]
+    assert len(w.partials) <= pl.config.assembly_frames + 2 and len(w.gap_spans) <= pl.config.max_gap_spans
+    assert len(w.missing) <= pl.config.late_frames + 1 and w.counters.holding <= w.counters.max_held
+    assert isinstance(LiveConfig().max_workers, int)

@@ -60,6 +60,9 @@ ScoreStage = Callable[[Sequence[WorkerState], Sequence[FrameResult], Array, Sequ
 _RAW = ("acc", "gyr", "mag")
 #: Longest worker name accepted (a name is a dictionary key, a JSON field and a topic).
 MAX_WORKER_NAME = 128
+#: A live calibration window keeps at most this many frames (ten minutes at 100 Hz; a
+#: calibration pose lasts seconds): a capture left running cannot grow without bound.
+MAX_CAPTURE_FRAMES = 60_000
 
 
 def identity_calibration(segments: Sequence[str], body_frame: str = "BCS") -> BodyCalibration:
@@ -650,7 +653,7 @@ class LivePipeline:
                 st.frames_late += 1
             elif w.last is None or f.counter >= w.last.counter:
                 w.last = f
-            if w.capture is not None and not f.late:
+            if w.capture is not None and not f.late and len(w.capture) < MAX_CAPTURE_FRAMES:
                 w.capture.append(f)
         st.frames += len(ready)
         now = self.clock()

@@ -130,8 +130,16 @@ class Recorder:
         self._open_part()
 
     # -- producer side ----------------------------------------------------------------
+    #: Stream schemas remembered at most: a stream of packets that each name other sensors
+    #: (garbage) must not grow the recorder without bound; past it, the ids start again and
+    #: every stream is declared anew before its next packet (the reader takes the latest).
+    MAX_STREAMS = 4096
+
     def _stream_id(self, key: tuple, batch: list[bytes]) -> int:
         sid = self._schemas.get(key)
+        if sid is None and len(self._schemas) >= self.MAX_STREAMS:
+            self._schemas.clear()
+            self._declared = set()
         if sid is None:
             sid = len(self._schemas)
             self._schemas[key] = sid
