@@ -57,8 +57,8 @@ from ergocap.validation.upperlimb import (  # noqa: E402
     trial_lag,
 )
 
-SEGMENTS = ("chest", "right_upper_arm", "right_forearm", "right_hand")
-KIND = {"chest": "chest", "right_upper_arm": "upper_arm", "right_forearm": "forearm", "right_hand": "hand"}
+from _heading_eval import KIND, SEGMENTS  # noqa: E402  (one definition of the suit's segments)
+
 EVAL_TRIALS = tuple(range(11, 19))
 CAL_TRIALS = (1, 2, 3, 4, 5)
 #: Functional trial per movement. Trial 06 is named eFlexCali but its optical record
@@ -176,16 +176,11 @@ def oracle_angles(trial, lag, X: dict) -> dict[str, np.ndarray]:
 
 def triad_normals(trial, lag) -> dict[str, tuple[np.ndarray, float]]:
     """Normal of each marker triad (ST, UA, LA, HA) in its IMU's frame, and the hand-eye RMS."""
-    m = trial.markers.marker
-    from ergocap.rotations import from_matrix
+    from _heading_eval import triad_orientation
+
     out = {}
     for cl, s in (("ST", "chest"), ("UA", "right_upper_arm"), ("LA", "right_forearm"), ("HA", "right_hand")):
-        p1, p2, p3 = m(cl + "1"), m(cl + "2"), m(cl + "3")
-        x = (p2 - p1) / np.linalg.norm(p2 - p1, axis=1, keepdims=True)
-        n = np.cross(p2 - p1, p3 - p1)
-        n /= np.linalg.norm(n, axis=1, keepdims=True)
-        B = from_matrix(np.stack([x, np.cross(n, x), n], -1))
-        h = hand_eye(imu_on_optical(trial, lag, s), B, 1.0 / trial.optical.rate_hz)
+        h = hand_eye(imu_on_optical(trial, lag, s), triad_orientation(trial, cl), 1.0 / trial.optical.rate_hz)
         out[cl] = (rotate(h.q_TRF_BCS, [0.0, 0.0, 1.0]), h.rms_rad)
     return out
 
@@ -389,7 +384,10 @@ def run(write: bool = True) -> dict:
     t0 = time.perf_counter()
     numbers = sorted(set(CAL_TRIALS) | set(EVAL_TRIALS) | {6, 7, 8, 9, 10})
     trials = {n: load_trial(DATA, n) for n in numbers}
-    s_default, s_plain = suit(), suit(vcs_heading=None)
+    s_file = suit()  # with the example's [heading] stage: the heading sections below
+    # The Table 6 variants are defined in the DOTs' own frames (or explicitly re-fused):
+    # their calibrations name no heading method of their own.
+    s_default, s_plain = replace(s_file, heading={}), replace(suit(vcs_heading=None), heading={})
     body = build_body_model(list(s_plain.segments), height_m=float(s_plain.subject.get("height_m", 1.75)))
 
     # 1. Time alignment (calibration-free).
@@ -508,6 +506,14 @@ def run(write: bool = True) -> dict:
                     f"{z_elev:.1f}° above the horizontal by its own fusion. ergocap's `vcs.heading = \"elbow_flexion\"` "
                     f"correction on the same data is {'—' if hc is None else f'{hc:+.1f}°'}.",
     }
+    # 4. The heading stage (ergocap.heading): one default configuration, chosen on 01-10, scored on 11-18.
+    from _heading_eval import heading_part
+
+    h_sections, h_figures = heading_part(trials, lags, s_file, s_plain, body)
+    sections.update(h_sections)
+    sections["command"] = ("```\npython benchmarks/validate_upperlimb.py\n```\n\n"
+                           f"Last run: {time.strftime('%Y-%m-%d')}, {time.perf_counter() - t0:.0f} s, data "
+                           f"`{DATA.relative_to(DATA.parents[2]) if len(DATA.parents) > 2 else DATA}`.")
     for k, val in sections.items():
         print(f"\n## {k}\n{val}")
     if write:
@@ -520,7 +526,7 @@ def run(write: bool = True) -> dict:
             text = replace_section(text, k, val)
         DOC.write_text(text)
         print(f"\nwrote {DOC} and {IMG}/validation_*.png")
-    return {"best": best, "results": res, "lags": lags}
+    return {"best": best, "results": res, "lags": lags, "heading": h_figures}
 
 
 def main(argv: list[str] | None = None) -> int:

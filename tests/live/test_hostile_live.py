@@ -256,9 +256,9 @@ def test_memory_per_worker_and_workers_are_bounded(suit):
 
     run(8_000, 0)
     tracemalloc.start()
-    run(4_000, 8_000)
+    run(16_000, 8_000)  # the bounded structures fill (caches, windows, per-worker stages)
     a = tracemalloc.get_traced_memory()[0]
-    run(16_000, 12_000)
+    run(16_000, 24_000)
     b = tracemalloc.get_traced_memory()[0]
     tracemalloc.stop()
     assert len(pl.workers) <= 8 and pl.stats.dropped_worker_limit > 0

@@ -12,14 +12,20 @@ form (:class:`HeadingStream`: one update over a block of frames with explicit st
 that the live pipeline runs frame by frame; for a causal method the batch form **is**
 the stream over the whole recording, so live equals batch by construction:
 
-========================  =====  ===========================================================
-method                    live   what it does
-========================  =====  ===========================================================
-``none``                  yes    keep the recorded orientations (each sensor's own fusion)
-``vqf9d``                 yes    re-fuse raw acc/gyr/mag with online VQF 9D: one
-                                 magnetic-north ENU frame for every sensor
-``vqf9d_offline``         no     the same with VQF's acausal (forward-backward) filter
-========================  =====  ===========================================================
+==============================  =====  =====================================================
+method                          live   what it does
+==============================  =====  =====================================================
+``none``                        yes    keep the recorded orientations (each sensor's own fusion)
+``magnetometer``                yes    estimate each sensor's constant heading offset to the
+                                       reference sensor's fusion frame from its magnetometer
+                                       (:mod:`ergocap.heading`; hard-iron prior fitted on the
+                                       calibration session, gated against disturbances)
+``magnetometer+constraints``,   yes    the same with (or only with) the 1- and 2-DoF joint
+``constraints``                        constraints (:mod:`ergocap.heading.constraints`)
+``vqf9d``                       yes    re-fuse raw acc/gyr/mag with online VQF 9D: one
+                                       magnetic-north ENU frame for every sensor
+``vqf9d_offline``               no     the same with VQF's acausal (forward-backward) filter
+==============================  =====  =====================================================
 
 (``vqf9d_online`` is read as ``vqf9d``. Calibrations of format version 1 said ``vqf9d``
 for the offline filter; they are read as ``vqf9d_offline``.)
@@ -40,6 +46,7 @@ from ..io.recording import Recording
 __all__ = [
     "HeadingSpec", "CalibrationDomain", "HeadingMethod", "HeadingStream", "HEADING_METHODS", "heading_method",
     "register_heading_method", "recording_earth", "prepare", "heading_stream", "check_domain", "suit_heading",
+    "STAGE_METHODS",
 ]
 
 Array = NDArray[np.float64]
@@ -66,14 +73,18 @@ class HeadingSpec:
 class HeadingStream(Protocol):
     """The online form of a heading method for one worker's suit (explicit state).
 
-    ``update`` takes the next block of frames in order (``q_ECS_TRF`` ``(B, S, 4)`` as
-    recorded, and the raw ``acc``, ``gyr``, ``mag`` ``(B, S, 3)`` or None) and returns the
-    block's orientations in the method's shared earth frame ``(B, S, 4)``.
+    ``update`` takes the next block of frames in order (``time_s`` ``(B,)``, ``q_ECS_TRF``
+    ``(B, S, 4)`` as recorded, and the raw ``acc``, ``gyr``, ``mag`` ``(B, S, 3)`` or None)
+    and returns the block's orientations in the method's shared earth frame ``(B, S, 4)``.
+    ``warnings()`` lists what the method could not correct (sensor, time span, reason).
     """
 
     needs_raw: bool
 
-    def update(self, q: Array, acc: Array | None, gyr: Array | None, mag: Array | None) -> Array:
+    def update(self, time_s: Array, q: Array, acc: Array | None, gyr: Array | None, mag: Array | None) -> Array:
+        ...
+
+    def warnings(self) -> list[str]:
         ...
 
 
@@ -85,36 +96,54 @@ class HeadingMethod:
     ----------
     name : str
     batch : callable
-        ``batch(recording, params) -> (recording, quality dict)``: the whole take in the
-        method's frame (``recording.earth`` set).
+        ``batch(recording, params, suit) -> (recording, quality dict)``: the whole take in
+        the method's frame (the quality's ``warnings``: what it could not correct).
     stream : callable or None
-        ``stream(sensor_ids, rate_hz, params) -> HeadingStream``; None for acausal methods.
+        ``stream(segments, rate_hz, params, suit) -> HeadingStream`` for frames whose
+        columns are ``segments``; None for acausal methods.
     needs_raw : tuple of str
         Raw instruments the method reads (``"acc"``, ``"gyr"``, ``"mag"``).
+    enu : bool
+        The output frame is East-North-Up (a magnetic-north re-fusion); else it keeps the
+        vertical convention of the recorded frames (the suit's ``ecs``).
     """
 
     name: str
-    batch: Callable[[Recording, Mapping[str, Any]], tuple[Recording, dict[str, Any]]]
-    stream: Callable[[Sequence[str], float, Mapping[str, Any]], HeadingStream] | None
+    batch: Callable[[Recording, Mapping[str, Any], Any], tuple[Recording, dict[str, Any]]]
+    stream: Callable[[Sequence[str], float, Mapping[str, Any], Any], HeadingStream] | None
     needs_raw: tuple[str, ...] = ()
+    enu: bool = False
 
-    def earth(self, up: str) -> EarthFrame:
-        """The frame this method's output is in (``none`` keeps the sensors' own)."""
-        return EarthFrame("sensor", up) if self.name == "none" else EarthFrame(self.name, "ENU")
+    def earth(self, up: str, params: Mapping[str, Any] | None = None, suit: Any = None) -> EarthFrame:
+        """The frame this method's output is in (``none`` keeps the sensors' own).
+
+        A frame is named by what it is, not by the estimator: the heading stage's methods
+        all make the reference sensor's fusion frame (``"common:<segment>"``), whichever
+        evidence they use; the re-fusions make magnetic-north ENU by their filter."""
+        if self.name == "none":
+            return EarthFrame("sensor", up)
+        if self.name in STAGE_METHODS:
+            cfg = dict((params or {}).get("config", {}))
+            ref = cfg.get("reference") or getattr(suit, "vcs_segment", None) or "reference"
+            return EarthFrame(f"common:{ref}", up)
+        return EarthFrame(self.name, "ENU" if self.enu else up)
 
 
 # -- the built-in methods -------------------------------------------------------------------
 
 
-def _none_batch(rec: Recording, params: Mapping[str, Any]) -> tuple[Recording, dict[str, Any]]:
+def _none_batch(rec: Recording, params: Mapping[str, Any], suit: Any) -> tuple[Recording, dict[str, Any]]:
     return rec, {"method": "none"}
 
 
 class _Identity:
     needs_raw = False
 
-    def update(self, q: Array, acc: Array | None, gyr: Array | None, mag: Array | None) -> Array:
+    def update(self, time_s: Array, q: Array, acc: Array | None, gyr: Array | None, mag: Array | None) -> Array:
         return q
+
+    def warnings(self) -> list[str]:
+        return []
 
 
 class _VqfStream:
@@ -127,7 +156,7 @@ class _VqfStream:
 
         self.fusion = FusionStream(sensor_ids, rate_hz, "9d", dict(params))
 
-    def update(self, q: Array, acc: Array | None, gyr: Array | None, mag: Array | None) -> Array:
+    def update(self, time_s: Array, q: Array, acc: Array | None, gyr: Array | None, mag: Array | None) -> Array:
         if acc is None or gyr is None or mag is None:
             # A frame without raw data cannot be re-fused: a gap, never the un-aligned value.
             n, s = q.shape[:2]
@@ -137,15 +166,58 @@ class _VqfStream:
             mag = nan if mag is None else mag
         return self.fusion.update(gyr, acc, mag)
 
+    def warnings(self) -> list[str]:
+        return []
 
-def _vqf_batch(offline: bool) -> Callable[[Recording, Mapping[str, Any]], tuple[Recording, dict[str, Any]]]:
-    def run(rec: Recording, params: Mapping[str, Any]) -> tuple[Recording, dict[str, Any]]:
+
+def _vqf_batch(offline: bool) -> Callable[[Recording, Mapping[str, Any], Any], tuple[Recording, dict[str, Any]]]:
+    def run(rec: Recording, params: Mapping[str, Any], suit: Any) -> tuple[Recording, dict[str, Any]]:
         from .heading import align_headings
 
         out, quality = align_headings(rec, "vqf9d" if offline else "vqf9d_online", params=dict(params) or None)
-        return out, quality.to_dict()
+        q = quality.to_dict()
+        q["warnings"] = list(q.get("problems", []))
+        return out, q
 
     return run
+
+
+def _stage_parts(params: Mapping[str, Any]) -> tuple[Any, Any]:
+    """The heading stage's config and session prior from a heading spec's params."""
+    from ..heading import HeadingConfig, MagnetometerPrior
+
+    cfg = HeadingConfig.from_table(dict(params.get("config", {})), where="heading method parameters")
+    p = params.get("prior")
+    return cfg, (MagnetometerPrior.from_dict(dict(p), "calibration heading prior") if p else None)
+
+
+def _stage_batch(rec: Recording, params: Mapping[str, Any], suit: Any) -> tuple[Recording, dict[str, Any]]:
+    from ..heading import apply_heading
+
+    cfg, prior = _stage_parts(params)
+    out, rep = apply_heading(rec, suit, prior, cfg)
+    return out, {"method": cfg.method, "warnings": [str(w) for w in rep.warnings], "report": rep.to_dict()}
+
+
+class _StageStream:
+    """The heading stage's online estimator (:class:`ergocap.heading.HeadingEstimator`) for
+    frames whose columns are segments: the batch path's update, block by block."""
+
+    needs_raw = True
+
+    def __init__(self, segments: Sequence[str], rate_hz: float, params: Mapping[str, Any], suit: Any) -> None:
+        from ..heading import HeadingEstimator
+
+        cfg, prior = _stage_parts(params)
+        ref = cfg.reference or getattr(suit, "vcs_segment", None)
+        self.estimator = HeadingEstimator(list(segments), rate_hz, cfg, reference=ref, prior=prior)
+
+    def update(self, time_s: Array, q: Array, acc: Array | None, gyr: Array | None, mag: Array | None) -> Array:
+        # As estimate_headings feeds it: orientations, magnetometer and gyroscope.
+        return self.estimator.update(time_s, q, mag, gyr).q
+
+    def warnings(self) -> list[str]:
+        return [str(w) for w in self.estimator.report().warnings]
 
 
 HEADING_METHODS: dict[str, HeadingMethod] = {}
@@ -156,10 +228,17 @@ def register_heading_method(method: HeadingMethod) -> None:
     HEADING_METHODS[method.name] = method
 
 
-register_heading_method(HeadingMethod("none", _none_batch, lambda ids, rate, p: _Identity()))
-register_heading_method(HeadingMethod("vqf9d", _vqf_batch(False), lambda ids, rate, p: _VqfStream(ids, rate, p),
-                                      ("acc", "gyr", "mag")))
-register_heading_method(HeadingMethod("vqf9d_offline", _vqf_batch(True), None, ("acc", "gyr", "mag")))
+register_heading_method(HeadingMethod("none", _none_batch, lambda segs, rate, p, suit: _Identity()))
+register_heading_method(HeadingMethod("vqf9d", _vqf_batch(False), lambda segs, rate, p, suit: _VqfStream(segs, rate, p),
+                                      ("acc", "gyr", "mag"), enu=True))
+register_heading_method(HeadingMethod("vqf9d_offline", _vqf_batch(True), None, ("acc", "gyr", "mag"), enu=True))
+for _m, _raw in (("magnetometer", ("mag",)), ("magnetometer+constraints", ("mag",)), ("constraints", ())):
+    register_heading_method(HeadingMethod(_m, _stage_batch, lambda segs, rate, p, suit: _StageStream(segs, rate, p, suit),
+                                          _raw))
+
+#: Methods of the heading stage (:mod:`ergocap.heading`): their parameters are a
+#: ``HeadingConfig`` and the calibration session's magnetometer prior.
+STAGE_METHODS = ("magnetometer", "magnetometer+constraints", "constraints")
 
 
 def heading_method(name: str, where: str = "heading method") -> HeadingMethod:
@@ -240,15 +319,45 @@ class CalibrationDomain:
 
 
 def suit_heading(suit: Any, override: "HeadingSpec | str | None" = None) -> HeadingSpec:
-    """The heading method a suit file asks for (``heading_alignment``), unless overridden."""
+    """The heading method a suit file asks for, with its parameters, unless overridden.
+
+    The ``[heading]`` table names the method (``method = …``) and its parameters; the older
+    top-level ``heading_alignment`` key is read as the method when there is no table.
+    For the heading stage's methods the parameters are validated here
+    (``{"config": HeadingConfig}``; the calibration adds its session ``prior``).
+
+    Raises
+    ------
+    ConfigError
+        An unknown method, a bad parameter, or a ``[heading]`` method and a
+        ``heading_alignment`` that disagree.
+    """
+    where = f"suit {getattr(suit, 'path', None) or getattr(suit, 'name', '')}"
+    table = dict(getattr(suit, "heading", {}) or {})
+    legacy = _ALIASES.get(str(getattr(suit, "heading_alignment", "none") or "none"),
+                          str(getattr(suit, "heading_alignment", "none") or "none"))
+    named = _ALIASES.get(str(table.get("method", legacy)), str(table.get("method", legacy)))
+    if "method" in table and legacy != "none" and legacy != named:
+        raise ConfigError(f"{where}: [heading] method = {named!r} but heading_alignment = {legacy!r}: name the method once")
     if isinstance(override, HeadingSpec):
         spec = override
-    elif override is not None:
-        spec = HeadingSpec(str(override))
     else:
-        spec = HeadingSpec(str(getattr(suit, "heading_alignment", "none") or "none"),
-                           dict(getattr(suit, "heading_params", {}) or {}))
-    heading_method(spec.method, f"suit {getattr(suit, 'path', None) or getattr(suit, 'name', '')}: heading method")
+        method = _ALIASES.get(str(override), str(override)) if override is not None else named
+        heading_method(method, f"{where}: heading method")
+        if method in STAGE_METHODS:
+            from ..heading import HeadingConfig
+
+            own = dict(table) if named == method else {}
+            own["method"] = method
+            cfg = HeadingConfig.from_table(own, where=f"{where}: [heading]")
+            segs = getattr(suit, "segments", None)
+            if cfg.reference is not None and segs is not None and cfg.reference not in segs:
+                raise ConfigError(f"{where}: [heading] reference = {cfg.reference!r} has no sensor in [segments]")
+            spec = HeadingSpec(method, {"config": cfg.to_dict()})
+        else:
+            params = {k: v for k, v in table.items() if k != "method"} if named == method else {}
+            spec = HeadingSpec(method, params)
+    heading_method(spec.method, f"{where}: heading method")
     return spec
 
 
@@ -268,7 +377,7 @@ def check_domain(rec: Recording, domain: CalibrationDomain, up: str = "ENU") -> 
         )
 
 
-def prepare(rec: Recording, heading: HeadingSpec, up: str = "ENU", strict: bool = False) -> tuple[Recording, dict[str, Any]]:
+def prepare(rec: Recording, heading: HeadingSpec, suit: Any, strict: bool = False) -> tuple[Recording, dict[str, Any]]:
     """A take in the frame a heading method makes (batch form).
 
     Parameters
@@ -277,17 +386,17 @@ def prepare(rec: Recording, heading: HeadingSpec, up: str = "ENU", strict: bool 
         As read (each sensor's own fusion), or already in the method's frame (returned
         unchanged: preparing twice is harmless).
     heading : HeadingSpec
-    up : str
-        The suit's ``ecs`` (the vertical of the recorded frames).
+    suit : Suit
+        Maps the take's columns to segments; its ``ecs`` is the vertical of the recorded frames.
     strict : bool
         Raise instead of flagging when the method reports that its evidence fails.
 
     Returns
     -------
     recording : Recording
-        With ``earth`` set.
+        With ``earth`` set and the method's figures in ``source["heading_quality"]``.
     quality : dict
-        The method's own figures (``{}`` when nothing was done).
+        The method's own figures, ``warnings`` among them (``{}`` when nothing was done).
 
     Raises
     ------
@@ -296,9 +405,10 @@ def prepare(rec: Recording, heading: HeadingSpec, up: str = "ENU", strict: bool 
     InputError
         The method needs raw data the take lacks (names the instruments).
     """
+    up = getattr(suit, "ecs", "ENU") if not isinstance(suit, str) else suit
     m = heading_method(heading.method)
     have = recording_earth(rec, up)
-    target = m.earth(up)
+    target = m.earth(up, heading.params, suit)
     if m.name == "none" or have == target:  # "none" keeps whatever frame the take is in
         return (rec if rec.earth is not None else replace(rec, earth=have)), {}
     if have.shared:
@@ -312,16 +422,18 @@ def prepare(rec: Recording, heading: HeadingSpec, up: str = "ENU", strict: bool 
             f"{rec.source.get('path', 'recording')}: heading method {m.name!r} needs the raw {', '.join(missing)} "
             "(export the raw accelerometer, gyroscope and magnetometer with the orientation)"
         )
-    out, quality = m.batch(rec, heading.params)
-    if strict and quality.get("consistent") is False:
+    out, quality = m.batch(rec, heading.params, suit)
+    if strict and (quality.get("consistent") is False or quality.get("warnings")):
         raise CalibrationError(f"{rec.source.get('path', 'recording')}: heading method {m.name!r}: "
-                               + "; ".join(quality.get("problems", [])))
-    return replace(out, earth=target), quality
+                               + "; ".join(quality.get("warnings") or quality.get("problems", [])))
+    source = dict(out.source)
+    source["heading_quality"] = quality
+    return replace(out, earth=target, source=source), quality
 
 
-def heading_stream(heading: HeadingSpec, sensor_ids: Sequence[str], rate_hz: float | None,
-                   where: str = "live pipeline") -> HeadingStream:
-    """The stream form of a calibration's heading method, for one worker's suit.
+def heading_stream(heading: HeadingSpec, segments: Sequence[str], rate_hz: float | None,
+                   where: str = "live pipeline", suit: Any = None) -> HeadingStream:
+    """The stream form of a calibration's heading method, for frames whose columns are ``segments``.
 
     Raises
     ------
@@ -337,4 +449,6 @@ def heading_stream(heading: HeadingSpec, sensor_ids: Sequence[str], rate_hz: flo
         )
     if m.name != "none" and not rate_hz:
         raise CalibrationError(f"{where}: heading method {m.name!r} needs the stream's sample rate (set rate_hz)")
-    return m.stream(tuple(sensor_ids), float(rate_hz or 0.0), heading.params)
+    if m.name in STAGE_METHODS and suit is None:
+        raise CalibrationError(f"{where}: heading method {m.name!r} needs the suit (its reference segment)")
+    return m.stream(tuple(segments), float(rate_hz or 0.0), heading.params, suit)

@@ -33,12 +33,14 @@ def serve(
     token: Optional[str] = typer.Option(None, "--token", help="Bearer token (visible in the process list: prefer --token-file or $ERGOCAP_TOKEN; at least 16 characters)."),
     token_file: Optional[Path] = typer.Option(None, "--token-file", help="File whose first line is the bearer token."),
     rules: Optional[Path] = typer.Option(None, "--rules", help="Warning rules, TOML or JSON."),
+    task: Optional[Path] = typer.Option(None, "--task", help="OCRA task file (TOML): the running OCRA index per limb."),
     config: Optional[Path] = typer.Option(None, "--config", help="Pipeline settings and posture zones, TOML or JSON."),
     mqtt: Optional[str] = typer.Option(None, "--mqtt", help="HOST:PORT of an MQTT broker for the warnings."),
     mqtt_prefix: str = typer.Option("ergocap", "--mqtt-prefix", help="Topic prefix: PREFIX/WORKER/alerts."),
     lsl_markers: Optional[str] = typer.Option(None, "--lsl-markers", help="Publish the warnings as an LSL marker stream of this name."),
     ft: Optional[str] = typer.Option(None, "--ft", help="F/T sensor stream for the joint loads: udp:[HOST:]PORT or lsl:NAME (overrides [loads] ft of --config)."),
     height_m: Optional[float] = typer.Option(None, "--height-m", help="Stature (segment lengths of the skeleton)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the dashboard address as one JSON line on stdout once ready."),
 ) -> None:
     """Serve live monitoring: stream in, same stages as the batch path, dashboard and warnings out."""
     from ..service import ServiceSettings, create_app
@@ -47,8 +49,8 @@ def serve(
         fail("give --token or --token-file, not both")
     given = token is not None or token_file is not None or os.environ.get("ERGOCAP_TOKEN") is not None
     settings = ServiceSettings(suit=suit, source=source, calibration=calibration, record=record, host=host, port=port,
-                               token=token, token_file=token_file, rules=rules, pipeline_config=config, mqtt=mqtt,
-                               mqtt_prefix=mqtt_prefix, lsl_markers=lsl_markers, height_m=height_m, ft=ft)
+                               token=token, token_file=token_file, rules=rules, task=task, pipeline_config=config,
+                               mqtt=mqtt, mqtt_prefix=mqtt_prefix, lsl_markers=lsl_markers, height_m=height_m, ft=ft)
     with errors():
         settings.resolved_token()  # a blank or short token is refused before anything starts
         application = create_app(settings)
@@ -60,6 +62,10 @@ def serve(
                       "(every endpoint but /health needs the token)")
     url = f"http://{host if ':' not in host else '[' + host + ']'}:{port}/dashboard/"
     console.print(f"dashboard: {url}?token={settings.token}" if not given else f"dashboard: {url}?token=<your token>")
+    if as_json:
+        import json
+
+        typer.echo(json.dumps({"dashboard": url, "token": None if given else settings.token, "host": host, "port": port}))
     import uvicorn
 
     uvicorn.run(application, host=host, port=port, log_level="warning", ws_max_size=settings.max_request_bytes)

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -29,9 +29,12 @@ from numpy.typing import ArrayLike, NDArray
 from ..errors import ConfigError, InputError, UsageError
 from .ocra_tables import OcraTables, PostureMovement, get_tables
 
+if TYPE_CHECKING:  # task.py imports the tables only; kept out of the import graph at run time
+    from .task import TaskFile
+
 __all__ = [
     "force_multiplier", "force_multiplier_from_borg", "mvc_from_actions", "mvc_from_activity",
-    "mvc_from_torques", "ForceExposure", "PostureConfig", "PostureExposure", "PostureResult",
+    "mvc_from_torques", "torques_for_force", "ForceExposure", "PostureConfig", "PostureExposure", "PostureResult",
     "schedule_multiplier", "risk_band", "repetitiveness_multiplier", "additional_multiplier",
     "recovery_multiplier", "duration_multiplier", "detect_cycles", "compute_ocra", "ocra_checklist",
     "LimbOcra",
@@ -39,6 +42,8 @@ __all__ = [
 
 Array = NDArray[np.float64]
 LIMBS = ("right", "left")
+#: How the force table was read, in words.
+_HOW = {"linear": "interpolated between the table's columns", "column": "the table's column at or below it"}
 
 
 # --------------------------------------------------------------------------- force
@@ -168,6 +173,73 @@ def mvc_from_torques(torques_Nm: ArrayLike, names: Sequence[str], limits_Nm: Map
     return out, used
 
 
+def torques_for_force(total_Nm: ArrayLike, external_Nm: ArrayLike | None, part: str, where: str = "torques") -> Array:
+    """The joint torques whose share of the limits is the force level (``force_from_torques``).
+
+    Parameters
+    ----------
+    total_Nm : array_like, shape (N, J)
+        Whole Newton-Euler joint moments.
+    external_Nm : array_like, shape (N, J), or None
+        Their part due to the external wrench alone (:attr:`ergocap.loads.LoadsResult.external_torques_Nm`).
+    part : {"external", "total"}
+        ``external`` (default of task files): the EN 1005-3 limits of Table 14 are the joint
+        moments of a force F_B at the hand of a massless arm, so the external wrench's
+        moments are what they bound; the arm's own weight is not in F_B (the strength tests
+        behind it carried the arm too). ``total``: thesis 3.4.4's reading (Eq. 11 on the
+        whole moment), which scores an empty hand held forward as a heavy load.
+    where : str
+        Names the input in errors.
+
+    Raises
+    ------
+    InputError
+        ``external`` asked for torques given without their external part.
+    """
+    if part == "total":
+        return np.asarray(total_Nm, float)
+    if part != "external":
+        raise ConfigError(f"force_from_torques = {part!r}: expected 'external' or 'total'")
+    if external_Nm is None:
+        raise InputError(f"{where}: the joint torques come without their external-wrench part, which the force "
+                         "multiplier uses (force_from_torques = 'external'); compute them from a wrench "
+                         "(--wrench, or ergocap loads --external), or set force_from_torques = 'total' in the task file")
+    return np.asarray(external_Nm, float)
+
+
+def torque_part_summary(names: Sequence[str], total_Nm: ArrayLike, external_Nm: ArrayLike | None,
+                        limits_Nm: Mapping[str, float]) -> dict[str, dict[str, Any]]:
+    """Mean and peak |torque| of each limited axis, for the whole moment and its two parts.
+
+    Returns
+    -------
+    dict
+        ``{name: {"limit_Nm", "total": {"mean_abs_Nm", "peak_abs_Nm"}, "external": {...}, "body": {...}}}``
+        (``external``/``body`` absent without an external part); ``body`` is the arm's own
+        weight and motion (total − external).
+    """
+    T = np.asarray(total_Nm, float)
+    E = None if external_Nm is None else np.asarray(external_Nm, float)
+    lim = {k[:-3] if k.endswith("_Nm") else k: abs(float(v)) for k, v in limits_Nm.items()}
+    out: dict[str, dict[str, Any]] = {}
+
+    def stats(x: Array) -> dict[str, float]:
+        ok = np.isfinite(x)
+        return {"mean_abs_Nm": float(np.mean(np.abs(x[ok]))) if ok.any() else float("nan"),
+                "peak_abs_Nm": float(np.max(np.abs(x[ok]))) if ok.any() else float("nan")}
+
+    for j, n in enumerate(names):
+        key = n[:-3] if n.endswith("_Nm") else n
+        if key not in lim:
+            continue
+        row: dict[str, Any] = {"limit_Nm": lim[key], "total": stats(T[:, j])}
+        if E is not None:
+            row["external"] = stats(E[:, j])
+            row["body"] = stats(T[:, j] - E[:, j])
+        out[key] = row
+    return out
+
+
 @dataclass
 class ForceExposure:
     """Force stage: accumulates per-frame %MVC and gives the force multiplier.
@@ -222,7 +294,7 @@ class ForceExposure:
             return pk["multiplier"], (f"peak rule: {100 * self.peak_share:.1f} % of the time above "
                                       f"{pk['mvc_pct']:.0f} %MVC (>= {100 * pk['share']:.0f} %)")
         return (force_multiplier(self.mean_pct, self.tables, self.interpolation),
-                f"mean {self.mean_pct:.2f} %MVC, Table 12 ({self.interpolation})")
+                f"mean force level {self.mean_pct:.2f} % ({_HOW[self.interpolation]})")
 
 
 # --------------------------------------------------------------------------- posture
@@ -550,8 +622,9 @@ def detect_cycles(time_s: ArrayLike, signals: ArrayLike, min_period_s: float = 1
     """Estimate the work-cycle period of a recording from joint-angle signals.
 
     The standardised signals' autocorrelations are averaged (gaps filled by the mean so
-    they add nothing); the period is the lag of the highest peak after the first zero
-    crossing, within ``[min_period_s, max_period_s]``.
+    they add nothing); the period is the lag of the first peak after the first zero
+    crossing that reaches 90 % of the highest one (the fundamental, not a multiple),
+    within ``[min_period_s, max_period_s]``.
 
     Parameters
     ----------
@@ -575,8 +648,13 @@ def detect_cycles(time_s: ArrayLike, signals: ArrayLike, min_period_s: float = 1
     if n < 8:
         return {"period_s": None, "n_cycles": 0, "strength": 0.0}
     dt = float(np.median(np.diff(t)))
-    mu = np.nanmean(x, axis=0)
-    sd = np.nanstd(x, axis=0)
+    seen = np.isfinite(x).any(axis=0)
+    if not seen.any():  # every signal a gap: nothing to detect
+        return {"period_s": None, "n_cycles": 0, "strength": 0.0}
+    mu = np.full(x.shape[1], np.nan)
+    sd = np.full(x.shape[1], np.nan)
+    mu[seen] = np.nanmean(x[:, seen], axis=0)
+    sd[seen] = np.nanstd(x[:, seen], axis=0)
     keep = np.isfinite(sd) & (sd > 1e-9)
     if not keep.any():
         return {"period_s": None, "n_cycles": 0, "strength": 0.0}
@@ -597,7 +675,10 @@ def detect_cycles(time_s: ArrayLike, signals: ArrayLike, min_period_s: float = 1
     peaks = np.flatnonzero((seg[1:-1] > seg[:-2]) & (seg[1:-1] >= seg[2:])) + 1
     if peaks.size == 0:
         return {"period_s": None, "n_cycles": 0, "strength": 0.0}
-    best = peaks[np.argmax(seg[peaks])]
+    # The fundamental, not a multiple: the earliest peak nearly as high as the highest (an
+    # unbiased autocorrelation can peak a little higher at two periods than at one).
+    top = float(np.max(seg[peaks]))
+    best = int(peaks[np.flatnonzero(seg[peaks] >= top - 0.1 * abs(top))[0]])
     strength = float(seg[best])
     if strength < 0.3:
         return {"period_s": None, "n_cycles": 0, "strength": max(strength, 0.0)}
@@ -677,6 +758,7 @@ def compute_ocra(task: "TaskFile", posture: Mapping[str, PostureResult] | None =
     tb = get_tables(task.table_version)
     kf = tb.kf.value
     mname = measured_task or task.tasks[0].name
+    _need_cycle_times(task)
     if mname not in [t.name for t in task.tasks]:
         raise ConfigError(f"measured task {mname!r} is not in {task.source}")
     posture, force = posture or {}, force or {}
@@ -719,10 +801,10 @@ def compute_ocra(task: "TaskFile", posture: Mapping[str, PostureResult] | None =
                 tsrc["force_multiplier"] = f"recording: {how}; {tb.force.cite()}"
             elif lt.mvc_pct is not None:
                 fom = force_multiplier(lt.mvc_pct, tb, task.force_interpolation)
-                tsrc["force_multiplier"] = f"mvc_pct {lt.mvc_pct:g} %, Table 12 ({task.force_interpolation}); {tb.force.cite()}"
+                tsrc["force_multiplier"] = f"force level {lt.mvc_pct:g} % of MVC (task file; {_HOW[task.force_interpolation]}); {tb.force.cite()}"
             elif lt.borg is not None:
                 fom = force_multiplier_from_borg(lt.borg, tb, task.force_interpolation)
-                tsrc["force_multiplier"] = f"Borg CR-10 {lt.borg:g}, Table 12 ({task.force_interpolation}); {tb.force.cite()}"
+                tsrc["force_multiplier"] = f"Borg CR-10 rating {lt.borg:g} (task file; {_HOW[task.force_interpolation]}); {tb.force.cite()}"
             else:
                 raise ConfigError(f"{where}: no force information: give force_multiplier, mvc_pct or borg, "
                                  "or a recording with joint torques (--wrench) or muscle activity")
@@ -785,6 +867,13 @@ def compute_ocra(task: "TaskFile", posture: Mapping[str, PostureResult] | None =
     return out
 
 
+def _need_cycle_times(task: "TaskFile") -> None:
+    for t in task.tasks:
+        if t.cycle_time_s is None:
+            raise ConfigError(f"{task.source}: task {t.name!r}: cycle_time_s = 'measured' needs a recording whose cycle "
+                              "is detected (ergocap assess), or a cycle time in seconds")
+
+
 def _interp_score(x: float, table: Sequence[tuple[float, float]]) -> float:
     xs = np.array([a for a, _ in table])
     ys = np.array([b for _, b in table])
@@ -808,6 +897,7 @@ def ocra_checklist(task: "TaskFile", posture: Mapping[str, PostureResult] | None
     """
     tb = get_tables(task.table_version)
     ck = tb.checklist.value
+    _need_cycle_times(task)
     out: dict[str, dict[str, Any]] = {}
     total_min = sum(t.net_duration_min for t in task.tasks)
     for limb in LIMBS:
@@ -822,7 +912,7 @@ def ocra_checklist(task: "TaskFile", posture: Mapping[str, PostureResult] | None
             force_s = ck["force_moderate"][-1][1]  # moderate force through the cycle
         elif lt.borg is not None and lt.borg >= 5:
             force_s = 24.0
-            notes.append("Borg >= 5 through the cycle: strong-force item at its top (> 10 %) [C]")
+            notes.append("Borg >= 5 through the cycle: strong-force item at its top (> 10 % of the cycle; a recalled score, see the appendix)")
         else:
             force_s = 0.0
             if lt.borg is None:

@@ -56,6 +56,8 @@ class FrameResult:
         reads all three; the loads stage rotates the gyroscope into each BCS).
     torques_Nm : numpy.ndarray (J,) or None
         Joint moments from the loads stage (``LoadsStage.names`` order).
+    torques_external_Nm : numpy.ndarray (J,) or None
+        Their part due to the external wrench alone (the rest is the arm's own weight and motion).
     """
 
     worker: str
@@ -78,6 +80,7 @@ class FrameResult:
     gyr_TRF: Array | None = None
     mag_TRF: Array | None = None
     torques_Nm: Array | None = None
+    torques_external_Nm: Array | None = None
 
 
 @dataclass
@@ -122,8 +125,9 @@ def validate_quats(q: Array, tol: float) -> tuple[Array, Any, Any]:
     The norm is written out component by component so that one packet and a burst of
     packets give bit-identical results (no reduction whose order depends on the shape).
     """
-    qq = q * q
-    n = np.sqrt(qq[..., 0] + qq[..., 1] + qq[..., 2] + qq[..., 3])
+    with np.errstate(over="ignore", invalid="ignore"):  # a 1e300 component: an infinite norm, a gap
+        qq = q * q
+        n = np.sqrt(qq[..., 0] + qq[..., 1] + qq[..., 2] + qq[..., 3])
     good = np.abs(n - 1.0) <= tol  # False for NaN too
     if good.all():
         return q / n[..., None], None, None

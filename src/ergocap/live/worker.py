@@ -73,6 +73,8 @@ class WorkerModels:
         (the calibration's; without one, the suit's).
     segments : tuple of str
     rate_hz : float or None
+    suit : Suit or None
+        The service's suit (the heading stage's methods take their reference segment from it).
     """
 
     kinematics_for: Callable[[BodyCalibration], KinematicsModel]
@@ -81,6 +83,7 @@ class WorkerModels:
     heading_for: Callable[[BodyCalibration | None], HeadingSpec]
     segments: tuple[str, ...]
     rate_hz: float | None = None
+    suit: Any = None
     #: Counter epochs (:class:`~ergocap.io.counters.CounterEpochs`): the largest forward
     #: jump believed at once, and the consecutive counters that confirm a new epoch.
     jump_frames: int = 2000
@@ -130,6 +133,7 @@ class WorkerState:
         self.heading_spec: HeadingSpec | None = None
         self.heading: HeadingStream | None = None
         self.heading_counter: int | None = None  # last counter fed to the heading stream
+        self.heading_time_s: float | None = None  # its sample time
         self.heading_error: str | None = None
         self.calibration: BodyCalibration | None = None
         self.model: KinematicsModel | None = None
@@ -168,7 +172,8 @@ class WorkerState:
         set, when the method cannot run live or the rate is unknown)."""
         if self.heading is None and self.heading_error is None and self.heading_spec is not None:
             try:
-                self.heading = heading_stream(self.heading_spec, self.segments, self.rate_hz, f"worker {self.name!r}")
+                self.heading = heading_stream(self.heading_spec, self.segments, self.rate_hz, f"worker {self.name!r}",
+                                              self.models.suit)
             except ValueError as e:
                 self.heading_error = str(e)
         return self.heading
@@ -180,7 +185,8 @@ class WorkerState:
 
         if self.heading_spec is None:
             return None
-        return heading_method(self.heading_spec.method).earth("ENU")
+        suit = self.models.suit
+        return heading_method(self.heading_spec.method).earth(getattr(suit, "ecs", "ENU"), self.heading_spec.params, suit)
 
     # -- exposure ----------------------------------------------------------------------------
     @property
@@ -344,6 +350,10 @@ class WorkerState:
         }
         if self.heading_error:
             out["heading_error"] = self.heading_error
+        if self.heading is not None:
+            w = self.heading.warnings()
+            if w:
+                out["heading_warnings"] = w
         return out
 
 

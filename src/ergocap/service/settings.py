@@ -43,6 +43,8 @@ class ServiceSettings:
         cannot reach it), anything otherwise.
     rules : Path, optional
         Warning rules (TOML/JSON); default :data:`~ergocap.live.alerts.DEFAULT_RULES`.
+    task : Path, optional
+        OCRA task file: with it, the running OCRA index per limb (and its warnings).
     pipeline_config : Path, optional
         Zones and pipeline settings (TOML/JSON).
     mqtt : str, optional
@@ -78,6 +80,7 @@ class ServiceSettings:
     allowed_origins: tuple[str, ...] = ()
     allowed_hosts: tuple[str, ...] | None = None
     rules: Path | None = None
+    task: Path | None = None
     pipeline_config: Path | None = None
     mqtt: str | None = None
     mqtt_prefix: str = "ergocap"
