@@ -277,7 +277,7 @@ def test_cli_serve_binds_loopback_and_records(tmp_path, calibration):
     try:
         base = f"http://127.0.0.1:{port}"
         ok = False
-        t_end = time.monotonic() + 20
+        t_end = time.monotonic() + 60  # start-up takes ~9 s here; more on a loaded shared machine
         while time.monotonic() < t_end and proc.poll() is None:
             try:
                 ok = httpx.get(f"{base}/health", timeout=0.5).json()["status"] == "ok"

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..io.files import read_json_file
+from ..io._text import read_lines
 from ..io.recording import InputError, Recording
 
 __all__ = ["read_session_csv", "read_sections", "STATIC_POSES", "ROTATIONS", "SECTIONS", "check_finite", "check_clipping"]
@@ -113,11 +114,10 @@ def read_session_csv(path: str | Path, rate_hz: float | None = None, acc_unit: s
         Missing columns, non-numeric cells or NaN (naming file, line and field), no rate.
     """
     p = Path(path)
-    try:
-        with p.open(newline="") as f:
-            rows = list(csv.reader(f))
-    except FileNotFoundError:
-        raise InputError(f"{p}: no such file") from None
+    try:  # any bytes: not UTF-8 becomes U+FFFD (the header or a cell then says what is wrong)
+        rows = list(csv.reader(read_lines(p)))
+    except csv.Error as e:  # a field past csv's limit, a NUL byte, …
+        raise InputError(f"{p}: not a CSV table: {e}") from None
     if not rows:
         raise InputError(f"{p}: empty file")
     header = [h.strip() for h in rows[0]]

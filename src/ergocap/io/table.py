@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import csv
+import math
 from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ._text import MAX_NUMBER_CHARS, read_lines
 from .recording import InputError
 
 __all__ = ["write_table_csv", "read_table_csv"]
@@ -48,8 +50,10 @@ def read_table_csv(path: str | Path) -> dict[str, NDArray[np.float64]]:
         Naming the file and line of a malformed row.
     """
     path = Path(path)
-    with open(path, newline="") as fh:
-        rows = list(csv.reader(fh))
+    try:  # any bytes: not UTF-8 becomes U+FFFD, which the numeric parser then names with its line
+        rows = list(csv.reader(read_lines(path)))
+    except csv.Error as e:  # a field past csv's limit, a NUL byte, …
+        raise InputError(f"{path}: not a CSV table: {e}") from None
     if not rows:
         raise InputError(f"{path}: empty file, expected a header row")
     names = rows[0]
@@ -60,7 +64,11 @@ def read_table_csv(path: str | Path) -> dict[str, NDArray[np.float64]]:
         for j, cell in enumerate(r):
             if cell.strip():
                 try:
-                    data[i, j] = float(cell)
+                    x = float(cell) if len(cell) <= MAX_NUMBER_CHARS else math.nan
                 except ValueError:
-                    raise InputError(f"{path}: line {i + 2}, column {names[j]!r}: {cell!r} is not a number") from None
+                    x = math.nan
+                if not math.isfinite(x):  # a gap is an empty cell; nan, inf and words are not numbers
+                    raise InputError(f"{path}: line {i + 2}, column {names[j]!r}: {cell[:40]!r} is not a finite "
+                                     "number (a gap is an empty cell)") from None
+                data[i, j] = x
     return {n: data[:, j] for j, n in enumerate(names)}
