@@ -141,3 +141,53 @@ def test_impossible_stature_is_refused(files, h):
     _check(_kin(EX / "suit.toml", cal, d / "k.csv") if h == "x" else
            runner.invoke(app, ["kinematics", str(T / "01_N_cali"), "--suit", str(EX / "suit.toml"), "--calibration",
                                str(cal), "-o", str(d / "k.csv"), "--height-m", h]), code=(2, 3), mention="stature")
+
+
+def _commands(cmd, prefix=()):
+    """Every leaf command of the app with its command-line prefix."""
+    if hasattr(cmd, "commands"):
+        for name, sub in cmd.commands.items():
+            yield from _commands(sub, prefix + (name,))
+    else:
+        yield prefix, cmd
+
+
+#: Damaged files every command must refuse in one line: binary bytes (not UTF-8), nothing,
+#: a nesting bomb (also one 200,000-byte CSV field, past csv's limit).
+DAMAGED = {"binary": bytes(range(256)) * 20, "empty": b"", "nested": b"[" * 100_000 + b"]" * 100_000}
+SUFFIXES = (".csv", ".json", ".toml", ".c3d", ".ply", ".hdf5")
+
+
+def test_every_command_refuses_damaged_files_in_one_line(tmp_path):
+    """Walk the app: each command gets the same damaged file for every required path
+    (outputs under tmp_path), for each damage and each suffix a reader dispatches on —
+    no traceback (an exit code, or success where the path is an output), whatever the command reads first (calibrate-imu's session CSV and
+    muscles' motion table printed UnicodeDecodeError and csv.Error before)."""
+    from typer.main import get_command
+
+    ran = 0
+    for prefix, cmd in _commands(get_command(app)):
+        if prefix[0] == "serve":  # runs until stopped; its inputs are tests/live/test_auth.py's
+            continue
+        paths = [p for p in cmd.params if p.required and "Path" in str(p.type_descriptor.annotation)]
+        if not paths:
+            continue
+        for kind, data in DAMAGED.items():
+            for suffix in SUFFIXES:
+                f = tmp_path / f"{kind}{suffix}"
+                f.write_bytes(data)
+                args = list(prefix)
+                for p in cmd.params:
+                    if p in paths:
+                        out = any(o in ("-o", "--output") for o in p.opts)
+                        v = str(tmp_path / f"out_{kind}{suffix}") if out else str(f)
+                    elif p.required:  # a required value that is not a path: a plausible stand-in
+                        v = "1" if any(t in str(p.type_descriptor.annotation) for t in ("float", "int")) else "x"
+                    else:
+                        continue
+                    args += [v] if p.param_type_name == "argument" else [p.opts[0], v]
+                r = runner.invoke(app, args)
+                ran += 1
+                assert "Traceback" not in r.output, (args, r.output[-2000:])
+                assert r.exception is None or isinstance(r.exception, SystemExit), (args, repr(r.exception))
+    assert ran > 200, ran
