@@ -268,7 +268,7 @@ def _band_fields(r: Mapping[str, Any], w: str) -> dict[str, Any]:
         isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in raw)
     bands = tuple(float(x) for x in raw) if ok else ()
     if not bands or list(bands) != sorted(set(bands)):
-        raise ConfigError(f"{w}: bands must be a list of increasing finite numbers, got {str(raw)[:60]!r}")
+        raise ConfigError(f"{w}: bands must be a list of increasing numbers (finite), got {str(raw)[:60]!r}")
     names = tuple(str(x) for x in _rule_list(r, "names", w, [f"band {i + 1}" for i in range(len(bands))]))
     sev = tuple(str(x) for x in _rule_list(r, "severities", w, ["warning"] * (len(bands) - 1) + ["danger"]))
     if len(names) != len(bands) or len(sev) != len(bands):
