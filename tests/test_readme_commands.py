@@ -59,7 +59,10 @@ def _serve(cmd: str, cwd: Path, env: dict) -> str | None:
 
     port = _free_port()
     args = shlex.split(cmd.replace("18_drinking?loop=1", "18_drinking@4?loop=1")) + ["--port", str(port)]
-    token = args[args.index("--token") + 1]
+    if "--token-file" in args:  # the token's file, written by the README's previous command
+        token = (cwd / args[args.index("--token-file") + 1]).read_text().split()[0]
+    else:
+        token = args[args.index("--token") + 1]
     proc = subprocess.Popen(args, cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     try:
         base, h = f"http://127.0.0.1:{port}", {"Authorization": f"Bearer {token}"}

@@ -47,8 +47,8 @@ def read_imu_input(path: Path, rate_hz: Optional[float] = None, acc_unit: str = 
     if suffix == ".csv":
         from ..imu_calibration.session import read_session_csv
 
-        with path.open() as f:
-            header = f.readline()
+        with path.open(errors="replace") as f:  # a binary file: the trial reader says what it is not
+            header = f.readline(65536)
         if "acc_x" in header and "gyr_x" in header:
             return read_session_csv(path, rate_hz=rate_hz, acc_unit=acc_unit, gyr_unit=gyr_unit, mag_unit=mag_unit)
     from ..io import read_trial
@@ -81,9 +81,10 @@ def calibrate_static_cmd(
         res = calibrate_static(rec, sec, g=g)
     except ErgocapError as e:
         _fail(str(e), e.exit_code)
-    output.parent.mkdir(parents=True, exist_ok=True)
     res.calibration.sources[0]["command"] = "ergocap calibrate-imu static"
-    res.calibration.save(output)
+    with errors():  # an output that is a folder or cannot be written: one line, exit 2
+        output.parent.mkdir(parents=True, exist_ok=True)
+        res.calibration.save(output)
     note(f"static IMU calibration → {output}")
     if as_json:
         emit_json({"calibration": str(output), "sections": {k: {"samples": [int(a), int(b)],
@@ -125,8 +126,9 @@ def calibrate_magnetometer_cmd(
             cal = ImuCalibration.load(merge).merged(cal)
     except ErgocapError as e:
         _fail(str(e), e.exit_code)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    cal.save(output)
+    with errors():  # an output that is a folder or cannot be written: one line, exit 2
+        output.parent.mkdir(parents=True, exist_ok=True)
+        cal.save(output)
     note(f"magnetometer calibration → {output}")
     if as_json:
         emit_json({"calibration": str(output), "sensors": res.per_sensor})
@@ -157,15 +159,16 @@ def apply_imu_calibration_cmd(
         out = cal.apply(rec)
     except ErgocapError as e:
         _fail(str(e), e.exit_code)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    if output.suffix == ".parquet":
-        from ..io import write_recording_parquet
+    if output.suffix != ".parquet" and len(out.sensor_ids) != 1:
+        _fail(f"CSV output holds one sensor; the recording has {len(out.sensor_ids)}: write .parquet")
+    with errors():  # an output that is a folder or cannot be written: one line, exit 2
+        output.parent.mkdir(parents=True, exist_ok=True)
+        if output.suffix == ".parquet":
+            from ..io import write_recording_parquet
 
-        write_recording_parquet(output, out)
-    else:
-        if len(out.sensor_ids) != 1:
-            _fail(f"CSV output holds one sensor; the recording has {len(out.sensor_ids)}: write .parquet")
-        _write_imu_csv(output, out)
+            write_recording_parquet(output, out)
+        else:
+            _write_imu_csv(output, out)
     done = out.source["imu_calibration"][out.sensor_ids[0]]
     note(f"{out.n_samples} samples calibrated ({', '.join(done)}) → {output}")
     if as_json:
@@ -238,6 +241,7 @@ def fuse_cmd(
         res = fuse(rec, mode=mode, offline=offline)
         if len(res.recording.sensor_ids) != 1:
             raise UsageError(f"the CSV output holds one sensor; the input has {len(res.recording.sensor_ids)}")
+        # an output that is a folder or cannot be written: OSError inside errors(), one line, exit 2
         output.parent.mkdir(parents=True, exist_ok=True)
         q = res.recording.quat[:, 0]
         np.savetxt(output, np.column_stack([res.recording.time_s, q]), delimiter=",", header="time_s,qw,qx,qy,qz",

@@ -99,12 +99,22 @@ class PipelineStats:
     quat_nan: int = 0
     quat_nonunit: int = 0
     counter_resets: int = 0
+    counter_wraps: int = 0
+    #: Packets whose counter was implausible (far ahead of the worker's stream and never
+    #: confirmed by the counters after it: a garbage datagram), dropped.
+    counter_rejected: int = 0
+    #: Packets of workers outside the allow-list (``LiveConfig.workers``) or beyond
+    #: ``LiveConfig.max_workers``, dropped before any state is made for them.
+    dropped_unknown_worker: int = 0
+    dropped_worker_limit: int = 0
     heading_gaps: int = 0
 
     @property
     def frames_dropped(self) -> int:
-        """Frames received but not processed (duplicates, too late, malformed, wrong body frame)."""
-        return self.dropped_duplicate + self.dropped_late + self.dropped_malformed + self.dropped_frame_mismatch
+        """Frames received but not processed (duplicates, too late, malformed, wrong body frame,
+        implausible counters, workers refused)."""
+        return (self.dropped_duplicate + self.dropped_late + self.dropped_malformed + self.dropped_frame_mismatch
+                + self.counter_rejected + self.dropped_unknown_worker + self.dropped_worker_limit)
 
 
 def validate_quats(q: Array, tol: float) -> tuple[Array, Any, Any]:
@@ -115,8 +125,9 @@ def validate_quats(q: Array, tol: float) -> tuple[Array, Any, Any]:
     The norm is written out component by component so that one packet and a burst of
     packets give bit-identical results (no reduction whose order depends on the shape).
     """
-    qq = q * q
-    n = np.sqrt(qq[..., 0] + qq[..., 1] + qq[..., 2] + qq[..., 3])
+    with np.errstate(over="ignore", invalid="ignore"):  # a 1e300 component: an infinite norm, a gap
+        qq = q * q
+        n = np.sqrt(qq[..., 0] + qq[..., 1] + qq[..., 2] + qq[..., 3])
     good = np.abs(n - 1.0) <= tol  # False for NaN too
     if good.all():
         return q / n[..., None], None, None
