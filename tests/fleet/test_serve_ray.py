@@ -23,7 +23,7 @@ from ergocap.service.live_service import LiveService
 
 from .conftest import EX, T
 
-TOKEN = "fleet-test"
+TOKEN = "fleet-test-token-0123"  # 16 characters at least (the service refuses shorter tokens)
 H = {"Authorization": f"Bearer {TOKEN}"}
 WORKERS = ("w1", "w2", "w3")
 

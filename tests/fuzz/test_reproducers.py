@@ -288,3 +288,44 @@ def test_every_reader_error_is_an_ergocap_error_naming_the_file(tmp_path):
         except ErgocapError as e:
             assert name in ("mvn_datagrams_to_engine", "motion_sdk_to_engine") or root.name in str(e) \
                 or any(f in str(e) for f in (p.name for p in root.rglob("*"))), (name, str(e))
+
+
+def test_a_parquet_recording_whose_times_go_back_is_refused_naming_the_file(tmp_path):
+    """The long fuzz run (20,000 cases per reader): an integer cell set in ``time_s`` made the
+    times go back, and the error did not name the file (Recording's own check said it)."""
+    from ergocap.io.parquet import read_recording_parquet, write_recording_parquet
+    from ergocap.io.recording import Recording
+
+    n = 10
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1, 1))
+    rec = Recording(time_s=np.arange(n) / 100.0, sensor_ids=("pelvis",), quat=q, rate_hz=100.0)
+    p = tmp_path / "r.parquet"
+    write_recording_parquet(p, rec)
+    assert read_recording_parquet(p).n_samples == n
+    import pyarrow.parquet as pq
+
+    tab = pq.read_table(p)
+    t = tab.column("time_s").to_numpy().copy()
+    t[6] = t[5]
+    tab = tab.set_column(tab.schema.get_field_index("time_s"), "time_s", __import__("pyarrow").array(t))
+    pq.write_table(tab, p)
+    with pytest.raises(InputError, match=r"r\.parquet: column 'time_s' must increase strictly; row 7"):
+        read_recording_parquet(p)
+
+
+def test_a_task_number_past_float_range_is_a_clean_error(tmp_path):
+    """The long fuzz run: ``hours_without_adequate_recovery = 1`` followed by 400 digits raised
+    OverflowError (int too large to convert to float) out of the task loader."""
+    from ergocap.ergonomics.task import load_task
+
+    src = Path(__file__).resolve().parents[2] / "examples" / "upperlimb_imu_optical" / "drinking_task.toml"
+    text = src.read_text()
+    assert "hours_without_adequate_recovery" in text
+    import re
+
+    bad = re.sub(r"hours_without_adequate_recovery\s*=\s*[0-9.]+", "hours_without_adequate_recovery = 1" + "0" * 400,
+                 text)
+    p = tmp_path / "task.toml"
+    p.write_text(bad)
+    with pytest.raises(ConfigError, match=r"task.toml.*hours_without_adequate_recovery.*expected a finite number"):
+        load_task(p)

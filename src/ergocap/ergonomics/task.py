@@ -195,8 +195,13 @@ class _Ctx:
                 raise self.err(where, f"missing required key {key!r}")
             return None
         v = d[key]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise self.err(f"{where}.{key}", f"expected a finite number, got {v!r}")
+        try:
+            # math.isfinite and float() overflow on a TOML integer past float range (10**400).
+            ok = not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+        except OverflowError:
+            ok = False
+        if not ok:
+            raise self.err(f"{where}.{key}", f"expected a finite number, got {str(v)[:40]!r}")
         v = float(v)
         if lo is not None and (v < lo or (lo_open and v == lo)):
             raise self.err(f"{where}.{key}", f"must be {'>' if lo_open else '>='} {lo:g}, got {v:g}")

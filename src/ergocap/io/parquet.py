@@ -210,6 +210,11 @@ def _recording(where: str, table: Any, meta: dict[str, Any]) -> Recording:
     t = col("time_s")
     if not np.all(np.isfinite(t)):
         raise InputError(f"{where}: column 'time_s' holds non-finite times")
+    back = np.flatnonzero(np.diff(t) <= 0)
+    if back.size:  # said here with the file's name (Recording would say it without)
+        i = int(back[0]) + 1
+        raise InputError(f"{where}: column 'time_s' must increase strictly; row {i + 1} ({t[i]!r} s) is not after "
+                         f"row {i} ({t[i - 1]!r} s)")
     if quat is not None:
         quat = _unit(quat, where)
     source = {k: _decode(v) for k, v in meta["source"].items()}
