@@ -38,3 +38,20 @@ def test_ocra_piped_prints_whole_numbers_on_stdout():
     d = json.loads(CliRunner().invoke(app, ["ocra", str(ROOT / "examples" / "tasks" / "assembly_ocra.toml"),
                                             "--json"]).stdout)
     assert abs(d["right"]["ocra_index"] - 6.977) < 1e-3
+
+
+def test_an_error_message_prints_its_brackets(tmp_path):
+    """Messages are text, not rich markup: ``[heading]`` in a ConfigError stays in the line."""
+    from pathlib import Path
+
+    from typer.testing import CliRunner
+
+    ex = Path(__file__).resolve().parents[1] / "examples" / "upperlimb_imu_optical"
+    suit = tmp_path / "suit.toml"
+    text = (ex / "suit.toml").read_text()
+    assert "\ngate = 0.2\n" in text
+    suit.write_text(text.replace("\ngate = 0.2\n", "\ngate = nan\n"))
+    r = CliRunner().invoke(app, ["calibrate-body", str(suit), "--static", f"npose={ex / 'trials' / '01_N_cali'}:0-1",
+                                 "-o", str(tmp_path / "cal.json")])
+    assert r.exit_code == 3, r.output
+    assert f"suit {suit}: [heading]: gate = nan: expected a positive number" in r.output

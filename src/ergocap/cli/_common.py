@@ -40,8 +40,8 @@ _SPEC = re.compile(r"^(?P<name>[a-z_]+)=(?P<path>.+?)(?::(?P<t0>[0-9.]+)-(?P<t1>
 
 
 def fail(msg: str, code: int = 2) -> NoReturn:
-    """Print a one-line error and exit with ``code``."""
-    console.print(f"[bold red]error:[/] {msg}", markup=True, highlight=False)
+    """Print a one-line error and exit with ``code`` (the message is text: ``[heading]`` prints as written)."""
+    console.print(f"[bold red]error:[/] {_escape(msg)}", markup=True, highlight=False)
     raise typer.Exit(code)
 
 

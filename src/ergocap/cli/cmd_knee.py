@@ -20,7 +20,6 @@ from pathlib import Path
 from typing import Any, NoReturn, Optional
 
 import typer
-from rich.markup import escape
 
 from ..errors import ErgocapError, UsageError
 from ._common import JSON_HELP, console, emit_json, fail
@@ -39,7 +38,7 @@ app.add_typer(knee_app, name="knee")
 
 def _fail(e: Exception) -> NoReturn:
     """One line on stderr, the error class's exit status (never a traceback)."""
-    fail(escape(str(e)), getattr(e, "exit_code", 2))
+    fail(str(e), getattr(e, "exit_code", 2))
 
 
 def _mm(x: Any) -> Any:
