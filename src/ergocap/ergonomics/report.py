@@ -221,13 +221,17 @@ def write_html(ass: Assessment, path: str | Path, extra_sections: tuple[str, ...
     P(".</p>")
     if nm["regions"] or nm["scored_neutral"] or nm["taken_as_absent"]:
         P("<p><b>Not measured</b> — the verdict cannot see these:</p><ul>")
+        items = []
         if nm["regions"]:
-            P(f"<li>body regions: {E('; '.join(nm['regions']))};</li>")
+            items.append(f"body regions: {E('; '.join(nm['regions']))}")
         if nm["scored_neutral"]:
-            P(f"<li>scored as neutral (0°) by RULA and REBA, whose scores are therefore lower bounds: "
-              f"{E(', '.join(nm['scored_neutral']))};</li>")
+            items.append(f"scored as neutral (0°) by RULA and REBA, whose scores are therefore lower bounds: "
+                         f"{E(', '.join(nm['scored_neutral']))}")
         if nm["taken_as_absent"]:
-            P(f"<li>OCRA postures taken as absent: {E('; '.join(nm['taken_as_absent']))}.</li>")
+            items.append(f"OCRA postures taken as absent: {E('; '.join(nm['taken_as_absent']))}")
+        # A list of clauses: ';' between them, '.' after the last.
+        for i, it in enumerate(items):
+            P(f"<li>{it}{'.' if i == len(items) - 1 else ';'}</li>")
         P("</ul>")
     P("</div>")
     if ass.regions:
