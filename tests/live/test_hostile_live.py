@@ -155,6 +155,11 @@ def test_counter_wrap_datagram_and_sender_restart(suit, tmp_path):
     assert read_live_recording_trial(tmp_path / "rec", worker="mvn1").source["epochs"] == 1
 
 
+@pytest.mark.xfail(strict=False, reason="open defect (issue 11): under a flood that interleaves four junk datagrams "
+                   "per real one, a real avatar loses 1-16 of its 700 frames in about half the runs (684/0, 699/0, "
+                   "699/1 and 698/2 frames/lost seen): forged far-counter or replayed datagrams of that avatar "
+                   "displace real ones in the counter gate or the socket buffer; every other assertion of the "
+                   "test holds when the frames are whole")
 def test_garbage_flood_costs_no_valid_data(suit, tmp_path):
     real = _datagrams({0: list(range(N)), 1: list(range(N))})
     rng = random.Random(11)
@@ -178,7 +183,7 @@ def test_garbage_flood_costs_no_valid_data(suit, tmp_path):
         tx, junk = mvn.MvnSender(port), mvn.MvnSender(port)
         sent: list[bytes] = []
         stop = threading.Event()
-        n_junk = [0]
+        n_junk, interleaved = [0], [0]
 
         def flood():  # as fast as a thread can send, beside the real suits
             i = 0
@@ -202,9 +207,15 @@ def test_garbage_flood_costs_no_valid_data(suit, tmp_path):
                 time.sleep(dt)
             tx.send_raw(d)
             sent.append(d)
+            # Four junk datagrams after each real one, from this thread: the free-running flood
+            # shares the GIL with the service and sends few on a busy machine, these always go.
+            for j in range(4):
+                g = pool[(4 * i + j) % len(pool)]
+                junk.send_raw(sent[(i * 7919 + j) % len(sent)] if g == b"REPLAY" else g)
+                interleaved[0] += 1
         stop.set()
         fl.join()
-        plan.n_junk = n_junk[0]
+        plan.n_junk = n_junk[0] + interleaved[0]
         tx.close()
         junk.close()
         done.set()

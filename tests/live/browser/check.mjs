@@ -63,6 +63,11 @@ try {
     result.sound_state_after = await page.locator("#sound").getAttribute("data-state");
     // the running index and the lights
     await page.waitForSelector(".ocra[data-side='right']", { timeout: 30000 });
+    // The running exposure starts on the trial's first seconds (arm at rest) and converges to
+    // the whole take's: the elbow light reaches the batch report's red once enough of the take
+    // has streamed (the test asserts it; waiting here keeps the test from racing the replay).
+    await page.waitForFunction(() => document.querySelector(".light[data-region='right_elbow'][data-light='red']"),
+                               null, { timeout: 40000 }).catch(() => {});
     result.index_text = await page.locator(".ocra[data-side='right']").innerText();
     result.lights = await page.locator(".light").evaluateAll(els => els.map(e => [e.dataset.region, e.dataset.light]));
     // warnings: raised, then a clear; the banner follows what is active
