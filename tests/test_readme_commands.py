@@ -96,14 +96,19 @@ def test_the_readme_commands_run_in_order(tmp_path):
                MPLBACKEND="Agg")
     cobot = all(importlib.util.find_spec(m) is not None for m in ("mujoco", "pinocchio"))
     ran, skipped, failed = [], [], []
+    missing: set[str] = set()  # what skipped commands would have written (a later command may read it)
     for cmd in readme_commands():
         why = next((r for pat, r in NOT_RUN if pat in cmd), None)
         if why is None and "../shared" in cmd and not shared.is_dir():
             why = "../shared/data is absent"
         if why is None and cmd.startswith("ergocap cobot") and not cobot:
             why = "the cobot extra is not installed here (CI installs it)"
+        words = shlex.split(cmd.split("#", 1)[0]) if "#" in cmd else shlex.split(cmd)
+        if why is None and any(w in missing or any(w.startswith(m + "/") for m in missing) for w in words):
+            why = "reads what a command skipped here writes"
         if why is not None:
             skipped.append((cmd, why))
+            missing.update(words[i + 1] for i, w in enumerate(words[:-1]) if w in ("-o", "--output", ">"))
             continue
         if cmd.startswith("export "):
             continue  # the PATH line: this test puts the venv first on PATH itself
