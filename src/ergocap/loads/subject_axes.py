@@ -52,23 +52,32 @@ def subject_axis_torques(loads, kinematics, axes: Mapping[str, Array], side: str
     dict
         ``<side>_<joint>_<dof>_subject_Nm`` → (N,).
     """
+    return _project(loads, kinematics, axes, side, [loads.torques_Nm])[0]
+
+
+def _project(loads, kinematics, axes: Mapping[str, Array], side: str, parts: list[Array]) -> list[dict[str, Array]]:
+    """:func:`subject_axis_torques` of several (N, J) moment arrays with the columns of
+    ``loads.names`` (the total and its external part): each joint rotation is made once."""
     if side != "right":
         raise InputError("subject axes: only the right arm is modelled")
     segs = list(kinematics.segments)
-    out: dict[str, Array] = {}
+    names = list(loads.names)
+    out: list[dict[str, Array]] = [{} for _ in parts]
     for joint, (parent, child, named, dofs) in _LOADS_JOINTS.items():
         cols = [f"{side}_{joint}_{n}_Nm" for n in named]
-        if not all(c in loads.names for c in cols) or f"{side}_{parent}" not in segs or f"{side}_{child}" not in segs:
+        if not all(c in names for c in cols) or f"{side}_{parent}" not in segs or f"{side}_{child}" not in segs:
             continue
         basis = np.array([dict(JOINT_AXES[joint])[n] for n in named])  # rows: named axes in the distal BCS
-        M = np.stack([loads.torque(c) for c in cols], axis=1) @ basis  # moment vector, distal BCS
+        idx = [names.index(c) for c in cols]
         q = multiply(conjugate(kinematics.q_VCS_BCS[:, segs.index(f"{side}_{parent}")]),
                      kinematics.q_VCS_BCS[:, segs.index(f"{side}_{child}")])
         R = as_matrix(q)  # R_parent_child
         for dof, key, fixed in dofs:
             a = np.asarray(axes[key], float)
-            a_child = np.einsum("nji,j->ni", R, a) if fixed == "parent" else np.broadcast_to(a, M.shape)
-            out[f"{side}_{joint}_{dof}_subject_Nm"] = np.einsum("ni,ni->n", a_child, M)
+            a_child = np.einsum("nji,j->ni", R, a) if fixed == "parent" else np.broadcast_to(a, (R.shape[0], 3))
+            for o, tq in zip(out, parts):
+                M = tq[:, idx] @ basis  # moment vector, distal BCS
+                o[f"{side}_{joint}_{dof}_subject_Nm"] = np.einsum("ni,ni->n", a_child, M)
     return out
 
 
@@ -76,17 +85,18 @@ def with_subject_axes(loads, kinematics, arm: Any):
     """A copy of a LoadsResult with the :func:`subject_axis_torques` columns appended."""
     from dataclasses import replace
 
-    extra = subject_axis_torques(loads, kinematics, arm.axes, arm.side)
+    ext = loads.external_torques_Nm
+    # The projection is linear: the external part of a subject-axis moment is the projection
+    # of the external part (keeps total = external + own weight and motion).
+    projected = _project(loads, kinematics, arm.axes, arm.side,
+                         [loads.torques_Nm] + ([ext] if ext is not None else []))
+    extra = projected[0]
     if not extra:
         raise InputError("subject axes: the loads have no elbow/wrist moments of the right arm")
     names = tuple(loads.names) + tuple(extra)
     tq = np.concatenate([loads.torques_Nm, np.stack(list(extra.values()), axis=1)], axis=1)
-    ext = loads.external_torques_Nm
     if ext is not None:
-        # The projection is linear: the external part of a subject-axis moment is the
-        # projection of the external part (keeps total = external + own weight and motion).
-        ext_extra = subject_axis_torques(replace(loads, torques_Nm=ext), kinematics, arm.axes, arm.side)
-        ext = np.concatenate([ext, np.stack([ext_extra[k] for k in extra], axis=1)], axis=1)
+        ext = np.concatenate([ext, np.stack([projected[1][k] for k in extra], axis=1)], axis=1)
     notes = list(loads.notes) + [f"moments about the subject's functional elbow and wrist axes "
                                  f"({', '.join(extra)}): {arm.source.get('functional', 'reduced arm')}"]
     return replace(loads, names=names, torques_Nm=tq, external_torques_Nm=ext, notes=notes)
