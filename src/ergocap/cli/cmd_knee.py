@@ -17,12 +17,12 @@ import fnmatch
 import json
 import re
 from pathlib import Path
-from typing import Any, NoReturn, Optional
+from typing import Any, Optional
 
 import typer
 
-from ..errors import ErgocapError, UsageError
-from ._common import JSON_HELP, console, emit_json, fail
+from ..errors import UsageError
+from ._common import JSON_HELP, console, emit_json, errors
 from .main import app
 
 __all__ = ["knee_app"]
@@ -34,11 +34,6 @@ EXACT_MARKER_NOISE_MM = 0.1
 knee_app = typer.Typer(no_args_is_help=True, add_completion=False,
                        help="Subject-specific knee: bone frames, PCA shape model from skin markers, LOOCV (thesis ch. 5).")
 app.add_typer(knee_app, name="knee")
-
-
-def _fail(e: Exception) -> NoReturn:
-    """One line on stderr, the error class's exit status (never a traceback)."""
-    fail(str(e), getattr(e, "exit_code", 2))
 
 
 def _mm(x: Any) -> Any:
@@ -134,7 +129,7 @@ def frames_cmd(
     from ..knee.slicing import cut_to_knee
     from ..rotations import from_matrix
 
-    try:
+    with errors():
         if bone not in ("femur", "tibia"):
             raise UsageError(f"--bone {bone!r}: expected femur or tibia")
         s = _side_of(mesh, side)
@@ -152,8 +147,6 @@ def frames_cmd(
                     fm = cut_to_knee(fm, "femur", partial_mm * 1e-3, hint)
                 fo = femur_partial_frame(fm, s, proximal_hint=hint).frame.origin
             res = tibia_partial_frame(m, s, proximal_hint=hint, femur_origin=fo)
-    except ErgocapError as e:
-        _fail(e)
     d = res.to_dict()
     fr = res.frame
     d["frame"]["q_MESH_BONE"] = from_matrix(fr.axes).tolist() if fr.handedness > 0 else None
@@ -195,7 +188,7 @@ def train_cmd(
 
     from ..knee.model import KneeModelConfig, train_knee_model
 
-    try:
+    with errors():
         t0 = time.perf_counter()
         knees = _knee_set(mesh_dir, subjects)
         t1 = time.perf_counter()
@@ -206,8 +199,6 @@ def train_cmd(
         model = train_knee_model(knees, cfg, {"folder": str(mesh_dir), "licence_files": licences})
         t2 = time.perf_counter()
         model.save(output)
-    except ErgocapError as e:
-        _fail(e)
     ev = model.pca.explained_ratio
     console.print(f"read {len(knees.subjects)} knees in {t1 - t0:.2f} s, trained in {t2 - t1:.2f} s; "
                   f"{len(ev)} components, the first 5 explain {100 * ev[:5].sum():.1f} %")
@@ -246,7 +237,7 @@ def loocv_cmd(
     from ..knee.markers import SkinModel
     from ..knee.model import KneeModelConfig
 
-    try:
+    with errors():
         knees = _knee_set(mesh_dir, subjects)
         cfg = KneeModelConfig(marker_set=markers, side=side)
         skin = SkinModel(tissue_sd_m=tissue_sd_mm * 1e-3, palpation_sd_m=palpation_sd_mm * 1e-3, noise_sd_m=scatter_mm * 1e-3)
@@ -260,8 +251,6 @@ def loocv_cmd(
         with Progress(console=console, transient=True) as prog:
             task = prog.add_task("LOOCV", total=len(knees.subjects))
             res = loocv(knees, cfg, conds, repeats, seed, progress=lambda i, n: prog.update(task, completed=i))
-    except ErgocapError as e:
-        _fail(e)
     s = res.summary()
     out = {"mesh_dir": str(mesh_dir), "marker_set": markers,
            "assumed_noise_mm": {c.name: 1e3 * c.noise_sd_m for c in conds},
@@ -303,7 +292,7 @@ def predict_cmd(
     from ..knee.model import KneeModel
 
     truth = None
-    try:
+    with errors():
         if (markers is None) == (from_mesh is None):
             raise UsageError("give exactly one of --markers MARKERS.csv and --from-mesh FEMUR.ply TIBIA.ply")
         model = KneeModel.load(model_path)
@@ -327,8 +316,6 @@ def predict_cmd(
         write_mesh(output / "femur.ply", pred.femur, model.faces["femur"])
         write_mesh(output / "tibia.ply", pred.tibia, model.faces["tibia"])
         write_markers_csv(output / "markers.csv", dict(zip(model.marker_names, mk)), f"markers predicted from ({src})")
-    except ErgocapError as e:
-        _fail(e)
     out: dict[str, Any] = {"model": str(model_path), "source": src, "output": str(output), "predict_ms": 1e3 * dt,
                            "marker_fit_rms_mm": 1e3 * pred.marker_fit_rms_m, "files_unit": "mm"}
     if truth is not None:
@@ -362,7 +349,7 @@ def markers_cmd(
     from ..knee.mesh_io import read_mesh
     from ..knee.model import KneeModel
 
-    try:
+    with errors():
         model = KneeModel.load(model_path)
         skin = SkinModel(tissue_sd_m=tissue_sd_mm * 1e-3, palpation_sd_m=palpation_sd_mm * 1e-3, noise_sd_m=scatter_mm * 1e-3)
         fm, tm = read_mesh(femur), read_mesh(tibia)
@@ -371,8 +358,6 @@ def markers_cmd(
         mk = model.markers_on(fm.vertices, tm.vertices, None if skin.is_exact else skin, np.random.default_rng(seed))
         write_markers_csv(output, dict(zip(model.marker_names, mk)),
                           f"virtual markers on {femur.name}, {tibia.name}; skin {skin.to_dict()}, seed {seed}")
-    except ErgocapError as e:
-        _fail(e)
     if as_json:
         emit_json({"markers_csv": str(output), "seed": seed, "skin": skin.to_dict(),
                    "markers_m": {n: m for n, m in zip(model.marker_names, mk)}})
@@ -397,7 +382,7 @@ def misalignment_cmd(
     from ..knee.mesh_io import read_mesh
     from ..knee.misalignment import MisalignmentConfig, leg_misalignment, mean_misalignment
 
-    try:
+    with errors():
         if not bones_dir.is_dir():
             raise InputError(f"bone folder {bones_dir} does not exist")
         pat = _re.compile(r"^(?P<leg>.+)_femur_(?P<s>[rl])\.ply$", _re.IGNORECASE)
@@ -414,8 +399,6 @@ def misalignment_cmd(
             res.append(r)
         if not res:
             raise InputError(f"bone folder {bones_dir}: no <leg>_femur_<r|l>.ply with its <leg>_tibia_<r|l>.ply")
-    except ErgocapError as e:
-        _fail(e)
     rows = [{"leg": r.name, "side": r.side, "lateral_malleolus_from": r.lateral_malleolus_from,
              "femur": _mm(r.femur.to_dict()), "tibia": _mm(r.tibia.to_dict()),
              "femur_platonic_mm": 1e3 * r.femur_dp_m, "tibia_platonic_mm": 1e3 * r.tibia_dp_m} for r in res]
