@@ -167,9 +167,9 @@ def test_dashboard_in_headless_chromium(server, tmp_path):
     assert pg["cleared_li"] >= 1 and "cleared" in pg["first_cleared"]
     assert pg["stale_on_banner"] == [], pg
     assert pg["banner_count"] == pg["active"] and pg["banner_visible"] == (pg["active"] > 0)
-    raised = int([ln for ln in res["metrics"].splitlines() if ln.startswith('ergocap_alerts_total{state="raised"}')][0]
-                 .split()[-1])
-    assert pg["raised_ids"] == raised  # every raise shown, none twice
+    # every raise the service counted reaches the page, and none is shown twice
+    r = res["raised"]
+    assert r["before"] >= 1 and r["before"] <= r["on_page"] <= r["after"], r
     for name in ("dashboard_1.png", "dashboard_alert.png", "dashboard_cleared.png"):
         assert (shots / name).stat().st_size > 10_000
 

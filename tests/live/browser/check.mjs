@@ -105,10 +105,20 @@ try {
     result.zone_legends = await page.locator(".zlegend").allInnerTexts();
     result.gauges = await page.locator(".gauge").count();
     result.scores = await page.locator(".score").allInnerTexts();
-    result.metrics = await page.evaluate(async () => {
+    // Raises counted by the service against raises on the page, without racing the replay:
+    // the service's count before (every one of them must reach the page), the page's, and the
+    // service's after (the page cannot show more than were raised).
+    const raisedOnService = async () => page.evaluate(async () => {
       const r = await fetch("/metrics", { headers: { Authorization: "Bearer " + window.ERGOCAP_TOKEN } });
-      return await r.text();
+      const line = (await r.text()).split("\n").find(l => l.startsWith('ergocap_alerts_total{state="raised"}'));
+      return Number(line.trim().split(/\s+/).pop());
     });
+    const before = await raisedOnService();
+    await page.waitForFunction(n => window.ergocap.alerts.filter(a => a.state === "raised").length >= n,
+                               before, { timeout: 5000 }).catch(() => {});
+    const onPage = await page.evaluate(() => window.ergocap.alerts.filter(a => a.state === "raised").length);
+    const after = await raisedOnService();
+    result.raised = { before, on_page: onPage, after };
     await page.screenshot({ path: `${out}/dashboard_cleared.png` });
     result.ok = true;
   }
