@@ -242,6 +242,56 @@ def section_default(res: dict) -> tuple[str, dict]:
     return txt, {"tally": tally, "missed": missed, "wrong_sign": wrong_sign, "wrong_sign_small": wrong_small}
 
 
+def section_shoulder_conditioning(run: Run, trials: dict, lags: dict, suit, body, numbers=EVAL_TRIALS) -> tuple[str, dict]:
+    """The shoulder away from and near its ZXY gimbal lock, and two decomposition-free figures.
+
+    Per trial: the share of samples whose abduction, optical or IMU (what ergocap's note
+    flags), is within the conditioning margin of ±90°; shoulder flexion and rotation RMSE on
+    the samples outside it and inside it; and the humerothoracic rotation's residual after
+    the best constant rotations on both sides (hand-eye), which no decomposition enters.
+    (The humeral elevation, the angle between the two long axes, is decomposition-free too
+    but not offset-free: a constant frame offset changes it by a varying amount.)
+    """
+    from ergocap.kinematics.conditioning import DEFAULT_MARGIN_DEG
+    from ergocap.validation.compare import on_optical_clock
+    from ergocap.validation.optical import joint_rotation
+
+    lim = math.radians(90.0 - DEFAULT_MARGIN_DEG)
+    rows, figs = [], {}
+    for n in numbers:
+        tr, lag = trials[n], lags[n]
+        k = compute_kinematics(run.recordings[n], suit, run.calibration, body)
+        ang = {nm: k.angles_rad[:, i] for i, nm in enumerate(k.angle_names)}
+        ic, iu = k.segments.index("chest"), k.segments.index("right_upper_arm")
+        q_imu = multiply(conjugate(k.q_VCS_BCS[:, ic]), k.q_VCS_BCS[:, iu])
+        q_opt = joint_rotation(tr.optical, "chest", "upper_arm")
+        opt = tr.optical_angles_rad
+        abd_imu = on_optical_clock(k.time_s, ang["right_shoulder_abduction"], tr.optical.time_s, lag.lag_s)
+        with np.errstate(invalid="ignore"):
+            near = (np.abs(opt["right_shoulder_abduction"]) > lim) | (np.abs(abd_imu) > lim)
+        dofs = ("right_shoulder_flexion", "right_shoulder_rotation")
+        parts = {}
+        for label, keep in (("out", ~near), ("in", near)):
+            o = {d: np.where(keep, opt[d], np.nan) for d in dofs}
+            parts[label] = (compare_angles(k.time_s, ang, tr.optical.time_s, o, lag.lag_s, names=dofs, trim_s=0.5)
+                            if keep.sum() > 20 else None)
+        qi = quaternions_on_optical_clock(k.time_s, q_imu, tr.optical.time_s, lag.lag_s)
+        ok = np.all(np.isfinite(qi), 1) & np.all(np.isfinite(q_opt), 1)
+        he = hand_eye(qi[ok], q_opt[ok], 1.0 / tr.optical.rate_hz)
+
+        def cell(label):
+            c = parts[label]
+            return "—" if c is None else " / ".join(f"{math.degrees(c[d].rmse_rad):.1f}" for d in dofs)
+
+        figs[n] = {"near_share": float(near.mean()), "out": parts["out"], "in": parts["in"],
+                   "geodesic_rms_deg": math.degrees(he.rms_rad)}
+        rows.append([f"{n}", f"{100 * near.mean():.0f} %", cell("out"), cell("in"), f"{math.degrees(he.rms_rad):.2f}"])
+    txt = md_table(["trial", f"abduction within {DEFAULT_MARGIN_DEG:g}° of ±90° (optical or IMU)",
+                    "sh. flex / rot RMSE outside (°)", "sh. flex / rot RMSE inside (°)",
+                    "humerothoracic rotation residual after constant frame offsets (°)"], rows)
+    return txt, figs
+
+
 def section_headings(truth: TriadTruth, runs: list[Run], numbers) -> str:
     """Heading error (RMS over the corrected samples) against the triads, per trial and sensor."""
     header = ["trial", "DOT frames vs chest (triads): UA / FA / HA"] + [f"{r.name}: UA / FA / HA" for r in runs]
@@ -462,6 +512,7 @@ def heading_part(trials: dict, lags: dict, suit_file, s_plain, body) -> tuple[di
     choice = md_table(["configuration", "heading error vs triads, 01 03 04 07-10 (RMS °): UA / FA / HA", "all (°)",
                        "mean RMSE of the DOFs that moved > 20°, trials 03-10 (°)"], rows)
     default_txt, default_fig = section_default(eval_scores["default"])
+    gimbal_txt, gimbal_fig = section_shoulder_conditioning(default, trials, lags, s_plain, body)
     # Online vs offline on 11-18.
     diff = []
     for n in EVAL_TRIALS:
@@ -490,6 +541,7 @@ def heading_part(trials: dict, lags: dict, suit_file, s_plain, body) -> tuple[di
     sections = {
         "heading_choice": choice,
         "heading_default": default_txt,
+        "heading_gimbal": gimbal_txt,
         "heading_errors": section_headings(truth, [default, runs["offline (whole recording)"], runs["prior from 01-05 only"]],
                                            numbers),
         "heading_variants": section_variants(eval_scores, EVAL_TRIALS),
@@ -502,6 +554,6 @@ def heading_part(trials: dict, lags: dict, suit_file, s_plain, body) -> tuple[di
                            f"{t_frame * 1e6:.0f} µs per frame fed one frame at a time; a whole pipeline run (prior fit, "
                            f"calibration trials, 17 recordings) {t_run['default']:.1f} s."),
     }
-    figures = {"default": default_fig, "eval": eval_scores["default"], "diff_online_offline_deg": float(np.max(diff)),
+    figures = {"default": default_fig, "gimbal": gimbal_fig, "eval": eval_scores["default"], "diff_online_offline_deg": float(np.max(diff)),
                "t_frame_s": t_frame, "runs": runs}
     return sections, figures

@@ -20,7 +20,7 @@ from ergocap.validation.upperlimb import load_trial, suit, trial_lag
 from ..conftest import shared_data_dir
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-from _heading_eval import FLOOR_DEG, TriadTruth, run_pipeline, score  # noqa: E402
+from _heading_eval import FLOOR_DEG, TriadTruth, run_pipeline, score, section_shoulder_conditioning  # noqa: E402
 
 pytestmark = pytest.mark.shared_data
 
@@ -54,7 +54,30 @@ def data():
     s_default, s_plain = suit(), suit(vcs_heading=None)
     body = build_body_model(list(s_plain.segments), height_m=1.75)
     run = run_pipeline(trials, s_default, numbers=[5, 6, *range(11, 19)])
-    return trials, lags, run, score(run, trials, lags, s_plain, body)
+    return trials, lags, run, score(run, trials, lags, s_plain, body), s_plain, body
+
+
+def test_gimbal_lock_is_flagged_where_it_is_and_only_there(data):
+    """Trial 14 (abduction to 90°) comes near the ZXY shoulder's singularity, the others do
+    not; there the orientation is right while flexion and rotation are not."""
+    from ergocap.kinematics import compute_kinematics
+    from ergocap.pipeline.pipeline import kinematics_notes
+
+    trials, lags, run, _, s_plain, body = data
+    for n in range(11, 19):
+        notes = kinematics_notes(compute_kinematics(run.recordings[n], s_plain, run.calibration, body))
+        lock = [t for t in notes if "gimbal lock" in t]
+        assert bool(lock) == (n == 14), (n, lock)
+    n14 = kinematics_notes(compute_kinematics(run.recordings[14], s_plain, run.calibration, body))
+    assert any(t.startswith("right shoulder: abduction within 15° of ±90°") for t in n14)
+    _, figs = section_shoulder_conditioning(run, trials, lags, s_plain, body, numbers=(13, 14, 18))
+    f = figs[14]
+    assert 0.15 < f["near_share"] < 0.5
+    assert f["geodesic_rms_deg"] < 8.0  # the orientation, decomposition-free
+    inside = f["in"]["right_shoulder_flexion"].rmse_rad
+    outside = f["out"]["right_shoulder_flexion"].rmse_rad
+    assert math.degrees(inside) > 30.0 and inside > 4 * outside  # the decomposition, not the orientation
+    assert figs[18]["near_share"] == 0.0 and figs[18]["geodesic_rms_deg"] < 5.0
 
 
 @pytest.mark.parametrize("cell", MET, ids=lambda c: f"{c[0]}-{c[1]}")
@@ -106,7 +129,7 @@ def test_calibration_warns_about_the_humerus_and_rejects_the_oblique_deviation_a
 
 
 def test_headings_against_the_triads(data):
-    trials, lags, run, _ = data
+    trials, lags, run, _, _, _ = data
     truth = TriadTruth(trials, lags)
     E = np.array([[truth.errors_deg(n, run.offsets[n], run.recordings[n])[s] for s in ("right_upper_arm", "right_forearm", "right_hand")]
                   for n in range(11, 19)])
@@ -116,7 +139,7 @@ def test_headings_against_the_triads(data):
 
 
 def test_disturbed_trials_are_reported_not_corrected(data):
-    _, _, run, _ = data
+    _, _, run, _, _, _ = data
     for n in (5, 6):
         flagged = {w.sensor for w in run.reports[n].warnings}
         assert {"right_forearm", "right_hand"} <= flagged, (n, run.reports[n].warnings)

@@ -98,10 +98,10 @@ def kinematics(
             res = run.kinematics()
             _report_live(run)
         else:
-            from ..pipeline.pipeline import heading_notes
+            from ..pipeline.pipeline import kinematics_notes
 
             res = p.kinematics(rec)
-            for n in heading_notes(res.source):
+            for n in kinematics_notes(res):
                 warn(f"{trial}: {n}")
         write_angles(res, p.body, output, positions, bvh, None if mot_model else mot, plot, title=trial.name)
         model_mot = None

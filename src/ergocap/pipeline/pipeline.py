@@ -31,7 +31,7 @@ from ..io.suit import Suit, load_suit
 from ..kinematics import KinematicsResult, compute_kinematics
 from ..loads import FtPose, LoadsConfig, LoadsResult, WrenchSeries, compute_loads, read_ft_pose, read_wrench_csv
 
-__all__ = ["Pipeline", "DEFAULT_HEIGHT_M", "DEFAULT_MASS_KG", "heading_notes"]
+__all__ = ["Pipeline", "DEFAULT_HEIGHT_M", "DEFAULT_MASS_KG", "heading_notes", "kinematics_notes"]
 
 #: Stature used when neither the command, the calibration nor the suit gives one (a note says so).
 DEFAULT_HEIGHT_M = 1.75
@@ -44,6 +44,15 @@ def heading_notes(source: Mapping[str, Any]) -> list[str]:
     report notes: a take where no evidence is trustworthy for a sensor says so."""
     q = source.get("heading_quality") or {}
     return [f"heading ({q.get('method', '')}): {w}" for w in q.get("warnings", [])]
+
+
+def kinematics_notes(kin: KinematicsResult) -> list[str]:
+    """What a reader of a take's angles must know: what the heading method could not
+    correct, and the joints that came near their decomposition's gimbal lock (where two of
+    their angles are ill-conditioned)."""
+    from ..kinematics.conditioning import gimbal_lock_notes
+
+    return heading_notes(kin.source) + gimbal_lock_notes(kin.time_s, kin.angle_names, kin.angles_rad)
 
 
 @dataclass
@@ -354,7 +363,7 @@ class Pipeline:
                                                 model=muscles, task=self.task)
         label = trial or Path(str(rec.source.get("path", "recording"))).name
         ass = assess(kin.time_s, kin.angle_names, kin.angles_rad, self.task, trial=label, torques=tq, muscles=mus)
-        ass.notes += heading_notes(kin.source)
+        ass.notes += kinematics_notes(kin)
         return ass
 
     # -- live ---------------------------------------------------------------------------------
