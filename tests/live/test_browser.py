@@ -86,6 +86,29 @@ def server(tmp_path):
 
 
 @pytest.fixture
+def heading_server(tmp_path):
+    """The example suit with its heading stage, calibrated as the README does, replaying the
+    wrist-deviation take, where the forearm and hand sensors sit in a disturbed field."""
+    pytest.importorskip("uvicorn")
+    from ergocap.pipeline import Pipeline
+    from ergocap.service import ServiceSettings
+
+    t = EX / "trials"
+    p = Pipeline.from_files(EX / "suit.toml")
+    p.calibrate({"npose": (t / "01_N_cali", (0.0, 1.0))},
+                {"elbow_flexion": t / "02_eFlexCali", "elbow_pronation": t / "03_eProCali",
+                 "wrist_flexion": t / "04_wFlexCali", "wrist_deviation": t / "05_wDevCali"},
+                heading_trials=[t / "09_sEleCali", t / "10_sProCali"])
+    p.calibration.save(tmp_path / "cal.json")
+    settings = ServiceSettings(suit=EX / "suit.toml", calibration=tmp_path / "cal.json",
+                               source=f"replay:{t / '05_wDevCali'}@2?loop=1", token=TOKEN, port=_free_port())
+    srv, th = _serve(settings)
+    yield f"http://127.0.0.1:{settings.port}"
+    srv.should_exit = True
+    th.join(10)
+
+
+@pytest.fixture
 def grid_server(tmp_path):
     """Three simulated 17-IMU suits with their true sensor mounting: three panels, both arms, trunk and neck."""
     pytest.importorskip("uvicorn")
@@ -188,3 +211,16 @@ def test_dashboard_grid_of_workers(grid_server, tmp_path):
     regions = {r for r, light, _ in res["lights"] if light != "not measured"}
     assert {"right_shoulder", "left_shoulder", "trunk", "neck"} <= regions
     assert (shots / "dashboard_grid.png").stat().st_size > 10_000
+
+
+def test_dashboard_names_the_sensors_the_heading_stage_cannot_correct(heading_server, tmp_path):
+    """Issue 9: a take where no heading evidence is trustworthy for a sensor says so on the
+    dashboard (the sensor, the span, the reason), as the batch report does."""
+    exe = _browser_ready()
+    shots = _shots(tmp_path)
+    res = _check(f"{heading_server}/dashboard/?token={TOKEN}", shots, exe, "heading")
+    texts = res["sensor_warnings"]
+    assert any(t.startswith("⚠ Right forearm:") and "magnetic field strength" in t for t in texts), texts
+    assert any(t.startswith("⚠ Right hand:") for t in texts), texts
+    assert not any("right_" in t.split(":")[0] for t in texts)  # the sensor in words
+    assert (shots / "dashboard_heading.png").stat().st_size > 10_000

@@ -4,7 +4,8 @@
 // time-in-zone bars are labelled, the trend scrolls, warnings are raised once and clear,
 // the banner follows them, and sound says it is blocked until a click.
 // Usage: node check.mjs URL OUT_DIR [CHROMIUM] [MODE]   -> prints one JSON line of findings.
-//   MODE "single" (default): the replayed worker; "grid": several workers, one panel each.
+//   MODE "single" (default): the replayed worker; "grid": several workers, one panel each;
+//   "heading": a worker whose heading stage reports sensors it cannot correct.
 import { chromium } from "playwright-core";
 import { mkdirSync } from "node:fs";
 
@@ -26,7 +27,14 @@ try {
   result.title = await page.title();
   await page.waitForFunction(() => window.ergocap && window.ergocap.connected, null, { timeout: 15000 });
   await page.waitForSelector("article.worker canvas", { timeout: 15000 });
-  if (mode === "grid") {
+  if (mode === "heading") {
+    // a take whose forearm and hand sensors the heading stage cannot correct: the panel says so
+    await page.waitForSelector("article.worker .swarn li", { timeout: 40000 });
+    await page.waitForTimeout(1500);
+    result.sensor_warnings = await page.locator("article.worker .swarn li").allInnerTexts();
+    await page.screenshot({ path: `${out}/dashboard_heading.png` });
+    result.ok = true;
+  } else if (mode === "grid") {
     await page.waitForFunction(() => document.querySelectorAll("article.worker").length >= 3, null, { timeout: 20000 });
     await page.waitForFunction(() => document.querySelectorAll(".light[data-light='green'], .light[data-light='yellow'], .light[data-light='red']").length >= 6, null, { timeout: 30000 });
     await page.waitForTimeout(1500);

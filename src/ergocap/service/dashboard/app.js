@@ -309,6 +309,26 @@
       return `<div class="light" data-region="${k}" data-light="${r.light}" title="${r.why}"><i style="background:${LIGHT[r.light]}"></i><span>${r.label}</span><small>${r.light}</small></div>`;
     }).join("") || `<div class="light none">body regions: waiting for data</div>`;
   }
+  // What the heading method could not correct (sensor, time span, reason): those sensors'
+  // angles are gaps, and the worker's panel says why rather than leaving them blank.
+  function renderSensorWarnings(wk, d) {
+    const items = (d.heading_warnings || []).slice();
+    if (d.heading_error) items.unshift("heading: " + d.heading_error);
+    const key = items.join("\n");
+    if (key === wk.sensorWarnings) return;
+    wk.sensorWarnings = key;
+    const ul = $(".swarn", wk.el);
+    ul.innerHTML = "";
+    for (const t of items) {
+      const i = t.indexOf(": ");
+      const li = document.createElement("li");
+      const b = document.createElement("b"), sp = document.createElement("span");
+      b.textContent = i > 0 ? words(t.slice(0, i)) : "Sensor";
+      sp.textContent = i > 0 ? t.slice(i + 2) : t;
+      li.append("⚠ ", b, ": ", sp);
+      ul.appendChild(li);
+    }
+  }
   function renderScores(wk, d) {
     const sc = d.scores || {};
     const sides = ["right", "left"].filter(s => Object.keys(sc).some(k => k.endsWith(":" + s)));
@@ -324,7 +344,7 @@
     el.className = "worker"; el.dataset.worker = name;
     el.innerHTML = `<div class="whead"><span class="name"></span><span class="meta"></span><button class="cal">Calibrate</button></div>
       <div class="wtop"><canvas class="skel" width="180" height="230"></canvas>
-        <div class="wright"><div class="ocras"></div><h3>Body regions</h3><div class="lights"></div><div class="wal" aria-live="polite"></div></div></div>
+        <div class="wright"><div class="ocras"></div><h3>Body regions</h3><div class="lights"></div><div class="wal" aria-live="polite"></div><ul class="swarn"></ul></div></div>
       <h3>Trend</h3><canvas class="trend" width="560" height="120"></canvas>
       <h3>Joint angles and time in each zone</h3><div class="gauges"></div>
       <div class="scores"></div>`;
@@ -370,6 +390,7 @@
       drawTrend(wk);
       renderOcra(wk, d);
       renderScores(wk, d);
+      renderSensorWarnings(wk, d);
       const act = d.active_alerts || [];
       wk.el.classList.toggle("alerting", act.length > 0);
       $(".wal", wk.el).textContent = act.length ? "⚠ " + act.map(a => a.message).join(" · ") : "";
