@@ -155,7 +155,8 @@ def run_pipeline(trials: dict, suit, config: HeadingConfig | None = None, name: 
     f = dict(zip(FUNCTIONAL, fu)) if functional else {}
     cal = calibrate(s, {"npose": st[0].window(0.0, 1.0)}, f, **(calibration_kw or {}))
     jc = None
-    if constraints_from is not None:
+    if constraints_from is not None or cfg.uses_constraints:
+        # As the pipeline does: the joint axes of this calibration (ergocap.calibration.domain.with_joint_axes).
         jc = JointConstraints(joint_constraints(cal, list(suit.segments)))
         cfg = cfg.with_(method="magnetometer+constraints")
     recs, offs, reps = {}, {}, {}
@@ -415,7 +416,7 @@ def variants(cfg: HeadingConfig) -> list[tuple[str, dict]]:
         ("hard iron = prior only", {"config": cfg.with_(hard_iron="prior")}),
         ("memory 10 s", {"config": cfg.with_(tau_s=10.0)}),
         ("offline (whole recording)", {"offline": True}),
-        ("+ joint constraints", {"constraints_from": "self"}),
+        ("magnetometer only (no joint constraints)", {"config": cfg.with_(method="magnetometer")}),
     ]
 
 
@@ -508,9 +509,14 @@ def heading_part(trials: dict, lags: dict, suit_file, s_plain, body) -> tuple[di
         E = np.array([[truth.errors_deg(n, r.offsets[n], r.recordings[n])[s] for s in SEGMENTS[1:]]
                       for n in DEV_TRIALS if n in lags and n not in (5, 6)])
         rms = np.sqrt(np.nanmean(E ** 2, axis=0))
-        rows.append([name, " / ".join(f"{x:.1f}" for x in rms), f"{np.sqrt(np.nanmean(E ** 2)):.2f}", f"{dev_scores[name]:.2f}"])
+        # The disturbed calibration trials: how much of the forearm and hand has an orientation at all.
+        cov = [float(np.isfinite(r.recordings[n].quat[:, sensor_column(r.recordings[n], s), 0]).mean())
+               for n in (5, 6) for s in ("right_forearm", "right_hand")]
+        rows.append([name, " / ".join(f"{x:.1f}" for x in rms), f"{np.sqrt(np.nanmean(E ** 2)):.2f}", f"{dev_scores[name]:.2f}",
+                     " / ".join(f"{100 * c:.0f}" for c in cov)])
     choice = md_table(["configuration", "heading error vs triads, 01 03 04 07-10 (RMS °): UA / FA / HA", "all (°)",
-                       "mean RMSE of the DOFs that moved > 20°, trials 03-10 (°)"], rows)
+                       "mean RMSE of the DOFs that moved > 20°, trials 03-10 (°)",
+                       "output on the disturbed 05, 06 (%): FA / HA, FA / HA"], rows)
     default_txt, default_fig = section_default(eval_scores["default"])
     gimbal_txt, gimbal_fig = section_shoulder_conditioning(default, trials, lags, s_plain, body)
     # Online vs offline on 11-18.

@@ -26,7 +26,7 @@ def test_old_suits_stay_valid_and_the_example_suit_carries_the_default(tmp_path)
     s = load_suit(_suit(tmp_path, ""))
     assert s.heading == {} and config_of(s).method == "none" and suit_heading(s).method == "none"
     ex = config_of(load_suit(EX / "upperlimb_imu_optical" / "suit.toml"))
-    assert (ex.method, ex.reference, ex.gate, ex.hard_iron_prior_weight_s) == ("magnetometer", "chest", 0.2, 2.0)
+    assert (ex.method, ex.reference, ex.gate, ex.hard_iron_prior_weight_s) == ("magnetometer+constraints", "chest", 0.2, 2.0)
     assert config_of(load_suit(EX / "opensense_walking" / "suit.toml")).method == "none"
 
 
@@ -35,6 +35,8 @@ def test_heading_table_is_parsed_and_checked(tmp_path):
     c = config_of(s)
     assert c.gate == 0.3 and np.isinf(c.tau_s) and c.epoch_s == 1.0 and isinstance(c.epoch_s, float)
     assert c.to_dict()["tau_s"] == "inf"
+    # the JSON form reads back, an unset reference (the VCS segment) included
+    assert c.reference is None and "reference" not in c.to_dict() and HeadingConfig.from_table(c.to_dict()) == c
     for bad, msg in (('method = "compass"', "method"), ("gaze = 0.1", "unknown key 'gaze'"), ("gate = -1", "gate"),
                      ('gate = "x"', "expected a number"), ('reference = "pelvis"', "pelvis"), ('unresolved = "zero"', "unresolved")):
         with pytest.raises(ConfigError, match=msg):  # refused when the pipeline reads the suit's heading

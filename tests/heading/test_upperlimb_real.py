@@ -138,10 +138,26 @@ def test_headings_against_the_triads(data):
     assert rms[0] < 3.0 and rms[1] < 16.0 and rms[2] < 10.0, rms
 
 
-def test_disturbed_trials_are_reported_not_corrected(data):
-    _, _, run, _, _, _ = data
-    for n in (5, 6):
-        flagged = {w.sensor for w in run.reports[n].warnings}
-        assert {"right_forearm", "right_hand"} <= flagged, (n, run.reports[n].warnings)
+def test_disturbed_sensors_take_their_heading_from_the_joints_or_are_reported(data):
+    """Trials 05 and 06: the forearm and hand sit in a field 0.6-0.8x the chest's. Where a
+    joint constraint is excited, it gives the sensor its heading (06's elbow flexion moves
+    the elbow and the wrist; 05's wrist deviation moves the wrist's second axis only), and the
+    angles are right against the optical ones; where nothing holds (05's hand) the sensor is
+    a gap and a warning names it and the span, with the reason."""
+    from ergocap.validation.upperlimb import sensor_column
+
+    trials, lags, run, _, s_plain, body = data
+    res = score(run, trials, lags, s_plain, body, numbers=(5, 6))
+    for n, warned, measured in ((5, {"right_hand"}, ("right_elbow_flexion", "right_elbow_pronation")),
+                                (6, set(), ("right_elbow_flexion", "right_elbow_pronation", "right_wrist_flexion",
+                                            "right_wrist_deviation"))):
+        assert {w.sensor for w in run.reports[n].warnings} == warned, (n, run.reports[n].warnings)
         assert all("field strength" in w.reason for w in run.reports[n].warnings)
+        rec = run.recordings[n]
+        j = sensor_column(rec, "right_forearm")
+        assert np.isfinite(rec.quat[:, j, 0]).mean() > 0.95 and np.any(run.offsets[n][:, j] != 0.0)
+        for d in measured:
+            assert math.degrees(res[n][d].rmse_rad) < 5.0, (n, d, math.degrees(res[n][d].rmse_rad))
+    rep = run.reports[6].to_dict()
+    assert "constraints" in rep.get("details", {}), rep.keys()
     assert not any(run.reports[n].warnings for n in range(11, 19))

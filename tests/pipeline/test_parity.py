@@ -24,7 +24,7 @@ FUNCTIONAL = {"elbow_flexion": T / "02_eFlexCali", "elbow_pronation": T / "03_eP
               "wrist_flexion": T / "04_wFlexCali", "wrist_deviation": T / "05_wDevCali"}
 
 
-@pytest.fixture(scope="module", params=["magnetometer", "none", "vqf9d"])
+@pytest.fixture(scope="module", params=["magnetometer+constraints", "magnetometer", "none", "vqf9d"])
 def calibrated(request) -> Pipeline:
     p = Pipeline.from_files(EX / "suit.toml", task=EX / "drinking_task.toml")
     p.calibrate({"npose": (T / "01_N_cali", (0.0, 1.0))}, FUNCTIONAL, heading=request.param)

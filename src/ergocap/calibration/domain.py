@@ -182,20 +182,41 @@ def _vqf_batch(offline: bool) -> Callable[[Recording, Mapping[str, Any], Any], t
     return run
 
 
-def _stage_parts(params: Mapping[str, Any]) -> tuple[Any, Any]:
-    """The heading stage's config and session prior from a heading spec's params."""
+def _stage_parts(params: Mapping[str, Any]) -> tuple[Any, Any, Any]:
+    """The heading stage's config, session prior and joint constraints from a heading spec's
+    params. The joint axes come from the body calibration (:func:`with_joint_axes`); without
+    them (the calibration session itself, before there is a calibration) a constraints
+    method uses the magnetometer alone."""
     from ..heading import HeadingConfig, MagnetometerPrior
+    from ..heading.constraints import JointConstraints, axes_from_list
 
     cfg = HeadingConfig.from_table(dict(params.get("config", {})), where="heading method parameters")
     p = params.get("prior")
-    return cfg, (MagnetometerPrior.from_dict(dict(p), "calibration heading prior") if p else None)
+    prior = MagnetometerPrior.from_dict(dict(p), "calibration heading prior") if p else None
+    axes = params.get("joint_axes")
+    jc = JointConstraints(axes_from_list(axes)) if cfg.uses_constraints and axes else None
+    return cfg, prior, jc
+
+
+def with_joint_axes(spec: HeadingSpec, calibration: Any, segments: Sequence[str]) -> HeadingSpec:
+    """The heading spec with the joint axes of ``calibration`` for a constraints method (else unchanged).
+
+    The constraints of the elbow, wrist, knee and ankle need each joint's axes in the two
+    sensors' case frames, which only the body calibration knows; stored with the method,
+    they travel with the artifact to every later take, batch and live.
+    """
+    if spec.method not in ("magnetometer+constraints", "constraints"):
+        return spec
+    from ..heading.constraints import axes_to_list, joint_constraints
+
+    return HeadingSpec(spec.method, {**dict(spec.params), "joint_axes": axes_to_list(joint_constraints(calibration, segments))})
 
 
 def _stage_batch(rec: Recording, params: Mapping[str, Any], suit: Any) -> tuple[Recording, dict[str, Any]]:
     from ..heading import apply_heading
 
-    cfg, prior = _stage_parts(params)
-    out, rep = apply_heading(rec, suit, prior, cfg)
+    cfg, prior, jc = _stage_parts(params)
+    out, rep = apply_heading(rec, suit, prior, cfg, constraints=jc)
     return out, {"method": cfg.method, "warnings": [str(w) for w in rep.warnings], "report": rep.to_dict()}
 
 
@@ -208,9 +229,10 @@ class _StageStream:
     def __init__(self, segments: Sequence[str], rate_hz: float, params: Mapping[str, Any], suit: Any) -> None:
         from ..heading import HeadingEstimator
 
-        cfg, prior = _stage_parts(params)
+        cfg, prior, jc = _stage_parts(params)
         ref = cfg.reference or getattr(suit, "vcs_segment", None)
-        self.estimator = HeadingEstimator(list(segments), rate_hz, cfg, reference=ref, prior=prior)
+        bound = None if jc is None else jc.for_recording(list(segments), rate_hz, cfg)
+        self.estimator = HeadingEstimator(list(segments), rate_hz, cfg, reference=ref, prior=prior, constraints=bound)
 
     def update(self, time_s: Array, q: Array, acc: Array | None, gyr: Array | None, mag: Array | None) -> Array:
         # As estimate_headings feeds it: orientations, magnetometer and gyroscope.

@@ -19,7 +19,7 @@ product; see ``docs/calibration.md``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Iterable, Mapping
 
 import numpy as np
@@ -45,7 +45,7 @@ from ..rotations import (
 )
 from ..io.suit import ECS_UP
 from .artifact import BodyCalibration, SegmentCalibration
-from .domain import CalibrationDomain, HeadingSpec, heading_method, prepare, recording_earth, suit_heading
+from .domain import CalibrationDomain, HeadingSpec, heading_method, prepare, recording_earth, suit_heading, with_joint_axes
 
 __all__ = [
     "POSES",
@@ -713,6 +713,8 @@ def calibrate(
     if body is not None:
         cal.body = {"height_m": body.lengths.height_m, "model": body.lengths.model, "lengths_m": dict(body.overrides_m)}
     cal.domain = _domain(spec, suit, [*static_trials.values(), *functional_trials.values()])
+    # A constraints heading method needs this calibration's joint axes for every later take.
+    cal.domain = replace(cal.domain, heading=with_joint_axes(spec, cal, list(suit.segments)))
     return cal
 
 

@@ -169,10 +169,14 @@ class HeadingConfig:
         return replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-JSON form (``inf`` as the string ``"inf"``)."""
+        """Plain-JSON form (``inf`` as the string ``"inf"``; an unset key, e.g. ``reference``
+        = the suit's VCS segment, is left out, as a suit file leaves it out: the form reads
+        back through :meth:`from_table`)."""
         out: dict[str, Any] = {}
         for f in fields(self):
             v = getattr(self, f.name)
+            if v is None:
+                continue
             out[f.name] = "inf" if isinstance(v, float) and math.isinf(v) else v
         return out
 

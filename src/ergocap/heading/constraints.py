@@ -31,7 +31,8 @@ from numpy.typing import NDArray
 from ..body.model import SEGMENTS
 from ..rotations import as_matrix, rotate
 
-__all__ = ["JointAxes", "JointConstraints", "joint_constraints", "hinge_offset", "perpendicular_offset", "CONSTRAINED_JOINTS"]
+__all__ = ["JointAxes", "JointConstraints", "joint_constraints", "axes_to_list", "axes_from_list", "hinge_offset",
+           "perpendicular_offset", "CONSTRAINED_JOINTS"]
 
 Array = NDArray[np.float64]
 
@@ -75,6 +76,47 @@ def joint_constraints(calibration: Any, segments: Sequence[str]) -> list[JointAx
         jp = as_matrix(calibration.segments[p].q_TRF_BCS)[:, ap]
         jc = as_matrix(calibration.segments[seg].q_TRF_BCS)[:, ac]
         out.append(JointAxes(joint, p, seg, kind, jp, jc))
+    return out
+
+
+def axes_to_list(axes: Sequence[JointAxes]) -> list[dict[str, Any]]:
+    """JSON form of a calibration's joint axes (stored with its heading method, so that every
+    later take of the session is corrected with the same constraints, live and batch)."""
+    return [{"joint": a.joint, "parent": a.parent, "child": a.child, "kind": a.kind,
+             "axis_parent": [float(v) for v in a.axis_parent], "axis_child": [float(v) for v in a.axis_child]}
+            for a in axes]
+
+
+def axes_from_list(items: Any, where: str = "heading method parameters") -> list[JointAxes]:
+    """Parse :func:`axes_to_list`'s form; a malformed entry is an :class:`~ergocap.errors.InputError`
+    naming its index and field."""
+    from ..errors import InputError
+
+    if not isinstance(items, list):
+        raise InputError(f"{where}: field 'joint_axes' must be a list, got {type(items).__name__}")
+    out = []
+    for i, d in enumerate(items):
+        f = f"{where}: joint_axes[{i}]"
+        if not isinstance(d, dict):
+            raise InputError(f"{f} must be an object")
+        for k in ("joint", "parent", "child", "kind"):
+            if not isinstance(d.get(k), str):
+                raise InputError(f"{f}: field {k!r} must be a string")
+        if d["joint"] not in CONSTRAINED_JOINTS or d["kind"] != CONSTRAINED_JOINTS[d["joint"]][0]:
+            raise InputError(f"{f}: joint {d['joint']!r} of kind {d['kind']!r} is not one of "
+                             f"{ {j: k for j, (k, _, _) in CONSTRAINED_JOINTS.items()} }")
+        ax = []
+        for k in ("axis_parent", "axis_child"):
+            v = d.get(k)
+            if (not isinstance(v, list) or len(v) != 3
+                    or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
+                raise InputError(f"{f}: field {k!r} must be 3 numbers")
+            a = np.asarray(v, dtype=float)
+            n = float(np.linalg.norm(a))
+            if not np.isfinite(n) or abs(n - 1.0) > 1e-6:
+                raise InputError(f"{f}: field {k!r} must be a unit vector, its norm is {n:g}")
+            ax.append(a)
+        out.append(JointAxes(d["joint"], d["parent"], d["child"], d["kind"], ax[0], ax[1]))
     return out
 
 
