@@ -10,7 +10,13 @@ one call each), running OCRA posture exposure, warning rules). Latency is the se
 own ``ergocap_frame_latency_seconds``: from the datagram's arrival — the kernel's receive
 time stamp, so time spent waiting in the socket buffer counts — to the scores computed.
 
-    python benchmarks/live_load.py [--suits 1 10 20 50] [--seconds 10] [--repeat 3] [--doc docs/performance.md]
+    python benchmarks/live_load.py [--suits 1 10 20 50] [--seconds 10] [--repeat 3] [--peer /path/to/main] [--doc docs/performance.md]
+
+A dashboard client is connected (the broadcast loop builds and encodes its display
+frames on the service's loop, as with a browser open) unless ``--no-dashboard``; every
+suit is an allowed avatar (``max_avatars``), and frames the source's worker gate or
+backlog drop count as dropped. ``--peer DIR`` runs every level with that checkout's
+``src/`` too, interleaved with ours.
 
 Each level runs ``--repeat`` times (a fresh process each); it prints every run and the
 median over runs of p50, p99 and max, with the load average around each run (the
@@ -71,13 +77,29 @@ def _suit_file(tmp: Path) -> Path:
     return p
 
 
-async def _serve(n: int, seconds: float, port: int, suit: Path) -> dict:
+class _Dashboard:
+    """A connected dashboard as the broadcast loop sees one: it takes every message."""
+
+    def __init__(self) -> None:
+        self.messages = 0
+        self.bytes = 0
+
+    async def send_text(self, text: str) -> None:
+        self.messages += 1
+        self.bytes += len(text)
+
+
+async def _serve(n: int, seconds: float, port: int, suit: Path, dashboard: bool = True) -> dict:
     from ergocap.service import LiveService, ServiceSettings
     from ergocap.live.sources.mvn import MvnUdpSource
 
-    src = MvnUdpSource(port)
+    # Every suit an avatar: the source's default bound (32 avatars) would drop the rest.
+    src = MvnUdpSource(port, max_avatars=max(32, n))
     svc = LiveService(ServiceSettings(suit=suit, source=f"mvn-udp:{port}", token="bench-token-0123456789"), source=src)
     svc.pipeline.config.rate_hz = RATE_HZ
+    dash = _Dashboard()
+    if dashboard:  # the display frames (20 Hz) are built and encoded on the same loop
+        svc.clients.add(dash)
     await svc.start()
     expected = n * int(seconds * RATE_HZ)
     t_end = time.monotonic() + seconds + 8.0
@@ -88,8 +110,10 @@ async def _serve(n: int, seconds: float, port: int, suit: Path) -> dict:
     lat = np.array(svc.latency.recent)
     out = {
         "suits": n, "seconds": seconds, "frames_expected": expected, "frames": st.frames,
-        "frames_lost": st.frames_lost, "dropped": st.frames_dropped + ss.dropped_oversize + ss.dropped_malformed,
-        "datagrams_received": ss.received,
+        "frames_lost": st.frames_lost,
+        "dropped": st.frames_dropped + ss.dropped_oversize + ss.dropped_malformed
+        + sum(v for k, v in ss.extra.items() if k.startswith("dropped")),  # the worker gate's and the backlog's
+        "datagrams_received": ss.received, "dashboard_messages": dash.messages,
         "p50_ms": float(np.percentile(lat, 50) * 1e3) if lat.size else float("nan"),
         "p99_ms": float(np.percentile(lat, 99) * 1e3) if lat.size else float("nan"),
         "max_ms": float(lat.max() * 1e3) if lat.size else float("nan"),
@@ -98,7 +122,7 @@ async def _serve(n: int, seconds: float, port: int, suit: Path) -> dict:
     return out
 
 
-def run_one(n: int, seconds: float, server_core: int | None, sender_core: int | None) -> dict:
+def run_one(n: int, seconds: float, server_core: int | None, sender_core: int | None, dashboard: bool = True) -> dict:
     """One load level: a sender process and the service in this (pinned) process."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -112,7 +136,7 @@ def run_one(n: int, seconds: float, server_core: int | None, sender_core: int | 
         proc = ctx.Process(target=_sender, args=(port, n, seconds, start_at, sender_core), daemon=True)
         proc.start()
         try:
-            res = asyncio.run(_serve(n, seconds, port, suit))
+            res = asyncio.run(_serve(n, seconds, port, suit, dashboard))
         finally:
             proc.join(seconds + 15)
             if proc.is_alive():
@@ -169,37 +193,48 @@ def main() -> None:
     ap.add_argument("--doc", type=Path, default=None, help="Append the figures to this markdown file.")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument("--repeat", type=int, default=3, help="Runs per level (medians are reported).")
+    ap.add_argument("--no-dashboard", action="store_true", help="No dashboard client (no display frames built).")
+    ap.add_argument("--peer", type=Path, default=None,
+                    help="Another checkout: each run is repeated with its src/ (interleaved), reported as 'peer'.")
     args = ap.parse_args()
     cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
     server_core = cores[0] if cores else None
     sender_core = cores[1] if len(cores) > 1 else None
-    results = []
+    sides = {"ours": Path(__file__).resolve().parents[1] / "src"}
+    if args.peer is not None:
+        sides["peer"] = args.peer.resolve() / "src"
+    per_side: dict[str, list[dict]] = {s: [] for s in sides}
     for n in args.suits:
-        runs = []
+        runs: dict[str, list[dict]] = {s: [] for s in sides}
         for k in range(max(1, args.repeat)):
-            load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-            # Each run in a fresh process: one run's sockets and state never load the next.
-            r = subprocess.run([sys.executable, __file__, "--_one", str(n), str(args.seconds), str(server_core),
-                                str(sender_core)], capture_output=True, text=True)
-            if r.returncode != 0:
-                print(r.stderr, file=sys.stderr)
-                raise SystemExit(f"level {n} failed")
-            res = json.loads(r.stdout.strip().splitlines()[-1])
-            res["loadavg_1min"] = [load, os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")]
-            runs.append(res)
-            print(f"{n:3d} suits, run {k + 1}: p50 {res['p50_ms']:.3f} ms  p99 {res['p99_ms']:.3f} ms  "
-                  f"max {res['max_ms']:.2f} ms  frames {res['frames']}/{res['frames_expected']}  lost {res['frames_lost']}  "
-                  f"dropped {res['dropped']}  load {res['loadavg_1min'][0]:.2f}->{res['loadavg_1min'][1]:.2f}", flush=True)
-        med = {k: float(np.median([r[k] for r in runs])) for k in ("p50_ms", "p99_ms", "max_ms")}
-        agg = dict(runs[0], **med)
-        agg.update(frames=min(r["frames"] for r in runs), frames_lost=max(r["frames_lost"] for r in runs),
-                   dropped=max(r["dropped"] for r in runs), runs=runs,
-                   loadavg=[min(min(r["loadavg_1min"]) for r in runs), max(max(r["loadavg_1min"]) for r in runs)])
-        results.append(agg)
-        print(f"{n:3d} suits, median of {len(runs)}: p50 {med['p50_ms']:.3f} ms  p99 {med['p99_ms']:.3f} ms  "
-              f"max {med['max_ms']:.2f} ms", flush=True)
+            for side, src in sides.items():  # interleaved: the machine's load moves both alike
+                load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+                # Each run in a fresh process: one run's sockets and state never load the next.
+                r = subprocess.run([sys.executable, __file__, "--_one", str(n), str(args.seconds), str(server_core),
+                                    str(sender_core), "0" if args.no_dashboard else "1"], capture_output=True, text=True,
+                                   env=dict(os.environ, PYTHONPATH=str(src)))
+                if r.returncode != 0:
+                    print(r.stderr, file=sys.stderr)
+                    raise SystemExit(f"{side}: level {n} failed")
+                res = json.loads(r.stdout.strip().splitlines()[-1])
+                res["loadavg_1min"] = [load, os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")]
+                runs[side].append(res)
+                print(f"{side:4s} {n:3d} suits, run {k + 1}: p50 {res['p50_ms']:.3f} ms  p99 {res['p99_ms']:.3f} ms  "
+                      f"max {res['max_ms']:.2f} ms  frames {res['frames']}/{res['frames_expected']}  "
+                      f"lost {res['frames_lost']}  dropped {res['dropped']}  "
+                      f"load {res['loadavg_1min'][0]:.2f}->{res['loadavg_1min'][1]:.2f}", flush=True)
+        for side, rs in runs.items():
+            med = {k: float(np.median([r[k] for r in rs])) for k in ("p50_ms", "p99_ms", "max_ms")}
+            agg = dict(rs[0], **med)
+            agg.update(frames=min(r["frames"] for r in rs), frames_lost=max(r["frames_lost"] for r in rs),
+                       dropped=max(r["dropped"] for r in rs), runs=rs, side=side,
+                       loadavg=[min(min(r["loadavg_1min"]) for r in rs), max(max(r["loadavg_1min"]) for r in rs)])
+            per_side[side].append(agg)
+            print(f"{side:4s} {n:3d} suits, median of {len(rs)}: p50 {med['p50_ms']:.3f} ms  p99 {med['p99_ms']:.3f} ms  "
+                  f"max {med['max_ms']:.2f} ms", flush=True)
+    results = per_side["ours"]
     if args.json:
-        args.json.write_text(json.dumps(results, indent=1))
+        args.json.write_text(json.dumps(per_side, indent=1))
     if args.doc:
         text = args.doc.read_text() if args.doc.exists() else ""
         if "## Live service" not in text:
@@ -220,7 +255,8 @@ def main() -> None:
 if __name__ == "__main__":
     if len(sys.argv) > 1 and sys.argv[1] == "--_one":
         n, secs, sc, tc = int(sys.argv[2]), float(sys.argv[3]), sys.argv[4], sys.argv[5]
-        out = run_one(n, secs, None if sc == "None" else int(sc), None if tc == "None" else int(tc))
+        dash = len(sys.argv) <= 6 or sys.argv[6] == "1"
+        out = run_one(n, secs, None if sc == "None" else int(sc), None if tc == "None" else int(tc), dash)
         print(json.dumps(out))
     else:
         main()
