@@ -133,6 +133,8 @@ def run_one(mode: str, n: int, n_ticks: int, warmup: int) -> dict:
     import ergocap.service.live_service as ls
 
     svc, items, tick = _mvn(n, warmup + n_ticks) if mode == "mvn" else _replay(warmup + n_ticks)
+    prepare = getattr(svc, "prepare", None)  # what LiveService.start does first (where the side has it)
+    compiled = bool(prepare()) if prepare is not None else False
     fl = svc.flush
     marks: dict[str, float] = {}
 
@@ -180,7 +182,7 @@ def run_one(mode: str, n: int, n_ticks: int, warmup: int) -> dict:
     dropped = (st.frames_dropped + st.frames_lost + src_stats.dropped_oversize + src_stats.dropped_malformed
                + sum(v for k, v in src_stats.extra.items() if k.startswith("dropped")))
     out = {"mode": mode, "suits": n, "ticks": n_ticks, "frames": st.frames, "frames_expected": frames_expected,
-           "dropped": int(dropped), "alerts": sum(svc.alerts.counts.values()),
+           "dropped": int(dropped), "alerts": sum(svc.alerts.counts.values()), "compiled_kernel": compiled,
            "display_cpu_ms_p50": float(np.median(disp_cpu) * 1e3) if disp_cpu else None}
     for k, v in res.items():
         ms = v * 1e3

@@ -428,6 +428,7 @@ class AlertEngine:
         self.counts: dict[str, int] = {}
         self._state: dict[tuple[str, str], _RuleState] = {}
         self._compiled: dict[int, tuple[tuple[str, ...], list[tuple[Rule, int]]]] = {}
+        self._plans: dict[str, tuple[list[tuple[Rule, int]], list[tuple[Rule, int, _RuleState]]]] = {}
         self.sink_errors = 0
         self._seq = 0
 
@@ -457,6 +458,21 @@ class AlertEngine:
                             "severity": a.severity if a else "warning", "message": a.message if a else rid})
         return out
 
+    def _plan(self, worker: WorkerState, rules: list[tuple[Rule, int]]) -> list[tuple[Rule, int, _RuleState]]:
+        """``(rule, column, state)`` of every rule of a worker: its states looked up once,
+        not once per frame and rule (fifty workers' ticks run hundreds of rule steps)."""
+        hit = self._plans.get(worker.name)
+        if hit is not None and hit[0] is rules:
+            return hit[1]
+        plan = []
+        for r, col in rules:
+            st = self._state.get((worker.name, r.id))
+            if st is None:
+                st = self._state[(worker.name, r.id)] = _RuleState()
+            plan.append((r, col, st))
+        self._plans[worker.name] = (rules, plan)
+        return plan
+
     def evaluate(self, worker: WorkerState, frames: Sequence[FrameResult]) -> list[Alert]:
         """Advance every rule over a worker's new frames (arrival order; late frames skipped).
 
@@ -469,25 +485,48 @@ class AlertEngine:
             return []
         rules = self._compile(worker.model.angle_names)
         rate = worker.rate_hz or float("nan")
+        running = worker.scores_running
         out: list[Alert] = []
+        plan = None
+        degrees = math.degrees
         for f in frames:
             if f.late or f.angles_rad is None:
                 continue
+            if plan is None:  # states are made on the first frame a rule sees, as before
+                plan = self._plan(worker, rules)
             t = f.sample_time_s
-            for r, col in rules:
-                st = self._state.get((worker.name, r.id))
-                if st is None:
-                    st = self._state[(worker.name, r.id)] = _RuleState()
-                if r.kind == "band":
-                    a = self._band(r, st, f, worker, rate, t)
+            fs = f.scores
+            ang = None
+            for r, col, st in plan:
+                kind = r.kind
+                if kind == "band":
+                    # The band rule's step inline while nothing changes (the common case);
+                    # _band_change when the figure leaves its band.
+                    tgt = r.target
+                    value = fs[tgt] if tgt in fs else running.get(tgt)
+                    if value is None or value != value:
+                        continue  # no figure (yet): nothing to judge, the state is kept
+                    st.covered += 1
+                    if not (rate == rate) or st.covered / rate < r.min_time_s:
+                        continue
+                    level = 0
+                    for b in r.bands:
+                        if value > b:
+                            level += 1
+                    if level == st.level:
+                        st.cand = level
+                        continue
+                    a = self._band_change(r, st, worker, value, level, t)
                     if a is not None:
                         out.append(a)
                     continue
-                if r.kind == "exposure":
-                    v = f.angles_rad[col]
+                if kind == "exposure":
+                    if ang is None:
+                        ang = f.angles_rad.tolist()
+                    v = ang[col]
                     if v == v:  # not NaN: a covered frame
                         st.covered += 1
-                        if math.degrees(abs(v) if r.absolute else v) >= r.beyond_deg:
+                        if degrees(abs(v) if r.absolute else v) >= r.beyond_deg:
                             st.beyond += 1
                     if not (rate == rate) or st.covered / rate < r.min_time_s:
                         continue  # too little covered time yet to judge a share
@@ -496,7 +535,13 @@ class AlertEngine:
                     clear = value <= (r.clear if r.clear is not None else r.threshold)
                     dur_ok = True
                 else:
-                    value = self._value(r, col, f, worker)
+                    if kind == "posture":
+                        if ang is None:
+                            ang = f.angles_rad.tolist()
+                        v = ang[col]
+                        value = degrees(abs(v) if r.absolute else v)
+                    else:
+                        value = self._value(r, col, f, worker)
                     if value is None or value != value:
                         # A gap: the rule cannot see the figure; the timer stops, state is kept.
                         st.since = None if not st.active else st.since
@@ -525,18 +570,10 @@ class AlertEngine:
             self._deliver(a)
         return out
 
-    def _band(self, r: Rule, st: _RuleState, f: FrameResult, w: WorkerState, rate: float, t: float) -> Alert | None:
-        """Advance a band rule by one frame; the alert of a change of band, if any."""
-        value = self._value(r, -1, f, w)
-        if value is None or value != value:
-            return None  # no figure (yet): nothing to judge, the state is kept
-        st.covered += 1
-        if not (rate == rate) or st.covered / rate < r.min_time_s:
-            return None
-        level = sum(1 for b in r.bands if value > b)
-        if level == st.level:
-            st.cand = level
-            return None
+    def _band_change(self, r: Rule, st: _RuleState, w: WorkerState, value: float, level: int,
+                     t: float) -> Alert | None:
+        """A band rule whose figure is in another band than the one raised: the alert once
+        it has stayed there ``for_s``."""
         if level != st.cand or st.since is None:
             st.cand, st.since = level, t
         if t - st.since < r.for_s - 1e-9:

@@ -13,11 +13,14 @@ elbow flexion and knees, which OCRA does not classify.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
+
+from ..io.jsonable import jsonable
 
 __all__ = ["ZoneSpec", "default_zones", "DEFAULT_ZONES", "ExposureModel", "Exposure", "exposure_batch", "ExposureStore"]
 
@@ -212,6 +215,26 @@ class Exposure:
                 "coverage": cov / (cov + unc) if cov + unc else 0.0,
             }
             off += n
+        return out
+
+
+    def times_dict(self) -> dict[str, dict[str, Any]]:
+        """The running part of :meth:`to_dict` alone (``time_s``, ``covered_s``, ``uncovered_s``,
+        ``coverage`` per angle), for a message sent many times a second: the zones'
+        bounds, labels and levels do not change and travel once (the dashboard's model)."""
+        dt = 1.0 / self.rate_hz if self.rate_hz else float("nan")
+        zf = np.round(self.zone_frames * dt, 4).tolist()  # 0.1 ms: frames × period without its rounding noise
+        cov, unc = self.covered_frames.tolist(), self.uncovered_frames.tolist()
+        out: dict[str, dict[str, Any]] = {}
+        off = 0
+        for i, z in enumerate(self.specs):
+            n = len(z.bounds_deg) + 1
+            c, u = cov[i], unc[i]
+            out[z.angle] = {"time_s": zf[off : off + n], "covered_s": c * dt, "uncovered_s": u * dt,
+                            "coverage": c / (c + u) if c + u else 0.0}
+            off += n
+        if not math.isfinite(dt):  # no rate yet: no seconds (JSON has no NaN)
+            return jsonable(out)
         return out
 
 

@@ -18,6 +18,8 @@ import math
 import time
 from typing import Any, Callable
 
+import numpy as np
+
 from ..errors import ConfigError, InputError
 from ..io.jsonable import finite_or_none, jsonable
 from ..live.alerts import DEFAULT_RULES, Alert, AlertEngine, CallbackSink, Rule, load_rules
@@ -49,6 +51,15 @@ def open_source(spec: str, suit_format: str | None = None) -> Source:
         return parse_source(spec, suit_format)
     except SourceSpecError as e:
         raise InputError(str(e)) from None
+
+
+def _finite_list(a: np.ndarray) -> list[Any]:
+    """``a.tolist()`` with None where a value is not finite (JSON has no NaN); nested for 2-D."""
+    if np.isfinite(a).all():
+        return a.tolist()
+    if a.ndim > 1:
+        return [_finite_list(r) for r in a]
+    return [x if math.isfinite(x) else None for x in a.tolist()]
 
 
 class LiveService:
@@ -299,47 +310,60 @@ class LiveService:
         return keys
 
     def display_frame(self) -> dict[str, Any]:
-        """Compact state of every worker for one dashboard update."""
+        """Compact state of every worker for one dashboard update (JSON-ready).
+
+        Built at the display rate on the service's loop, between two ticks: its cost delays
+        the next datagrams, so it stays linear in the workers and light — the raised
+        warnings are grouped by worker once, angles and positions converted row by row
+        (one ``tolist``, None only where a value is not finite; angles to 0.01°, positions
+        to 0.1 mm), the zones' bounds and
+        labels left to :meth:`model_info` (the exposure sends its seconds only), and only
+        the parts that may hold numpy values (OCRA breakdown, heading warnings, the cobot)
+        go through :func:`~ergocap.io.jsonable.jsonable`.
+        """
+        active: dict[str, list[dict[str, Any]]] = {}
+        for a in self.alerts.active():
+            active.setdefault(a["worker"], []).append({k: a[k] for k in ("rule", "episode", "severity", "message")})
+        now_s = int(time.monotonic())
         out = {}
         for name, w in self.pipeline.workers.items():
             f = w.last
-            d: dict[str, Any] = {"calibrated": w.model is not None, "frames": w.frames,
-                                 "lost": w.frames_lost, "late": w.frames_late}
+            d: dict[str, Any] = {"calibrated": w.model is not None, "frames": int(w.frames),
+                                 "lost": int(w.frames_lost), "late": int(w.frames_late)}
             if f is not None:
-                d["t"] = f.sample_time_s
-                d["valid"] = [bool(x) for x in f.valid]
+                d["t"] = finite_or_none(f.sample_time_s)
+                d["valid"] = np.asarray(f.valid, dtype=bool).tolist()
                 if f.angles_rad is not None:
-                    d["angles_deg"] = [finite_or_none(math.degrees(a)) if a == a else None for a in f.angles_rad]
-                    d["positions"] = [[finite_or_none(x) for x in p] for p in f.positions_m]
+                    # A display's precision (0.01°, 0.1 mm): half the bytes to encode and send.
+                    d["angles_deg"] = _finite_list(np.round(np.degrees(f.angles_rad), 2))
+                    d["positions"] = _finite_list(np.round(np.asarray(f.positions_m, dtype=float), 4))
                 d["scores"] = {k: finite_or_none(v) for k, v in {**w.scores_running, **f.scores}.items()}
             exp = w.exposure()
             if exp is not None:
-                d["exposure"] = exp.to_dict()
-            d["active_alerts"] = [{k: a[k] for k in ("rule", "episode", "severity", "message")}
-                                  for a in self.alerts.active(name)]
+                d["exposure"] = exp.times_dict()
+            d["active_alerts"] = active.get(name, [])
             oc = w.ocra or {}
             # The OCRA figures change once a chunk (a second): sent about once a second, not
             # with every display frame (fifty workers' lights at 20 Hz would be most of the traffic).
-            now_s = int(time.monotonic())
             if oc and self._ocra_sent.get(name) != now_s:
                 self._ocra_sent[name] = now_s
-                d["ocra"] = {"regions": {k: {x: v[x] for x in ("label", "level", "light", "why")}
-                                         for k, v in oc.get("regions", {}).items()},
-                             "index": {side: {"ocra_index": v["ocra_index"], "risk_band": v["risk_band"]}
-                                       for side, v in (oc.get("index") or {}).items() if isinstance(v, dict)},
-                             "index_error": (oc.get("index") or {}).get("error")}
+                d["ocra"] = jsonable({"regions": {k: {x: v[x] for x in ("label", "level", "light", "why")}
+                                                  for k, v in oc.get("regions", {}).items()},
+                                      "index": {side: {"ocra_index": v["ocra_index"], "risk_band": v["risk_band"]}
+                                                for side, v in (oc.get("index") or {}).items() if isinstance(v, dict)},
+                                      "index_error": (oc.get("index") or {}).get("error")})
             d["coverage"] = w.frames / (w.frames + w.frames_lost) if w.frames + w.frames_lost else None
             if w.heading is not None:  # what the heading method could not correct, by sensor and time span
                 hw = w.heading.warnings()
                 if hw:
-                    d["heading_warnings"] = hw
+                    d["heading_warnings"] = jsonable(hw)
             if w.heading_error:
                 d["heading_error"] = w.heading_error
             out[name] = d
         msg = {"type": "frame", "time": time.time(), "workers": out, "source_done": self.source_done}
         if self.cobot_view is not None:  # ergocap.robot.dashboard.cobot_view of a running controller
-            msg["cobot"] = self.cobot_view()
-        return jsonable(msg)
+            msg["cobot"] = jsonable(self.cobot_view())
+        return msg
 
     async def broadcast_loop(self) -> None:
         """Push warnings at once and worker frames at the display rate to every dashboard."""
@@ -364,8 +388,23 @@ class LiveService:
                 except Exception:
                     self.clients.discard(ws)
 
+    def prepare(self) -> bool:
+        """Load, before the first frame, what the ticks would otherwise run slower without:
+        the compiled motion kernel (extra ``fast``: numba), which :func:`ergocap.kinematics.solve`
+        then runs for every tick — one loop over the tick's frames instead of ~40 array
+        operations, the largest part of a 50-suit tick (``docs/performance.md``). Its import
+        and first call cost about a second of start-up. True when it is loaded.
+        """
+        from ..kinematics import _compiled
+
+        if not _compiled.available():
+            return False
+        _compiled.kernel()
+        return True
+
     async def start(self) -> None:
-        """Start the source and broadcast tasks."""
+        """Start the source and broadcast tasks (the compiled kernel loaded first, :meth:`prepare`)."""
+        self.prepare()
         self._tasks = [asyncio.create_task(self.run_source(), name="ergocap-source"),
                        asyncio.create_task(self.broadcast_loop(), name="ergocap-broadcast")]
         if self.ft_source is not None:
