@@ -20,9 +20,10 @@ stages — RULA, REBA, running OCRA — and default warning rules, no HTTP or so
 ``scores`` = from the tick's first byte to the end of ``LiveService.flush`` (what the
 service's latency histogram stamps, minus the time in the socket); ``tick`` = all the
 event loop does for the tick, the background OCRA update included; ``loop`` = ``tick``
-plus, every ``100 / display_hz`` ticks, the dashboard's message (``display_frame`` and
-``json.dumps``, as the broadcast loop does with a dashboard open) — the loop is busy for
-that long before the next datagrams are read. Each is timed in CPU (``thread_time``) and
+plus the dashboard's message at ``display_hz`` as the broadcast loop builds it with a
+dashboard open — ours one share of the workers per tick (``display_slices``), the peer
+the whole ``display_frame`` + ``json.dumps`` every ``100 / display_hz`` ticks — the loop
+is busy for that long before the next datagrams are read. Each is timed in CPU (``thread_time``) and
 wall time (``perf_counter``); the CPU figures are the ones to compare on a shared machine.
 Each (side, mode, suits) runs ``--repeat`` times in a fresh process, interleaved ours/peer,
 and the medians over the runs of p50 / p99 are printed. ``--peer DIR``: a checkout (or
@@ -160,12 +161,19 @@ def run_one(mode: str, n: int, n_ticks: int, warmup: int) -> dict:
     wall = time.perf_counter
     res = {k: np.zeros(n_ticks) for k in ("scores_cpu", "scores_wall", "tick_cpu", "tick_wall", "loop_cpu", "loop_wall")}
     disp_cpu = []
+    sliced = hasattr(svc, "display_slices")
+    building = None
     for k in range(warmup + n_ticks):
         c0, w0 = cpu(), wall()
         marks.clear()
         tick(items[k])
         c1, w1 = cpu(), wall()
-        if k % every == 0:
+        if sliced:  # ours: the broadcast loop builds the message a share of the workers per wake-up
+            if building is None and k % every == 0:
+                building = svc.display_slices(every)
+            if building is not None and next(building, None) is not None:
+                building = None
+        elif k % every == 0:  # the peer: the whole message at once
             json.dumps(svc.display_frame())
         c2, w2 = cpu(), wall()
         if k >= warmup:
@@ -174,8 +182,7 @@ def run_one(mode: str, n: int, n_ticks: int, warmup: int) -> dict:
             res["scores_wall"][j] = marks.get("wall", w1) - w0
             res["tick_cpu"][j], res["tick_wall"][j] = c1 - c0, w1 - w0
             res["loop_cpu"][j], res["loop_wall"][j] = c2 - c0, w2 - w0
-            if k % every == 0:
-                disp_cpu.append(c2 - c1)
+            disp_cpu.append(c2 - c1)
     st = svc.pipeline.stats
     frames_expected = (warmup + n_ticks) * (n if mode == "mvn" else 1)
     src_stats = svc.source.stats
@@ -183,7 +190,8 @@ def run_one(mode: str, n: int, n_ticks: int, warmup: int) -> dict:
                + sum(v for k, v in src_stats.extra.items() if k.startswith("dropped")))
     out = {"mode": mode, "suits": n, "ticks": n_ticks, "frames": st.frames, "frames_expected": frames_expected,
            "dropped": int(dropped), "alerts": sum(svc.alerts.counts.values()), "compiled_kernel": compiled,
-           "display_cpu_ms_p50": float(np.median(disp_cpu) * 1e3) if disp_cpu else None}
+           "display_cpu_ms_per_message": float(np.sum(disp_cpu) * 1e3 / max(1, n_ticks // every)),
+           "display_sliced": sliced}
     for k, v in res.items():
         ms = v * 1e3
         out[k + "_ms"] = {"p50": float(np.percentile(ms, 50)), "p99": float(np.percentile(ms, 99)),
@@ -226,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{side:5s} {mode:6s} {n:3d} suits: scores cpu p50 {res['scores_cpu_ms']['p50']:.3f} "
                       f"p99 {res['scores_cpu_ms']['p99']:.3f} | tick cpu p99 {res['tick_cpu_ms']['p99']:.3f} | "
                       f"loop cpu p99 {res['loop_cpu_ms']['p99']:.3f} wall p99 {res['loop_wall_ms']['p99']:.3f} ms | "
-                      f"display {res['display_cpu_ms_p50']:.2f} ms | frames {res['frames']}/{res['frames_expected']} "
+                      f"display {res['display_cpu_ms_per_message']:.2f} ms/message | frames {res['frames']}/{res['frames_expected']} "
                       f"dropped {res['dropped']} | load {res['loadavg_1min']:.2f}", file=sys.stderr, flush=True)
     load.append(os.getloadavg()[0])
     summary: dict[str, dict] = {}
@@ -236,7 +244,7 @@ def main(argv: list[str] | None = None) -> int:
             s[side] = {f"{k}_{q}": float(np.median([r[k + "_ms"][q] for r in rs]))
                        for k in ("scores_cpu", "scores_wall", "tick_cpu", "tick_wall", "loop_cpu", "loop_wall")
                        for q in ("p50", "p99")}
-            s[side]["display_cpu_ms_p50"] = float(np.median([r["display_cpu_ms_p50"] for r in rs]))
+            s[side]["display_cpu_ms_per_message"] = float(np.median([r["display_cpu_ms_per_message"] for r in rs]))
             s[side]["frames_short_max"] = max(r["frames_expected"] - r["frames"] for r in rs)
             s[side]["dropped_max"] = max(r["dropped"] for r in rs)
             s[side]["ergocap_path"] = rs[0]["ergocap_path"]

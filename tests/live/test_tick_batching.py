@@ -125,6 +125,11 @@ def test_one_pass_per_tick_gives_exactly_the_per_suit_results(tmp_path, monkeypa
         assert w.ocra and _same(w.ocra, v.ocra), name
     strip = [{k: v for k, v in a.to_dict().items() if k != "wall_time"} for a in tick.alerts.recent]
     assert strip and strip == [{k: v for k, v in a.to_dict().items() if k != "wall_time"} for a in single.alerts.recent]
-    # And the dashboard's message says the same of every worker.
-    da, db = tick.display_frame(), single.display_frame()
-    assert json.dumps(da["workers"]) == json.dumps(db["workers"])
+    # And the dashboard's message says the same of every worker, whether built at once or
+    # one worker per step between ticks, as the broadcast loop builds it.
+    steps = list(single.display_slices(SUITS))
+    assert len(steps) == SUITS and steps[:-1] == [None] * (SUITS - 1)
+    sliced, whole = json.loads(steps[-1]), tick.display_frame()
+    assert sliced["type"] == "frame" and sliced.keys() == whole.keys()
+    assert json.dumps(sliced["workers"]) == json.dumps(whole["workers"])
+    assert any("ocra" in d for d in whole["workers"].values())

@@ -321,66 +321,110 @@ class LiveService:
         the parts that may hold numpy values (OCRA breakdown, heading warnings, the cobot)
         go through :func:`~ergocap.io.jsonable.jsonable`.
         """
+        active = self._active_by_worker()
+        now_s = int(time.monotonic())
+        out = {name: self._display_worker(name, w, active, now_s) for name, w in self.pipeline.workers.items()}
+        return self._frame_message(out)
+
+    def _active_by_worker(self) -> dict[str, list[dict[str, Any]]]:
         active: dict[str, list[dict[str, Any]]] = {}
         for a in self.alerts.active():
             active.setdefault(a["worker"], []).append({k: a[k] for k in ("rule", "episode", "severity", "message")})
-        now_s = int(time.monotonic())
-        out = {}
-        for name, w in self.pipeline.workers.items():
-            f = w.last
-            d: dict[str, Any] = {"calibrated": w.model is not None, "frames": int(w.frames),
-                                 "lost": int(w.frames_lost), "late": int(w.frames_late)}
-            if f is not None:
-                d["t"] = finite_or_none(f.sample_time_s)
-                d["valid"] = np.asarray(f.valid, dtype=bool).tolist()
-                if f.angles_rad is not None:
-                    # A display's precision (0.01°, 0.1 mm): half the bytes to encode and send.
-                    d["angles_deg"] = _finite_list(np.round(np.degrees(f.angles_rad), 2))
-                    d["positions"] = _finite_list(np.round(np.asarray(f.positions_m, dtype=float), 4))
-                d["scores"] = {k: finite_or_none(v) for k, v in {**w.scores_running, **f.scores}.items()}
-            exp = w.exposure()
-            if exp is not None:
-                d["exposure"] = exp.times_dict()
-            d["active_alerts"] = active.get(name, [])
-            oc = w.ocra or {}
-            # The OCRA figures change once a chunk (a second): sent about once a second, not
-            # with every display frame (fifty workers' lights at 20 Hz would be most of the traffic).
-            if oc and self._ocra_sent.get(name) != now_s:
-                self._ocra_sent[name] = now_s
-                d["ocra"] = jsonable({"regions": {k: {x: v[x] for x in ("label", "level", "light", "why")}
-                                                  for k, v in oc.get("regions", {}).items()},
-                                      "index": {side: {"ocra_index": v["ocra_index"], "risk_band": v["risk_band"]}
-                                                for side, v in (oc.get("index") or {}).items() if isinstance(v, dict)},
-                                      "index_error": (oc.get("index") or {}).get("error")})
-            d["coverage"] = w.frames / (w.frames + w.frames_lost) if w.frames + w.frames_lost else None
-            if w.heading is not None:  # what the heading method could not correct, by sensor and time span
-                hw = w.heading.warnings()
-                if hw:
-                    d["heading_warnings"] = jsonable(hw)
-            if w.heading_error:
-                d["heading_error"] = w.heading_error
-            out[name] = d
-        msg = {"type": "frame", "time": time.time(), "workers": out, "source_done": self.source_done}
+        return active
+
+    def _frame_message(self, workers: Any) -> dict[str, Any]:
+        msg = {"type": "frame", "time": time.time(), "workers": workers, "source_done": self.source_done}
         if self.cobot_view is not None:  # ergocap.robot.dashboard.cobot_view of a running controller
             msg["cobot"] = jsonable(self.cobot_view())
         return msg
 
+    def _display_worker(self, name: str, w: Any, active: dict[str, list[dict[str, Any]]], now_s: int) -> dict[str, Any]:
+        """One worker's part of :meth:`display_frame`."""
+        f = w.last
+        d: dict[str, Any] = {"calibrated": w.model is not None, "frames": int(w.frames),
+                             "lost": int(w.frames_lost), "late": int(w.frames_late)}
+        if f is not None:
+            d["t"] = finite_or_none(f.sample_time_s)
+            d["valid"] = np.asarray(f.valid, dtype=bool).tolist()
+            if f.angles_rad is not None:
+                # A display's precision (0.01°, 0.1 mm): half the bytes to encode and send.
+                d["angles_deg"] = _finite_list(np.round(np.degrees(f.angles_rad), 2))
+                d["positions"] = _finite_list(np.round(np.asarray(f.positions_m, dtype=float), 4))
+            d["scores"] = {k: finite_or_none(v) for k, v in {**w.scores_running, **f.scores}.items()}
+        exp = w.exposure()
+        if exp is not None:
+            d["exposure"] = exp.times_dict()
+        d["active_alerts"] = active.get(name, [])
+        oc = w.ocra or {}
+        # The OCRA figures change once a chunk (a second): sent about once a second, not
+        # with every display frame (fifty workers' lights at 20 Hz would be most of the traffic).
+        if oc and self._ocra_sent.get(name) != now_s:
+            self._ocra_sent[name] = now_s
+            d["ocra"] = jsonable({"regions": {k: {x: v[x] for x in ("label", "level", "light", "why")}
+                                              for k, v in oc.get("regions", {}).items()},
+                                  "index": {side: {"ocra_index": v["ocra_index"], "risk_band": v["risk_band"]}
+                                            for side, v in (oc.get("index") or {}).items() if isinstance(v, dict)},
+                                  "index_error": (oc.get("index") or {}).get("error")})
+        d["coverage"] = w.frames / (w.frames + w.frames_lost) if w.frames + w.frames_lost else None
+        if w.heading is not None:  # what the heading method could not correct, by sensor and time span
+            hw = w.heading.warnings()
+            if hw:
+                d["heading_warnings"] = jsonable(hw)
+        if w.heading_error:
+            d["heading_error"] = w.heading_error
+        return d
+
+    def display_slices(self, slices: int) -> Any:
+        """:meth:`display_frame` as JSON text, built in ``slices`` steps.
+
+        A generator: each ``next()`` builds and encodes the next share of the workers (their
+        state as of that step) and yields None; the last step yields the whole message's
+        text. The broadcast loop runs one step per wake-up, so that fifty workers' message
+        costs the loop a few short steps between ticks instead of one long stall that the
+        next datagrams would wait behind.
+        """
+        names = list(self.pipeline.workers)
+        per = max(1, math.ceil(len(names) / max(1, slices)))
+        active = self._active_by_worker()
+        now_s = int(time.monotonic())
+        parts: list[str] = []
+        for i in range(0, len(names), per):
+            for name in names[i:i + per]:
+                w = self.pipeline.workers.get(name)
+                if w is not None:
+                    parts.append(json.dumps(name) + ": " + json.dumps(self._display_worker(name, w, active, now_s)))
+            if i + per < len(names):
+                yield None
+        text = json.dumps(self._frame_message(None))
+        head, sep, tail = text.partition('"workers": null')
+        yield head + '"workers": {' + ", ".join(parts) + "}" + tail
+
     async def broadcast_loop(self) -> None:
         """Push warnings at once and worker frames at the display rate to every dashboard."""
         period = 1.0 / max(self.settings.display_hz, 0.5)
+        # The worker frame is built in steps of about 8 ms of the period (display_slices),
+        # one per wake-up: a step per tick or two, never the whole fleet's message at once.
+        steps = max(1, min(16, int(period / 0.008)))
+        wake = min(period, 0.05) / steps
         next_frame = 0.0
+        building = None
         while True:
-            await asyncio.sleep(min(period, 0.05))
-            msgs = []
+            await asyncio.sleep(wake)
+            texts = []
             if self._alert_queue:
                 msgs, self._alert_queue = self._alert_queue, []
+                texts = [json.dumps(m) for m in msgs]
             now = time.monotonic()
-            if self.clients and now >= next_frame:
+            if building is None and self.clients and now >= next_frame:
                 next_frame = now + period
-                msgs.append(self.display_frame())
-            if not self.clients or not msgs:
+                building = self.display_slices(steps)
+            if building is not None:
+                text = next(building, None)
+                if text is not None:
+                    texts.append(text)
+                    building = None
+            if not self.clients or not texts:
                 continue
-            texts = [json.dumps(m) for m in msgs]
             for ws in list(self.clients):
                 try:
                     for t in texts:
