@@ -94,6 +94,8 @@ async def _serve(n: int, seconds: float, port: int, suit: Path, dashboard: bool 
     from ergocap.live.sources.mvn import MvnUdpSource
 
     # Every suit an avatar: the source's default bound (32 avatars) would drop the rest.
+    if hasattr(LiveService, "prepare"):  # as serve does before it opens its source (where the side has it)
+        LiveService.prepare()
     src = MvnUdpSource(port, max_avatars=max(32, n))
     svc = LiveService(ServiceSettings(suit=suit, source=f"mvn-udp:{port}", token="bench-token-0123456789"), source=src)
     svc.pipeline.config.rate_hz = RATE_HZ

@@ -85,6 +85,8 @@ class LiveService:
         self.suit = self.spec.suit
         self.body = self.spec.body
         config = self.spec.live_config
+        if source is None:  # serve: the kernel loaded before the socket is bound, not while datagrams queue
+            self.prepare()
         self.source = source if source is not None else open_source(settings.source, self.suit.format)
         if config.rate_hz is None and getattr(self.source, "rate_hz", None):
             config.rate_hz = float(self.source.rate_hz)
@@ -432,12 +434,14 @@ class LiveService:
                 except Exception:
                     self.clients.discard(ws)
 
-    def prepare(self) -> bool:
+    @staticmethod
+    def prepare() -> bool:
         """Load, before the first frame, what the ticks would otherwise run slower without:
         the compiled motion kernel (extra ``fast``: numba), which :func:`ergocap.kinematics.solve`
         then runs for every tick — one loop over the tick's frames instead of ~40 array
         operations, the largest part of a 50-suit tick (``docs/performance.md``). Its import
-        and first call cost about a second of start-up. True when it is loaded.
+        and first call cost about a second of start-up, paid before the service's own
+        source is opened (with an injected source, in :meth:`start`). True when it is loaded.
         """
         from ..kinematics import _compiled
 
