@@ -94,8 +94,6 @@ async def _serve(n: int, seconds: float, port: int, suit: Path, dashboard: bool 
     from ergocap.live.sources.mvn import MvnUdpSource
 
     # Every suit an avatar: the source's default bound (32 avatars) would drop the rest.
-    if hasattr(LiveService, "prepare"):  # as serve does before it opens its source (where the side has it)
-        LiveService.prepare()
     src = MvnUdpSource(port, max_avatars=max(32, n))
     svc = LiveService(ServiceSettings(suit=suit, source=f"mvn-udp:{port}", token="bench-token-0123456789"), source=src)
     svc.pipeline.config.rate_hz = RATE_HZ
@@ -134,7 +132,9 @@ def run_one(n: int, seconds: float, server_core: int | None, sender_core: int | 
     with tempfile.TemporaryDirectory() as tmp:
         suit = _suit_file(Path(tmp))
         ctx = mp.get_context("spawn")
-        start_at = time.time() + 2.5  # the service is up and its socket bound before the first datagram
+        # The service is up, its socket bound and its kernel loaded (LiveService.start: numba,
+        # 1-3 s on a loaded machine) before the first datagram; 2.5 s lost the first ones there.
+        start_at = time.time() + 8.0
         proc = ctx.Process(target=_sender, args=(port, n, seconds, start_at, sender_core), daemon=True)
         proc.start()
         try:

@@ -434,8 +434,7 @@ class LiveService:
                 except Exception:
                     self.clients.discard(ws)
 
-    @staticmethod
-    def prepare() -> bool:
+    def prepare(self) -> bool:
         """Load, before the first frame, what the ticks would otherwise run slower without:
         the compiled motion kernel (extra ``fast``: numba), which :func:`ergocap.kinematics.solve`
         then runs for every tick — one loop over the tick's frames instead of ~40 array
@@ -447,7 +446,14 @@ class LiveService:
 
         if not _compiled.available():
             return False
-        _compiled.kernel()
+        if not _compiled.loaded():
+            from ..kinematics.motion import build_model, solve
+            from ..live.engine import identity_calibration
+
+            _compiled.kernel()
+            # numba compiles (or reads its cache) on the first call: one gap frame does it here.
+            model = build_model(self.body, identity_calibration(self.body.segments))
+            solve(model, np.full((1, len(self.body.segments), 4), np.nan), compiled=True)
         return True
 
     async def start(self) -> None:
