@@ -18,6 +18,8 @@ import math
 import time
 from typing import Any, Callable
 
+import numpy as np
+
 from ..errors import ConfigError, InputError
 from ..io.jsonable import finite_or_none, jsonable
 from ..live.alerts import DEFAULT_RULES, Alert, AlertEngine, CallbackSink, Rule, load_rules
@@ -51,6 +53,15 @@ def open_source(spec: str, suit_format: str | None = None) -> Source:
         raise InputError(str(e)) from None
 
 
+def _finite_list(a: np.ndarray) -> list[Any]:
+    """``a.tolist()`` with None where a value is not finite (JSON has no NaN); nested for 2-D."""
+    if np.isfinite(a).all():
+        return a.tolist()
+    if a.ndim > 1:
+        return [_finite_list(r) for r in a]
+    return [x if math.isfinite(x) else None for x in a.tolist()]
+
+
 class LiveService:
     """The running service: owns the pipeline, the alert engine, sinks, recorder and clients.
 
@@ -74,6 +85,8 @@ class LiveService:
         self.suit = self.spec.suit
         self.body = self.spec.body
         config = self.spec.live_config
+        if source is None:  # serve: the kernel loaded before the socket is bound, not while datagrams queue
+            self.prepare()
         self.source = source if source is not None else open_source(settings.source, self.suit.format)
         if config.rate_hz is None and getattr(self.source, "rate_hz", None):
             config.rate_hz = float(self.source.rate_hz)
@@ -299,64 +312,121 @@ class LiveService:
         return keys
 
     def display_frame(self) -> dict[str, Any]:
-        """Compact state of every worker for one dashboard update."""
-        out = {}
-        for name, w in self.pipeline.workers.items():
-            f = w.last
-            d: dict[str, Any] = {"calibrated": w.model is not None, "frames": w.frames,
-                                 "lost": w.frames_lost, "late": w.frames_late}
-            if f is not None:
-                d["t"] = f.sample_time_s
-                d["valid"] = [bool(x) for x in f.valid]
-                if f.angles_rad is not None:
-                    d["angles_deg"] = [finite_or_none(math.degrees(a)) if a == a else None for a in f.angles_rad]
-                    d["positions"] = [[finite_or_none(x) for x in p] for p in f.positions_m]
-                d["scores"] = {k: finite_or_none(v) for k, v in {**w.scores_running, **f.scores}.items()}
-            exp = w.exposure()
-            if exp is not None:
-                d["exposure"] = exp.to_dict()
-            d["active_alerts"] = [{k: a[k] for k in ("rule", "episode", "severity", "message")}
-                                  for a in self.alerts.active(name)]
-            oc = w.ocra or {}
-            # The OCRA figures change once a chunk (a second): sent about once a second, not
-            # with every display frame (fifty workers' lights at 20 Hz would be most of the traffic).
-            now_s = int(time.monotonic())
-            if oc and self._ocra_sent.get(name) != now_s:
-                self._ocra_sent[name] = now_s
-                d["ocra"] = {"regions": {k: {x: v[x] for x in ("label", "level", "light", "why")}
-                                         for k, v in oc.get("regions", {}).items()},
-                             "index": {side: {"ocra_index": v["ocra_index"], "risk_band": v["risk_band"]}
-                                       for side, v in (oc.get("index") or {}).items() if isinstance(v, dict)},
-                             "index_error": (oc.get("index") or {}).get("error")}
-            d["coverage"] = w.frames / (w.frames + w.frames_lost) if w.frames + w.frames_lost else None
-            if w.heading is not None:  # what the heading method could not correct, by sensor and time span
-                hw = w.heading.warnings()
-                if hw:
-                    d["heading_warnings"] = hw
-            if w.heading_error:
-                d["heading_error"] = w.heading_error
-            out[name] = d
-        msg = {"type": "frame", "time": time.time(), "workers": out, "source_done": self.source_done}
+        """Compact state of every worker for one dashboard update (JSON-ready).
+
+        Built at the display rate on the service's loop, between two ticks: its cost delays
+        the next datagrams, so it stays linear in the workers and light — the raised
+        warnings are grouped by worker once, angles and positions converted row by row
+        (one ``tolist``, None only where a value is not finite; angles to 0.01°, positions
+        to 0.1 mm), the zones' bounds and
+        labels left to :meth:`model_info` (the exposure sends its seconds only), and only
+        the parts that may hold numpy values (OCRA breakdown, heading warnings, the cobot)
+        go through :func:`~ergocap.io.jsonable.jsonable`.
+        """
+        active = self._active_by_worker()
+        now_s = int(time.monotonic())
+        out = {name: self._display_worker(name, w, active, now_s) for name, w in self.pipeline.workers.items()}
+        return self._frame_message(out)
+
+    def _active_by_worker(self) -> dict[str, list[dict[str, Any]]]:
+        active: dict[str, list[dict[str, Any]]] = {}
+        for a in self.alerts.active():
+            active.setdefault(a["worker"], []).append({k: a[k] for k in ("rule", "episode", "severity", "message")})
+        return active
+
+    def _frame_message(self, workers: Any) -> dict[str, Any]:
+        msg = {"type": "frame", "time": time.time(), "workers": workers, "source_done": self.source_done}
         if self.cobot_view is not None:  # ergocap.robot.dashboard.cobot_view of a running controller
-            msg["cobot"] = self.cobot_view()
-        return jsonable(msg)
+            msg["cobot"] = jsonable(self.cobot_view())
+        return msg
+
+    def _display_worker(self, name: str, w: Any, active: dict[str, list[dict[str, Any]]], now_s: int) -> dict[str, Any]:
+        """One worker's part of :meth:`display_frame`."""
+        f = w.last
+        d: dict[str, Any] = {"calibrated": w.model is not None, "frames": int(w.frames),
+                             "lost": int(w.frames_lost), "late": int(w.frames_late)}
+        if f is not None:
+            d["t"] = finite_or_none(f.sample_time_s)
+            d["valid"] = np.asarray(f.valid, dtype=bool).tolist()
+            if f.angles_rad is not None:
+                # A display's precision (0.01°, 0.1 mm): half the bytes to encode and send.
+                d["angles_deg"] = _finite_list(np.round(np.degrees(f.angles_rad), 2))
+                d["positions"] = _finite_list(np.round(np.asarray(f.positions_m, dtype=float), 4))
+            d["scores"] = {k: finite_or_none(v) for k, v in {**w.scores_running, **f.scores}.items()}
+        exp = w.exposure()
+        if exp is not None:
+            d["exposure"] = exp.times_dict()
+        d["active_alerts"] = active.get(name, [])
+        oc = w.ocra or {}
+        # The OCRA figures change once a chunk (a second): sent about once a second, not
+        # with every display frame (fifty workers' lights at 20 Hz would be most of the traffic).
+        if oc and self._ocra_sent.get(name) != now_s:
+            self._ocra_sent[name] = now_s
+            d["ocra"] = jsonable({"regions": {k: {x: v[x] for x in ("label", "level", "light", "why")}
+                                              for k, v in oc.get("regions", {}).items()},
+                                  "index": {side: {"ocra_index": v["ocra_index"], "risk_band": v["risk_band"]}
+                                            for side, v in (oc.get("index") or {}).items() if isinstance(v, dict)},
+                                  "index_error": (oc.get("index") or {}).get("error")})
+        d["coverage"] = w.frames / (w.frames + w.frames_lost) if w.frames + w.frames_lost else None
+        if w.heading is not None:  # what the heading method could not correct, by sensor and time span
+            hw = w.heading.warnings()
+            if hw:
+                d["heading_warnings"] = jsonable(hw)
+        if w.heading_error:
+            d["heading_error"] = w.heading_error
+        return d
+
+    def display_slices(self, slices: int) -> Any:
+        """:meth:`display_frame` as JSON text, built in ``slices`` steps.
+
+        A generator: each ``next()`` builds and encodes the next share of the workers (their
+        state as of that step) and yields None; the last step yields the whole message's
+        text. The broadcast loop runs one step per wake-up, so that fifty workers' message
+        costs the loop a few short steps between ticks instead of one long stall that the
+        next datagrams would wait behind.
+        """
+        names = list(self.pipeline.workers)
+        per = max(1, math.ceil(len(names) / max(1, slices)))
+        active = self._active_by_worker()
+        now_s = int(time.monotonic())
+        parts: list[str] = []
+        for i in range(0, len(names), per):
+            for name in names[i:i + per]:
+                w = self.pipeline.workers.get(name)
+                if w is not None:
+                    parts.append(json.dumps(name) + ": " + json.dumps(self._display_worker(name, w, active, now_s)))
+            if i + per < len(names):
+                yield None
+        text = json.dumps(self._frame_message(None))
+        head, sep, tail = text.partition('"workers": null')
+        yield head + '"workers": {' + ", ".join(parts) + "}" + tail
 
     async def broadcast_loop(self) -> None:
         """Push warnings at once and worker frames at the display rate to every dashboard."""
         period = 1.0 / max(self.settings.display_hz, 0.5)
+        # The worker frame is built in steps of about 8 ms of the period (display_slices),
+        # one per wake-up: a step per tick or two, never the whole fleet's message at once.
+        steps = max(1, min(16, int(period / 0.008)))
+        wake = min(period, 0.05) / steps
         next_frame = 0.0
+        building = None
         while True:
-            await asyncio.sleep(min(period, 0.05))
-            msgs = []
+            await asyncio.sleep(wake)
+            texts = []
             if self._alert_queue:
                 msgs, self._alert_queue = self._alert_queue, []
+                texts = [json.dumps(m) for m in msgs]
             now = time.monotonic()
-            if self.clients and now >= next_frame:
+            if building is None and self.clients and now >= next_frame:
                 next_frame = now + period
-                msgs.append(self.display_frame())
-            if not self.clients or not msgs:
+                building = self.display_slices(steps)
+            if building is not None:
+                text = next(building, None)
+                if text is not None:
+                    texts.append(text)
+                    building = None
+            if not self.clients or not texts:
                 continue
-            texts = [json.dumps(m) for m in msgs]
             for ws in list(self.clients):
                 try:
                     for t in texts:
@@ -364,8 +434,31 @@ class LiveService:
                 except Exception:
                     self.clients.discard(ws)
 
+    def prepare(self) -> bool:
+        """Load, before the first frame, what the ticks would otherwise run slower without:
+        the compiled motion kernel (extra ``fast``: numba), which :func:`ergocap.kinematics.solve`
+        then runs for every tick — one loop over the tick's frames instead of ~40 array
+        operations, the largest part of a 50-suit tick (``docs/performance.md``). Its import
+        and first call cost about a second of start-up, paid before the service's own
+        source is opened (with an injected source, in :meth:`start`). True when it is loaded.
+        """
+        from ..kinematics import _compiled
+
+        if not _compiled.available():
+            return False
+        if not _compiled.loaded():
+            from ..kinematics.motion import build_model, solve
+            from ..live.engine import identity_calibration
+
+            _compiled.kernel()
+            # numba compiles (or reads its cache) on the first call: one gap frame does it here.
+            model = build_model(self.body, identity_calibration(self.body.segments))
+            solve(model, np.full((1, len(self.body.segments), 4), np.nan), compiled=True)
+        return True
+
     async def start(self) -> None:
-        """Start the source and broadcast tasks."""
+        """Start the source and broadcast tasks (the compiled kernel loaded first, :meth:`prepare`)."""
+        self.prepare()
         self._tasks = [asyncio.create_task(self.run_source(), name="ergocap-source"),
                        asyncio.create_task(self.broadcast_loop(), name="ergocap-broadcast")]
         if self.ft_source is not None:
