@@ -69,3 +69,40 @@ def test_prior_and_calibration_round_trip(tmp_path):
     d = cal.to_dict()
     del d["warnings"]
     assert BodyCalibration.from_dict(d).warnings == []
+
+
+def test_a_constraints_method_carries_its_joint_axes_in_the_calibration(tmp_path):
+    """The example suit's method uses the elbow's and wrist's constraints; their axes come from
+    the body calibration and travel with it (saved, reloaded, summarised in one line), so every
+    later take uses them; damaged axes are refused with the entry and field named."""
+    from ergocap.heading.constraints import axes_from_list
+    from ergocap.pipeline import Pipeline
+
+    t = EX / "upperlimb_imu_optical" / "trials"
+    p = Pipeline.from_files(EX / "upperlimb_imu_optical" / "suit.toml")
+    cal = p.calibrate({"npose": (t / "01_N_cali", (0.0, 1.0))},
+                      {"elbow_flexion": t / "02_eFlexCali", "elbow_pronation": t / "03_eProCali",
+                       "wrist_flexion": t / "04_wFlexCali", "wrist_deviation": t / "05_wDevCali"})
+    cal.save(tmp_path / "cal.json")
+    back = BodyCalibration.load(tmp_path / "cal.json")
+    axes = axes_from_list(back.domain.heading.params["joint_axes"])
+    assert [(a.joint, a.parent, a.child, a.kind) for a in axes] == [
+        ("elbow", "right_upper_arm", "right_forearm", "2dof"), ("wrist", "right_forearm", "right_hand", "2dof")]
+    # the elbow's flexion axis in the upper-arm IMU's case is the humerus frame's y (BCS axis 1)
+    from ergocap.rotations import as_matrix
+    assert np.allclose(axes[0].axis_parent, as_matrix(back.segments["right_upper_arm"].q_TRF_BCS)[:, 1])
+    line = back.domain.describe()
+    assert "joint constraints of elbow, wrist" in line and "axis_parent" not in line
+    good = back.domain.heading.params["joint_axes"]
+    for bad, msg in ((dict(good[0], axis_child=[1.0, 0.0]), r"joint_axes\[0\]: field 'axis_child' must be 3 numbers"),
+                     (dict(good[0], axis_parent=[2.0, 0.0, 0.0]), r"joint_axes\[0\]: field 'axis_parent' must be a unit vector"),
+                     (dict(good[0], joint="shoulder"), r"joint_axes\[0\]: joint 'shoulder'")):
+        with pytest.raises(InputError, match=msg):
+            axes_from_list([bad])
+    import json
+
+    d = json.loads((tmp_path / "cal.json").read_text())
+    d["domain"]["heading"]["params"]["joint_axes"][1]["axis_child"] = "up"
+    (tmp_path / "bad.json").write_text(json.dumps(d))
+    with pytest.raises(InputError, match=r"bad.json.*joint_axes\[1\]: field 'axis_child' must be 3 numbers"):
+        BodyCalibration.load(tmp_path / "bad.json")

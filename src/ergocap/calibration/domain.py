@@ -320,6 +320,10 @@ class CalibrationDomain:
             raise InputError(f"{where}: field 'domain.heading.params' must be an object")
         spec = HeadingSpec(str(h.get("method", "none")), dict(params))
         heading_method(spec.method, f"{where}: field 'domain.heading.method'")
+        if "joint_axes" in params:  # checked when read, not first when a take is corrected
+            from ..heading.constraints import axes_from_list
+
+            axes_from_list(params["joint_axes"], f"{where}: field 'domain.heading.params'")
         bf = d.get("body_frame", "TRF")
         if bf not in ("TRF", "BCS"):
             raise InputError(f"{where}: field 'domain.body_frame' is {bf!r}, expected 'TRF' or 'BCS'")
@@ -339,6 +343,8 @@ class CalibrationDomain:
         def short(k: str, v: Any) -> str:
             # A parameter table (the heading stage's config, its session prior) is summarised:
             # the whole of it is in the artifact, one line is for a person to read.
+            if k == "joint_axes" and isinstance(v, list):
+                return "joint constraints of " + (", ".join(str(a.get("joint")) for a in v if isinstance(a, Mapping)) or "no joint")
             if not isinstance(v, Mapping):
                 return f"{k}={v}"
             if k == "prior":
