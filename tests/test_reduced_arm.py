@@ -199,9 +199,11 @@ def test_cli_subject_axes_into_loads(calibration, tmp_path):
     assert np.degrees(tilt) < 10.0
     d = tab["right_elbow_pronation_subject_Nm"][ok] - tab["right_elbow_pronation_Nm"][ok]
     m = np.sqrt(sum(tab[f"right_elbow_{k}_Nm"][ok] ** 2 for k in ("flexion", "abduction", "pronation")))
-    assert np.all(np.abs(d) <= 2 * np.sin(tilt / 2) * m + 1e-9)  # |a·M − z·M| ≤ |a − z| |M|
+    # |a·M − z·M| ≤ |a − z| |M|, up to the CSV's 6 decimals on each of the two columns
+    csv_eps = 2e-6
+    assert np.all(np.abs(d) <= 2 * np.sin(tilt / 2) * m + csv_eps)
     ok_e = ok & np.isfinite(ext["right_elbow_pronation_subject_Nm"])
     d_e = ext["right_elbow_pronation_subject_Nm"][ok_e] - ext["right_elbow_pronation_Nm"][ok_e]
     m_e = np.sqrt(sum(ext[f"right_elbow_{k}_Nm"][ok_e] ** 2 for k in ("flexion", "abduction", "pronation")))
-    assert ok_e.mean() > 0.9 and np.all(np.abs(d_e) <= 2 * np.sin(tilt / 2) * m_e + 1e-9)
+    assert ok_e.mean() > 0.9 and np.all(np.abs(d_e) <= 2 * np.sin(tilt / 2) * m_e + csv_eps)
     assert np.abs(ext["right_elbow_flexion_subject_Nm"][ok_e]).max() > 0.1  # the cup's weight is there

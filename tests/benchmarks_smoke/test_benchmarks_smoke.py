@@ -76,11 +76,15 @@ def test_shift_small_runs_and_recovers_truth(capsys):
 def test_live_step_latency_small(capsys):
     import live_step_latency
 
-    assert live_step_latency.main(["--frames", "40", "--naive-frames", "10", "--warmup", "5"]) == 0
+    # The service's own tick (MVN datagrams and a replay), a few ticks, no peer.
+    assert live_step_latency.main(["--suits", "2", "--modes", "mvn", "replay", "--ticks", "30", "--warmup", "5",
+                                   "--repeat", "1"]) == 0
     out = _last_json(capsys)
-    assert out["imus"] == 17
-    assert out["live_p50_us"] > 0 and out["naive_p50_us"] > 0 and out["ratio_p50"] > 0
-    assert out["live_vs_batch_max_abs_diff_deg"] < 1e-9
+    assert set(out["summary_ms"]) == {"mvn:2", "replay:1"}
+    for case in out["summary_ms"].values():
+        ours = case["ours"]
+        assert 0 < ours["scores_cpu_p50"] <= ours["tick_cpu_p99"] + 1e-9 and ours["loop_wall_p99"] > 0
+        assert ours["frames_short_max"] == 0 and ours["dropped_max"] == 0  # every frame reached the scores
 
 
 def test_peer_absence_degrades(monkeypatch, tmp_path):

@@ -88,7 +88,8 @@ def server(tmp_path):
 @pytest.fixture
 def heading_server(tmp_path):
     """The example suit with its heading stage, calibrated as the README does, replaying the
-    wrist-deviation take, where the forearm and hand sensors sit in a disturbed field."""
+    wrist-deviation take, where the forearm and hand sensors sit in a disturbed field (the
+    hand's heading has no evidence there; the forearm's comes from the elbow constraint)."""
     pytest.importorskip("uvicorn")
     from ergocap.pipeline import Pipeline
     from ergocap.service import ServiceSettings
@@ -220,7 +221,10 @@ def test_dashboard_names_the_sensors_the_heading_stage_cannot_correct(heading_se
     shots = _shots(tmp_path)
     res = _check(f"{heading_server}/dashboard/?token={TOKEN}", shots, exe, "heading")
     texts = res["sensor_warnings"]
-    assert any(t.startswith("⚠ Right forearm:") and "magnetic field strength" in t for t in texts), texts
-    assert any(t.startswith("⚠ Right hand:") for t in texts), texts
+    # The hand's field is disturbed and the wrist-deviation movement leaves its joint
+    # constraint unexcited: warned. The forearm's field is disturbed too, but the elbow's
+    # constraint gives it a heading (the example suit's method): no warning for it.
+    assert any(t.startswith("⚠ Right hand:") and "magnetic field strength" in t for t in texts), texts
+    assert not any(t.startswith("⚠ Right forearm:") for t in texts), texts
     assert not any("right_" in t.split(":")[0] for t in texts)  # the sensor in words
     assert (shots / "dashboard_heading.png").stat().st_size > 10_000
