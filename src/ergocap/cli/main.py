@@ -10,6 +10,10 @@ from __future__ import annotations
 
 import typer
 
+from ._coercion import install as _plain_option_coercion
+
+_plain_option_coercion()  # plain option values without pydantic (0.15-0.25 s per command; see _coercion)
+
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="ergocap: wearable-IMU ergonomics.")
 
