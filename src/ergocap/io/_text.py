@@ -236,3 +236,70 @@ def split_rows(
         rows.append(parts)
         nums.append(i + 1)
     return rows, nums
+
+
+def numeric_columns(
+    lines: list[str],
+    start: int,
+    sep: str,
+    n_fields: int,
+    columns: Sequence[int],
+    allow_extra_empty: bool = False,
+) -> tuple[NDArray[np.float64], NDArray[np.int64]] | None:
+    """The fast path of :func:`split_rows` + :func:`parse_numbers` for a plain numeric block.
+
+    Converts columns ``columns`` of the data lines ``lines[start:]`` in one
+    ``numpy.loadtxt`` call (its C parser; the per-cell Python of the general path costs
+    ~30 ms per 2,500-line sensor file, this ~8 ms). Gives exactly what the general path
+    gives — empty cells and ``nan`` are NaN, numbers are read as ``float`` reads them —
+    or None whenever the block is not plain: a blank line, a line with another number of
+    fields (trailing empty fields aside when ``allow_extra_empty``), a cell longer than
+    :data:`MAX_NUMBER_CHARS`, a cell ``loadtxt`` does not read (blanks, ``1_000``,
+    non-ASCII digits, text) or an infinite value. The caller then takes the general path,
+    which reads what is readable and names the file, line and column of what is not.
+
+    Returns
+    -------
+    values : numpy.ndarray, shape (n, len(columns))
+    line_numbers : numpy.ndarray of int64, shape (n,)
+        1-based line of each row.
+    """
+    data = lines[start:]
+    if not data or len(sep) != 1 or sep in "\n\r" or not columns:
+        return None
+    want = n_fields - 1
+    counts = [ln.count(sep) for ln in data]
+    if any(c != want for c in counts):
+        if not allow_extra_empty:
+            return None
+        for ln, c in zip(data, counts):
+            if c < want or (c > want and ln.split(sep, n_fields)[-1].replace(sep, "").strip()):
+                return None
+    if not all(ln.strip() for ln in data):
+        return None  # blank lines are skipped by the general path: line numbers would shift
+    text = "\n".join(data)
+    # A cell longer than MAX_NUMBER_CHARS (in bytes: at least as long as in characters).
+    raw = np.frombuffer(f"\n{text}\n".encode(), np.uint8)
+    ends = np.flatnonzero((raw == ord(sep)) | (raw == 10))
+    if np.diff(ends).max() > MAX_NUMBER_CHARS + 1:
+        return None
+    # Empty cells (a gap, never a number) as "nan", which loadtxt reads as NaN: between two
+    # separators (twice: "a,,,b" overlaps), at the start and at the end of a line.
+    text = f"\n{text}\n"
+    empty = sep + sep
+    text = (text.replace(empty, f"{sep}nan{sep}").replace(empty, f"{sep}nan{sep}")
+            .replace(f"\n{sep}", f"\nnan{sep}").replace(f"{sep}\n", f"{sep}nan\n"))
+    try:
+        values = np.loadtxt(io.StringIO(text[1:]), delimiter=sep, usecols=list(columns), dtype=np.float64,
+                            comments=None, quotechar=None, ndmin=2)
+    except ValueError:
+        return None
+    if values.shape != (len(data), len(columns)) or not np.all(np.isfinite(values) | np.isnan(values)):
+        return None
+    return values, np.arange(start + 1, start + 1 + len(data), dtype=np.int64)
+
+
+def cell(lines: Sequence[str], line_number: int, sep: str, column: int) -> str:
+    """The text of one cell (``line_number`` 1-based), for error messages."""
+    parts = lines[line_number - 1].split(sep)
+    return parts[column] if column < len(parts) else ""

@@ -33,11 +33,16 @@ def write_table_csv(path: str | Path, table: Mapping[str, NDArray], precision: i
         raise ValueError(f"columns differ in length: { {k: len(c) for k, c in zip(names, cols)} }")
     M = np.stack(cols, axis=1) if cols else np.zeros((0, 0))
     fmt = f"%.{precision}f"
+    # One %-formatting of every cell (C speed; numpy's np.char.mod calls it per cell, 2 µs
+    # each). "%f" never writes letters for a finite number, so every "nan"/"inf" in the
+    # text is a whole cell: a gap, written empty.
+    rows, k = M.shape
+    text = ("\n".join([",".join([fmt] * k)] * rows) % tuple(M.ravel().tolist())) if rows and k else "\n" * (rows - 1)
+    for token in ("-inf", "inf", "-nan", "nan"):
+        text = text.replace(token, "")
     with open(path, "w", newline="") as fh:
         fh.write(",".join(names) + "\n")
-        text = np.char.mod(fmt, M)
-        text[~np.isfinite(M)] = ""
-        fh.write("\n".join(",".join(row) for row in text))
+        fh.write(text)
         fh.write("\n")
 
 

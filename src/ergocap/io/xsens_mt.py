@@ -35,7 +35,7 @@ import numpy as np
 
 from ..rotations import from_euler, from_matrix
 from ._streams import Stream, align, header_rate_hz, unwrap
-from ._text import checked_quaternions, parse_numbers, read_lines, split_rows, stem
+from ._text import cell, checked_quaternions, numeric_columns, parse_numbers, read_lines, split_rows, stem
 from .recording import InputError, Recording
 
 __all__ = ["read_xsens_mt", "looks_like_xsens_mt"]
@@ -87,8 +87,23 @@ def read_stream(path: str | Path) -> Stream:
     while names and not names[-1]:
         names.pop()
     col = {n: j for j, n in enumerate(names)}
-    rows, nums = split_rows(lines, h + 1, sep, len(names), where, allow_extra_empty=True)
-    if not rows:
+    # Every column read below, converted at once when the block is plain (the usual
+    # export); otherwise the general path, which names the first bad cell.
+    read = [c for cols in _GROUPS.values() for c in cols if c in col] + [
+        c for c in ("PacketCounter", "SampleTimeFine") if c in col]
+    fast = numeric_columns(lines, h + 1, sep, len(names), [col[c] for c in read], allow_extra_empty=True)
+    if fast is not None:
+        values, nums = fast
+        at = {c: k for k, c in enumerate(read)}
+
+        def numbers(cols: tuple[str, ...]) -> np.ndarray:
+            return np.ascontiguousarray(values[:, [at[c] for c in cols]])
+    else:
+        rows, nums = split_rows(lines, h + 1, sep, len(names), where, allow_extra_empty=True)
+
+        def numbers(cols: tuple[str, ...]) -> np.ndarray:
+            return parse_numbers([[r[col[c]] for c in cols] for r in rows], nums, cols, where)
+    if not len(nums):
         raise InputError(f"{where}: line {h + 1}: column header but no data rows")
 
     def group(key: str) -> np.ndarray | None:
@@ -99,7 +114,7 @@ def read_stream(path: str | Path) -> Stream:
         if not all(have):
             missing = [c for c, ok in zip(cols, have) if not ok]
             raise InputError(f"{where}: line {h + 1}: has {cols[have.index(True)]} but not {missing}")
-        return parse_numbers([[r[col[c]] for c in cols] for r in rows], nums, cols, where)
+        return numbers(cols)
 
     if (q := group("quat")) is not None:
         q = checked_quaternions(q, nums, f"{where}: Quat_q0..Quat_q3")
@@ -129,12 +144,12 @@ def read_stream(path: str | Path) -> Stream:
     for name, key in (("PacketCounter", "packet_counter"), ("SampleTimeFine", "sample_time_fine")):
         if name not in col:
             continue
-        v = parse_numbers([[r[col[name]]] for r in rows], nums, [name], where)[:, 0]
+        v = numbers((name,))[:, 0]
         if np.isnan(v).all():
             continue  # exported but empty (e.g. SampleTimeFine without a clock)
         if np.isnan(v).any() or np.any(v != np.round(v)) or np.any(v < 0):
             i = int(np.argmax(np.isnan(v) | (v != np.round(v)) | (v < 0)))
-            raise InputError(f"{where}: line {nums[i]}: {name}: expected a non-negative integer, got {rows[i][col[name]]!r}")
+            raise InputError(f"{where}: line {nums[i]}: {name}: expected a non-negative integer, got {cell(lines, int(nums[i]), sep, col[name])!r}")
         extra[key] = v
         if name == "PacketCounter":
             counter = unwrap(v.astype(np.int64), 1 << 16)
