@@ -66,6 +66,33 @@ def test_compiled_kernel_equals_the_array_form(take):
     assert np.isnan(got[1][400]).all()
 
 
+def test_every_block_length_and_offset(take):
+    # The kernel works in blocks of 16 frames: takes that end mid-block, single frames and
+    # slices that start off a block boundary give the array form's numbers too.
+    _, suit, _, _, model, rec = take
+    q = _quats(model, suit, rec)
+    for start, n in ((0, 1), (0, 15), (0, 16), (0, 17), (95, 40), (398, 5), (599, 3), (801, 31)):
+        ref = solve(model, q[start:start + n], compiled=False)
+        got = solve(model, q[start:start + n], compiled=True)
+        for r, g in zip(ref, got):
+            assert np.array_equal(np.isnan(r), np.isnan(g)), (start, n)
+            if np.isfinite(r).any():
+                assert np.nanmax(np.abs(r - g)) <= 1e-12, (start, n)
+
+
+def test_a_zero_joint_quaternion_gives_nan_as_the_array_form(take):
+    # The compiled decomposition does not normalise (the angles are scale-free); a zero
+    # quaternion must still be NaN, not an angle of 0.
+    _, suit, _, _, model, rec = take
+    q = _quats(model, suit, rec)[:20].copy()
+    q[3, 2] = 0.0
+    ref = solve(model, q, compiled=False)
+    got = solve(model, q, compiled=True)
+    assert np.isnan(ref[1][3]).any()
+    for r, g in zip(ref, got):
+        assert np.array_equal(np.isnan(r), np.isnan(g))
+
+
 def test_gimbal_lock_and_proper_sequences():
     # Every sequence the decomposition knows, through angles at and near the lock.
     from ergocap.rotations import as_euler
