@@ -8,6 +8,9 @@ in :mod:`ergocap.cli._common`.
 
 from __future__ import annotations
 
+import contextlib
+from typing import Iterator
+
 import typer
 
 from ._coercion import install as _plain_option_coercion
@@ -33,9 +36,39 @@ def _register_stage_commands() -> None:
 _register_stage_commands()
 
 
+@contextlib.contextmanager
+def only_invoked(argv: list[str]) -> Iterator[None]:
+    """While inside, :data:`app` holds only the command ``argv`` names (plus one other).
+
+    typer builds the click command of every registered command on each run (their
+    signatures, type hints and options: ~0.03 CPU s for the 30-odd commands), though one
+    runs. When ``argv`` starts with a known command or group, the others are left out for
+    the run; a second one stays so that typer still builds a group (usage lines, errors
+    and exit codes are the group's: ``ergocap <command> ...``). Anything else — no
+    command, an option first, an unknown name (typer's "No such command" and its
+    suggestions) — runs the whole app.
+    """
+    name = argv[0] if argv else ""
+    named = [c for c in app.registered_commands
+             if (c.name or (typer.main.get_command_name(c.callback.__name__) if c.callback else None)) == name]
+    groups = [g for g in app.registered_groups if g.name == name]
+    if name.startswith("-") or len(named) + len(groups) != 1:
+        yield
+        return
+    saved = app.registered_commands, app.registered_groups
+    other = next(c for c in app.registered_commands if c not in named)
+    app.registered_commands, app.registered_groups = named + [other], groups
+    try:
+        yield
+    finally:
+        app.registered_commands, app.registered_groups = saved
+
+
 def main() -> None:  # pragma: no cover - entry point
     """The console script: the app, with any expected error that escaped a command made one line."""
+    import sys
+
     from ._common import errors
 
-    with errors():
+    with errors(), only_invoked(sys.argv[1:]):
         app()
