@@ -283,20 +283,33 @@ def numeric_columns(
     ends = np.flatnonzero((raw == ord(sep)) | (raw == 10))
     if np.diff(ends).max() > MAX_NUMBER_CHARS + 1:
         return None
-    # Empty cells (a gap, never a number) as "nan", which loadtxt reads as NaN: between two
-    # separators (twice: "a,,,b" overlaps), at the start and at the end of a line.
-    text = f"\n{text}\n"
-    empty = sep + sep
-    text = (text.replace(empty, f"{sep}nan{sep}").replace(empty, f"{sep}nan{sep}")
-            .replace(f"\n{sep}", f"\nnan{sep}").replace(f"{sep}\n", f"{sep}nan\n"))
+    # Empty cells (a gap, never a number) are NaN. A column empty on the first line (a
+    # column exported but unused, e.g. SampleTimeFine) is converted cell by cell in Python;
+    # any other gap makes loadtxt fail, and the text is re-read with "nan" in every empty
+    # cell (between two separators — twice: "a,,,b" overlaps —, at the start and at the end
+    # of a line), which costs a copy of the text per substitution.
+    first = data[0].split(sep)
+    gaps = {c: _gap_or_float for c in columns if c < len(first) and not first[c].strip()}
+    read = dict(delimiter=sep, usecols=list(columns), dtype=np.float64, comments=None, quotechar=None, ndmin=2)
     try:
-        values = np.loadtxt(io.StringIO(text[1:]), delimiter=sep, usecols=list(columns), dtype=np.float64,
-                            comments=None, quotechar=None, ndmin=2)
+        values = np.loadtxt(io.StringIO(text), converters=gaps or None, **read)
     except ValueError:
-        return None
+        text = f"\n{text}\n"
+        empty = sep + sep
+        text = (text.replace(empty, f"{sep}nan{sep}").replace(empty, f"{sep}nan{sep}")
+                .replace(f"\n{sep}", f"\nnan{sep}").replace(f"{sep}\n", f"{sep}nan\n"))
+        try:
+            values = np.loadtxt(io.StringIO(text[1:]), **read)
+        except ValueError:
+            return None
     if values.shape != (len(data), len(columns)) or not np.all(np.isfinite(values) | np.isnan(values)):
         return None
     return values, np.arange(start + 1, start + 1 + len(data), dtype=np.int64)
+
+
+def _gap_or_float(c: str) -> float:
+    """One cell as :func:`parse_numbers` reads it: blank is NaN (a gap), else ``float``."""
+    return float(c) if c.strip() else math.nan
 
 
 def cell(lines: Sequence[str], line_number: int, sep: str, column: int) -> str:
