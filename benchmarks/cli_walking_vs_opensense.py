@@ -1,9 +1,11 @@
 """Whole processes on opensense_walking: ``ergocap calibrate-body`` + ``ergocap kinematics`` against OpenSense's whole run.
 
-    python benchmarks/cli_walking_vs_opensense.py [--repeat 3] [--peer-repeat 1] [--main /path/to/other/checkout]
+    python benchmarks/cli_walking_vs_opensense.py [--repeat 5] [--peer-repeat 1] [--main /path/to/other/checkout]
 
 Ours: the two README commands as child processes (``python -m ergocap ...``), CPU time of
-each child (user + system, ``os.wait4``) and wall time; byte code cached (one warm-up run).
+each child (user + system, ``os.wait4``) and wall time, medians of ``--repeat`` runs (each
+command's own median too); byte code cached (one warm-up run). ``--peer-repeat 0`` skips
+OpenSense (its one run takes ~50-70 CPU s).
 OpenSense: ``shared/tools/opensense_peer.py`` as a child process, the CPU time of the whole
 process (import of opensim, reading the Xsens export, IMUPlacer, IMUInverseKinematicsTool)
 and, from its JSON, the CPU time of the IK tool alone. ``--main DIR`` also times the two
@@ -43,7 +45,7 @@ def child(argv: list[str], env: dict[str, str], cwd: Path) -> tuple[float, float
     return time.perf_counter() - t0, ru.ru_utime + ru.ru_stime, out
 
 
-def ours(src: Path, out: Path) -> tuple[float, float]:
+def ours(src: Path, out: Path) -> tuple[float, float, float, float]:
     env = dict(os.environ, PYTHONPATH=str(src))
     env.pop("PYTHONDONTWRITEBYTECODE", None)  # a user's install has its byte code cached
     py = sys.executable
@@ -53,14 +55,14 @@ def ours(src: Path, out: Path) -> tuple[float, float]:
                        "-o", str(cal)], env, REPO)
     w2, c2, _ = child([py, "-m", "ergocap", "kinematics", str(data), "--suit", str(WALKING_SUIT), "--calibration",
                        str(cal), "-o", str(out / "walk_angles.csv")], env, REPO)
-    return w1 + w2, c1 + c2
+    return w1 + w2, c1 + c2, c1, c2
 
 
 def main() -> None:
     import json
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--peer-repeat", type=int, default=1)
     ap.add_argument("--main", type=Path, default=None)
     a = ap.parse_args()
@@ -77,14 +79,21 @@ def main() -> None:
             for s, src in sides.items():
                 runs[s].append(ours(src, tmp))
         for s, r in runs.items():
-            res[s] = {"cpu_s_median": round(statistics.median(c for _, c in r), 3),
-                      "wall_s_median": round(statistics.median(w for w, _ in r), 3),
-                      "cpu_s_all": [round(c, 3) for _, c in r]}
+            res[s] = {"cpu_s_median": round(statistics.median(c for _, c, _, _ in r), 3),
+                      "wall_s_median": round(statistics.median(w for w, _, _, _ in r), 3),
+                      "calibrate_body_cpu_s_median": round(statistics.median(c for _, _, c, _ in r), 3),
+                      "kinematics_cpu_s_median": round(statistics.median(c for _, _, _, c in r), 3),
+                      "cpu_s_all": [round(c, 3) for _, c, _, _ in r]}
         peer = []
         for i in range(a.peer_repeat):
             w, c, out = child([sys.executable, str(PEER_SCRIPT), str(tmp / f"os{i}")], dict(os.environ), REPO)
             line = [ln for ln in out.splitlines() if ln.strip().startswith("{")][-1]
             peer.append((w, c, json.loads(line)))
+    if not peer:
+        res["loadavg_end"] = os.getloadavg()
+        res["machine"] = machine()
+        emit(res)
+        return
     res["opensense"] = {"process_cpu_s_median": round(statistics.median(c for _, c, _ in peer), 2),
                         "process_wall_s_median": round(statistics.median(w for w, _, _ in peer), 2),
                         "ik_cpu_s": [p.get("cpu_s") for _, _, p in peer], "frames": peer[0][2].get("frames"),
