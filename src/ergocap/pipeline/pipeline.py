@@ -46,6 +46,31 @@ def heading_notes(source: Mapping[str, Any]) -> list[str]:
     return [f"heading ({q.get('method', '')}): {w}" for w in q.get("warnings", [])]
 
 
+class _LiveConfigOrDefault:
+    """The ``live_config`` field: the one given, else the default :class:`~ergocap.live.LiveConfig`, made on first use.
+
+    Importing ``ergocap.live`` (the whole live engine and, through it, every ergonomic
+    scorer: 0.05-0.07 CPU s) is paid by the commands that use the live configuration,
+    not by every batch command that builds a pipeline.
+    """
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self._slot = f"_{name}"
+
+    def __get__(self, obj: Any, owner: type | None = None) -> Any:
+        if obj is None:
+            return None  # the dataclass default: resolved on first read
+        value = obj.__dict__.get(self._slot)
+        if value is None:
+            from ..live.config import LiveConfig
+
+            value = obj.__dict__[self._slot] = LiveConfig()
+        return value
+
+    def __set__(self, obj: Any, value: Any) -> None:
+        obj.__dict__[self._slot] = value
+
+
 @dataclass
 class Pipeline:
     """Suit, body, calibration and stage settings, bound once.
@@ -80,7 +105,7 @@ class Pipeline:
     loads_config: LoadsConfig = field(default_factory=LoadsConfig)
     ft_pose: FtPose | None = None
     task: Any = None
-    live_config: Any = None
+    live_config: Any = _LiveConfigOrDefault()
     notes: list[str] = field(default_factory=list)
     mass_note: str | None = None
 
@@ -117,8 +142,6 @@ class Pipeline:
             An impossible stature or mass, an unknown body model, or segment lengths
             that do not fit the suit.
         """
-        from ..live.config import LiveConfig
-
         notes: list[str] = []
         mass_note = None
         subj = dict(suit.subject or {})
@@ -146,7 +169,7 @@ class Pipeline:
         cfg = LoadsConfig(mass_kg=float(m), inertia_model=base.inertia_model, cutoff_hz=base.cutoff_hz,
                           angular_velocity=base.angular_velocity, gravity_m_s2=base.gravity_m_s2)
         suit_heading(suit)  # a bad [heading] table is refused now, not at the first take
-        return cls(suit, body, calibration, cfg, ft_pose, task, live_config or LiveConfig(), notes, mass_note)
+        return cls(suit, body, calibration, cfg, ft_pose, task, live_config, notes, mass_note)
 
     @classmethod
     def from_files(cls, suit: str | Path, calibration: str | Path | None = None, *, height_m: float | None = None,
@@ -154,15 +177,20 @@ class Pipeline:
                    ft_pose: str | Path | None = None, task: str | Path | None = None,
                    live_config: str | Path | None = None) -> "Pipeline":
         """:meth:`create` from file paths (suit TOML, calibration JSON, F/T pose TOML, task TOML, live config)."""
-        from ..ergonomics.task import load_task
-        from ..live.config import LiveConfig
-
         s = load_suit(suit)
         cal = BodyCalibration.load(calibration) if calibration is not None else None
+        task_file = live = None
+        if task is not None:  # imported when used: a batch command without a task does not pay for them
+            from ..ergonomics.task import load_task
+
+            task_file = load_task(task)
+        if live_config is not None:
+            from ..live.config import LiveConfig
+
+            live = LiveConfig.load(live_config)
         return cls.create(s, cal, height_m=height_m, body_model=body_model, mass_kg=mass_kg, loads_config=loads_config,
-                          ft_pose=read_ft_pose(ft_pose) if ft_pose is not None else None,
-                          task=load_task(task) if task is not None else None,
-                          live_config=LiveConfig.load(live_config) if live_config is not None else None)
+                          ft_pose=read_ft_pose(ft_pose) if ft_pose is not None else None, task=task_file,
+                          live_config=live)
 
     def _need_calibration(self, what: str) -> BodyCalibration:
         if self.calibration is None:
