@@ -14,12 +14,13 @@ output is not a terminal.
 from __future__ import annotations
 
 import contextlib
+import os
 import re
+import sys
 from pathlib import Path
-from typing import Any, Iterator, NoReturn, Optional
+from typing import Any, Callable, Iterator, NoReturn, Optional
 
 import typer
-from rich.console import Console
 
 from ..errors import ErgocapError, UsageError
 
@@ -29,9 +30,69 @@ __all__ = ["console", "out", "fail", "errors", "note", "warn", "pipeline", "pars
 #: Help of the ``--json`` flag every command has.
 JSON_HELP = "Print the result as JSON on stdout (diagnostics stay on stderr)."
 
+
+class _Console:
+    """A ``rich.console.Console``, made on first use (rich.console costs ~0.03 CPU s to import).
+
+    Every attribute is the real console's. :func:`note`, :func:`warn`, :func:`fail` and
+    :func:`emit_table` write a plain line themselves when rich would write exactly that
+    line (:meth:`plain_stream`), so a batch command whose output is piped or redirected
+    never imports rich.
+    """
+
+    def __init__(self, **options: Any) -> None:
+        object.__setattr__(self, "_options", options)
+        object.__setattr__(self, "_real", None)
+
+    def _console(self) -> Any:
+        if self._real is None:
+            from rich.console import Console
+
+            object.__setattr__(self, "_real", Console(**self._options))
+        return self._real
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._console(), name)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        setattr(self._console(), name, value)
+
+    def plain_stream(self, text: str) -> Any:
+        """The stream to write ``text`` to as it is, or None when rich must write it.
+
+        Rich writes a piped or redirected line unchanged when it is printable text (no
+        tab, newline or control character: rich expands or strips those) without a
+        ``:name:`` emoji code, and no environment variable makes it treat the stream as a
+        terminal (``FORCE_COLOR``, ``TTY_COMPATIBLE``, ``TTY_INTERACTIVE``) — the cases
+        ``tests/cli/test_plain_output.py`` compares with rich.
+        """
+        if self._real is not None or not text.isprintable() or _EMOJI.search(text):
+            return None
+        if any(k in os.environ for k in ("FORCE_COLOR", "TTY_COMPATIBLE", "TTY_INTERACTIVE")):
+            return None
+        stream = sys.stderr if self._options.get("stderr") else sys.stdout
+        isatty = getattr(stream, "isatty", None)
+        if isatty is None or isatty() or "ipykernel" in sys.modules:
+            return None
+        return stream
+
+
+#: What rich reads as an emoji code (``:smile:``); a line with one is left to rich.
+_EMOJI = re.compile(r":\S*:")
+
 # soft_wrap: an error message is one line whatever the terminal width (paths stay greppable).
-console = Console(stderr=True, soft_wrap=True)
-out = Console(soft_wrap=True)
+console: Any = _Console(stderr=True, soft_wrap=True)
+out: Any = _Console(soft_wrap=True)
+
+
+def _print(con: Any, plain: str, text: Callable[[], str], **rich_print: Any) -> None:
+    """``text()`` printed by rich on ``con``; or ``plain`` written by hand, when it is what rich would write."""
+    stream = con.plain_stream(plain)
+    if stream is None:
+        con.print(text(), **rich_print)
+    else:
+        stream.write(plain + "\n")
+        stream.flush()
 
 #: Exit status of each error class (documented in docs/cli.md).
 EXIT_CODES = {"InputError": 2, "ConfigError": 3, "CalibrationError": 4, "UsageError": 2, "OSError": 2}
@@ -41,7 +102,7 @@ _SPEC = re.compile(r"^(?P<name>[a-z_]+)=(?P<path>.+?)(?::(?P<t0>[0-9.]+)-(?P<t1>
 
 def fail(msg: str, code: int = 2) -> NoReturn:
     """Print a one-line error and exit with ``code`` (the message is text: ``[heading]`` prints as written)."""
-    console.print(f"[bold red]error:[/] {_escape(msg)}", markup=True, highlight=False)
+    _print(console, f"error: {msg}", lambda: f"[bold red]error:[/] {_escape(msg)}", markup=True, highlight=False)
     raise typer.Exit(code)
 
 
@@ -59,12 +120,12 @@ def errors() -> Iterator[None]:
 
 def note(msg: str) -> None:
     """A diagnostic line on stderr (markup off: paths and brackets print as they are)."""
-    console.print(msg, markup=False, highlight=False)
+    _print(console, msg, lambda: msg, markup=False, highlight=False)
 
 
 def warn(msg: str) -> None:
     """A warning line on stderr."""
-    console.print(f"[yellow]warning:[/] {_escape(msg)}", highlight=False)
+    _print(console, f"warning: {msg}", lambda: f"[yellow]warning:[/] {_escape(msg)}", highlight=False)
 
 
 def _escape(s: str) -> str:
@@ -127,7 +188,7 @@ def write_angles(kin: Any, body: Any, output: Path, positions: Optional[Path] = 
 def emit_table(title: str, columns: list[str], rows: list[list[str]]) -> None:
     """A result table on stdout: drawn on a terminal, tab-separated (header first, every cell
     in full) when piped or redirected, so that ``| cut`` and ``> file`` get whole numbers."""
-    if out.is_terminal:
+    if out.plain_stream("") is None and out.is_terminal:
         from rich.table import Table
 
         t = Table(title=title)
