@@ -1,6 +1,6 @@
 """Batch kinematics throughput, 17 IMUs (issue 15: ≥ 1 M frames per CPU second).
 
-    python benchmarks/kinematics_throughput.py [--frames 200000] [--repeat 7]
+    python benchmarks/kinematics_throughput.py [--frames 200000] [--repeat 7] [--peer-kernel OTHER/src/ergocap/kinematics/_compiled.py]
 
 ``kinematics.solve`` on a synthetic 17-IMU take (``_synthetic.SyntheticSuit``: smooth joint
 motion, random mountings, sensor noise), CPU time (``time.process_time``), median of
@@ -11,6 +11,10 @@ motion, random mountings, sensor noise), CPU time (``time.process_time``), media
 - peer: the array form (``compiled=False``) in 2048-frame chunks — the code of main
   before the compiled kernel, unchanged, which ``compute_kinematics`` still runs on short
   takes.
+
+- ``--peer-kernel FILE``: also another version of the compiled kernel (e.g. main's
+  ``_compiled.py`` from a ``git worktree``), loaded from that file, compiled in this
+  process and timed in the same interleaved passes on the same arrays.
 
 Also the largest difference between the two (≤ 1e-12 is the contract) and the one-off
 costs of the compiled kernel: numba's import and loading the kernel from its disk cache.
@@ -36,6 +40,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=200_000)
     ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--peer-kernel", type=Path, default=None)
     a = ap.parse_args()
     from ergocap.body.model import FULL_SUIT, build_body_model
     from ergocap.calibration import calibrate
@@ -62,11 +67,14 @@ def main() -> None:
     def compiled():
         motion.solve(model, q, compiled=True)
 
-    times = {"ours_compiled": [], "peer_array_form": []}
-    array_form()
-    compiled()
+    cases = [("ours_compiled", compiled), ("peer_array_form", array_form)]
+    if a.peer_kernel is not None:
+        cases.append(("peer_kernel", _other_kernel(a.peer_kernel, model, q)))
+    times = {name: [] for name, _ in cases}
+    for _, fn in cases:
+        fn()
     for _ in range(a.repeat):  # interleaved: a burst of load on the shared machine hits both
-        for name, fn in (("ours_compiled", compiled), ("peer_array_form", array_form)):
+        for name, fn in cases:
             c0 = time.process_time()
             fn()
             times[name].append(time.process_time() - c0)
@@ -74,13 +82,37 @@ def main() -> None:
     got = motion.solve(model, q[:20000], compiled=True)
     diff = max(float(np.nanmax(np.abs(r - g))) for r, g in zip(ref, got))
     rate = {k: a.frames / statistics.median(v) for k, v in times.items()}
-    emit({"benchmark": "kinematics_throughput", "imus": len(model.segments), "angles": len(model.angle_names),
+    emit({"benchmark": "kinematics_throughput", "peer_kernel": str(a.peer_kernel) if a.peer_kernel else None, "imus": len(model.segments), "angles": len(model.angle_names),
           "points": len(model.point_names), "frames": a.frames, "repeat": a.repeat,
           "frames_per_cpu_s": {k: round(v) for k, v in rate.items()},
           "frames_per_cpu_s_all": {k: [round(a.frames / t) for t in v] for k, v in times.items()},
           "ratio": round(rate["ours_compiled"] / rate["peer_array_form"], 2),
           "max_abs_difference": diff, "numba_import_cpu_s": round(numba_import, 3),
           "kernel_load_cpu_s": round(kernel_load, 3), "machine": machine()})
+
+
+def _other_kernel(path: Path, model, q):
+    """Another ``_compiled.py``'s kernel on the same model and frames (its plumbing is this one's)."""
+    import importlib.util
+
+    from numba import njit
+
+    spec = importlib.util.spec_from_file_location("peer_compiled", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    jit = njit(nogil=True, error_model="numpy")
+    for name in ("_atan2", "_wrap", "_qmul", "_rotate"):
+        setattr(mod, name, jit(getattr(mod, name)))
+    kern = jit(mod._solve)
+    axes, ptr, idx = model._compiled
+    n = len(q)
+    out = (np.empty(q.shape), np.empty((n, len(model.angle_names))), np.empty((n, len(model.point_names), 3)))
+
+    def run():
+        kern(q, model.q_VCS_ECS, model.q_TRF_BCS, model._jp, model._jc, model._jB, axes, model._dof_j, model._dof_i,
+             model._dof_sign, model._seg_parent, model._offsets, ptr, idx, model._point_seg, model._point_off, *out)
+
+    return run
 
 
 if __name__ == "__main__":
