@@ -106,9 +106,9 @@ def _other_kernel(path: Path, model, q):
     kern = jit(mod._solve)
     axes, ptr, idx = model._compiled
     n = len(q)
-    out = (np.empty(q.shape), np.empty((n, len(model.angle_names))), np.empty((n, len(model.point_names), 3)))
 
-    def run():
+    def run():  # fresh outputs per call, as solve() allocates them (their first touch is part of the cost)
+        out = (np.empty(q.shape), np.empty((n, len(model.angle_names))), np.empty((n, len(model.point_names), 3)))
         kern(q, model.q_VCS_ECS, model.q_TRF_BCS, model._jp, model._jc, model._jB, axes, model._dof_j, model._dof_i,
              model._dof_sign, model._seg_parent, model._offsets, ptr, idx, model._point_seg, model._point_off, *out)
 
