@@ -39,13 +39,6 @@ DEFAULT_HEIGHT_M = 1.75
 DEFAULT_MASS_KG = 75.0
 
 
-def heading_notes(source: Mapping[str, Any]) -> list[str]:
-    """What the heading method of a take could not correct (sensor, time span, reason), as
-    report notes: a take where no evidence is trustworthy for a sensor says so."""
-    q = source.get("heading_quality") or {}
-    return [f"heading ({q.get('method', '')}): {w}" for w in q.get("warnings", [])]
-
-
 class _LiveConfigOrDefault:
     """The ``live_config`` field: the one given, else the default :class:`~ergocap.live.LiveConfig`, made on first use.
 
@@ -69,6 +62,13 @@ class _LiveConfigOrDefault:
 
     def __set__(self, obj: Any, value: Any) -> None:
         obj.__dict__[self._slot] = value
+
+
+def heading_notes(source: Mapping[str, Any]) -> list[str]:
+    """What the heading method of a take could not correct (sensor, time span, reason), as
+    report notes: a take where no evidence is trustworthy for a sensor says so."""
+    q = source.get("heading_quality") or {}
+    return [f"heading ({q.get('method', '')}): {w}" for w in q.get("warnings", [])]
 
 
 @dataclass
