@@ -91,3 +91,15 @@ def test_kinematics_mot_model_needs_mot(cal, arm26, tmp_path):
     r = runner.invoke(app, ["kinematics", str(TRIAL), "--suit", str(SUIT), "--calibration", str(cal),
                             "-o", str(tmp_path / "a.csv"), "--mot-model", str(arm26)])
     assert r.exit_code == 2 and "--mot-model needs --mot" in r.output
+
+
+def test_kinematics_and_export_write_the_same_bvh(cal, tmp_path):
+    """One BVH writer: ``kinematics --bvh`` and ``export --bvh`` give the same file, leaf End Sites included."""
+    a, b = tmp_path / "k.bvh", tmp_path / "e.bvh"
+    r = runner.invoke(app, ["kinematics", str(TRIAL), "--suit", str(SUIT), "--calibration", str(cal),
+                            "-o", str(tmp_path / "a.csv"), "--bvh", str(a)])
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(app, ["export", str(TRIAL), "--suit", str(SUIT), "--calibration", str(cal), "--bvh", str(b)])
+    assert r.exit_code == 0, r.output
+    assert a.read_text() == b.read_text()
+    assert "End Site" in a.read_text()  # the hand (the arm suit's leaf) ends at its end point

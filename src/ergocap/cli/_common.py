@@ -100,9 +100,8 @@ def parse_trial_spec(spec: str, allowed: tuple[str, ...], option: str) -> tuple[
 def write_angles(kin: Any, body: Any, output: Path, positions: Optional[Path] = None, bvh: Optional[Path] = None,
                  mot: Optional[Path] = None, plot: Optional[Path] = None, title: str = "") -> None:
     """Write a kinematics result as the ``kinematics`` command does (CSV/Parquet angles and extras)."""
-    import numpy as np
-
-    from ..io import write_bvh, write_mot, write_table_parquet
+    from ..export.skeleton import write_skeleton_bvh  # the one BVH writer (ergocap export --bvh too)
+    from ..io import write_mot, write_table_parquet
     from ..io.table import write_table_csv
 
     table = kin.angles_table_deg()
@@ -116,8 +115,7 @@ def write_angles(kin: Any, body: Any, output: Path, positions: Optional[Path] = 
     if mot is not None:
         write_mot(mot, kin.time_s, {k[:-4]: v for k, v in table.items() if k != "time_s"})
     if bvh is not None:
-        write_bvh(bvh, kin.time_s, kin.segments, [body.parents[s] for s in kin.segments],
-                  np.stack([body.origin_offset_m[s] for s in kin.segments]), kin.q_VCS_BCS)
+        write_skeleton_bvh(bvh, body, kin.segments, kin.time_s, kin.q_VCS_BCS)
     if plot is not None:
         from .plots import plot_angles
 

@@ -18,12 +18,13 @@ from .model_motion import R_G_VCS, ModelMotion, MotionMapping, write_model_mot
 from .opensim_setup import OpenSimSetup, place_markers, write_opensim_setup
 from .osim_model import OsimModel, read_osim
 from .profiles import PROFILES, ModelProfile, profile_for
-from .skeleton import orientations_from_angles
+from .skeleton import orientations_from_angles, write_skeleton_bvh
 from .take import Take, export_take
 
 __all__ = [
     "OsimModel", "read_osim", "ModelProfile", "PROFILES", "profile_for",
     "MotionMapping", "ModelMotion", "write_model_mot", "R_G_VCS",
     "MarkerDef", "MARKERS", "VirtualMarkers", "ergocap_skeleton", "virtual_markers", "write_trc", "write_c3d",
-    "OpenSimSetup", "place_markers", "write_opensim_setup", "orientations_from_angles", "Take", "export_take",
+    "OpenSimSetup", "place_markers", "write_opensim_setup", "orientations_from_angles", "write_skeleton_bvh",
+    "Take", "export_take",
 ]

@@ -20,11 +20,13 @@ from numpy.typing import NDArray
 
 from ..body.model import BodyModel, build_body_model
 from ..errors import InputError
+from ..io import write_bvh
 from ..kinematics.angles import JOINTS, joint_for_child, vector_map
 from ..rotations import from_euler, identity, multiply, rotate
 from ..segments import FULL_SUIT, SEGMENTS
 
-__all__ = ["neutral_origins", "segment_origins", "standing_height_m", "AngleTake", "orientations_from_angles"]
+__all__ = ["neutral_origins", "segment_origins", "standing_height_m", "write_skeleton_bvh", "AngleTake",
+           "orientations_from_angles"]
 
 Array = NDArray[np.float64]
 
@@ -63,6 +65,20 @@ def standing_height_m(body: BodyModel) -> float:
     o = neutral_origins(full)
     lowest = min(float(o[p.segment][2] + p.offset_m[2]) for p in full.points)
     return float(o[body.root][2] - lowest)
+
+
+def write_skeleton_bvh(path, body: BodyModel, segments: Sequence[str], time_s: Array, q_VCS_BCS: Array) -> None:
+    """Write ergocap's skeleton as a BVH: the one writer of ``ergocap kinematics --bvh`` and ``ergocap export --bvh``.
+
+    Joints are the ``segments`` (offsets from the body's neutral geometry), and each leaf
+    segment ends at its end point (an ``End Site``: the toe for a foot, the neck for a
+    chest without a head), so a viewer draws the leaf's length too.
+    """
+    segs = list(segments)
+    leaves = [s for s in segs if not any(body.parents[c] == s for c in segs)]
+    ends = {p.segment: p.offset_m for p in body.points if p.segment in leaves and np.any(p.offset_m)}
+    write_bvh(path, time_s, segs, [body.parents[s] for s in segs],
+              np.stack([body.origin_offset_m[s] for s in segs]), q_VCS_BCS, end_offsets_m=ends)
 
 
 @dataclass

@@ -17,13 +17,12 @@ from numpy.typing import NDArray
 
 from ..body.model import BodyModel
 from ..errors import UsageError
-from ..io import write_bvh
 from ..kinematics import KinematicsResult
 from .markers import virtual_markers, write_c3d, write_trc
 from .model_motion import MotionMapping, write_model_mot
 from .opensim_setup import write_opensim_setup
 from .osim_model import read_osim
-from .skeleton import orientations_from_angles
+from .skeleton import orientations_from_angles, write_skeleton_bvh
 
 __all__ = ["Take", "export_take"]
 
@@ -148,11 +147,7 @@ def export_take(take: Take, *, mot_model: str | Path | None = None, mot: str | P
         out["markers"] = list(vm.names)
     if bvh is not None:
         _parent(bvh)
-        b = take.body
-        leaves = [s for s in take.segments if not any(b.parents[c] == s for c in take.segments)]
-        ends = {p.segment: p.offset_m for p in b.points if p.segment in leaves and np.any(p.offset_m)}
-        write_bvh(bvh, take.time_s, take.segments, [b.parents[s] for s in take.segments],
-                  np.stack([b.origin_offset_m[s] for s in take.segments]), take.q_VCS_BCS, end_offsets_m=ends)
+        write_skeleton_bvh(bvh, take.body, take.segments, take.time_s, take.q_VCS_BCS)
         out["written"]["bvh"] = str(bvh)
     if opensim_dir is not None:
         assert mapping is not None
