@@ -31,7 +31,8 @@ def export_cmd(
     opensim_dir: Optional[Path] = typer.Option(None, "--opensim-dir", help="Folder for markers shaped on --mot-model, its "
                                                "marker set, static trial, scale and IK setups (run OpenSim there)."),
     follow: str = typer.Option("model", "--markers-follow", help="What --opensim-dir's markers carry: model (the motion "
-                               "the model can follow: IK returns the .mot) or measured (ergocap's segment orientations)."),
+                               "the model can follow: IK returns the .mot), joints (ergocap's measured joint rotations, "
+                               "each on its parent as the model places it) or measured (ergocap's segment orientations)."),
     unlock: list[str] = typer.Option([], "--unlock", help="A locked model coordinate to fit anyway (repeat; 'all')."),
     ignore_ranges: bool = typer.Option(False, "--ignore-ranges", help="Fit clamped coordinates beyond the model's ranges "
                                        "(for a model whose ranges you will widen); default: clamp as OpenSim does."),

@@ -24,6 +24,25 @@ for ergocap's virtual markers, so that
   (``<stem>_npose.mot``, coordinate tasks of weight 1000) and moves each marker onto its
   virtual marker, absorbing what the similarity could not (joint centres that are not
   where ergocap's straight segments put them).
+- **What the markers carry** (``follow``): ``"model"``, the scaled model moved by the
+  take's coordinates (the anatomical set; IK gives the ``.mot`` back); ``"joints"``, each
+  segment turned from its parent *as the model places it* by ergocap's measured joint
+  rotation (all three degrees of freedom), so what a joint cannot follow stays on that
+  segment's markers and does not travel down the chain; ``"measured"``, ergocap's measured
+  segment orientations in the ground as they are (a distal segment's markers then also
+  carry what the joints above it could not follow). The last two use the IK clusters below.
+- **IK clusters** (:func:`ik_clusters`, for ``"joints"`` and ``"measured"``): per segment
+  whose chain has a free coordinate, technical markers at ±5 % of the stature from its
+  joint centre along its axes — six (an isotropic cluster: its marker error is the
+  chordal distance of the rotation, the measure the mapping fits) or, where the mapping
+  sets the child's axial twist aside (a joint with no axial degree of freedom), two on the
+  long axis (the twist moves neither). A segment whose joint has no free coordinate (a
+  locked wrist) carries none: its misfit could only pull its parent.
+- **IK weights**: a cluster weighs :data:`IK_WEIGHT_RATIO` times its child segment's, so
+  the IK settles the joints from the root down, as the mapping fits them joint by joint
+  (with equal weights a distal misfit — the knee's axial rotation — is traded into the
+  proximal coordinates: the hip's rotation); OpenSim's IK accuracy is tightened to
+  :data:`IK_ACCURACY` so the lightest clusters still converge.
 """
 
 from __future__ import annotations
@@ -40,17 +59,26 @@ from numpy.typing import NDArray
 from ..body.model import BodyModel
 from ..errors import UsageError
 from ..io import write_mot
-from ..rotations import identity
+from ..rotations import identity, multiply, relative
 from ..segments import SEGMENTS
 from .markers import MARKERS, MarkerDef, MarkerSkeleton, VirtualMarkers, ergocap_skeleton, virtual_markers, write_trc
 from .model_motion import R_G_VCS, ModelMotion, MotionMapping
 from .osim_model import GROUND
 from .skeleton import neutral_origins
 
-__all__ = ["ModelMarkers", "place_markers", "model_skeleton", "model_markers", "write_opensim_setup", "OpenSimSetup"]
+__all__ = ["ModelMarkers", "place_markers", "model_skeleton", "model_markers", "ik_clusters", "joint_orientations",
+           "ik_weights", "write_opensim_setup", "OpenSimSetup", "FOLLOW", "IK_WEIGHT_RATIO", "IK_ACCURACY"]
 
 Array = NDArray[np.float64]
 _MIN_SPREAD_M = 0.01  # an axis along which the joint centres spread less than this gets the other axes' scale
+#: What the markers of ``write_opensim_setup`` can carry.
+FOLLOW = ("model", "joints", "measured")
+CLUSTER_RADIUS = 0.05  # IK cluster markers from the joint centre, fraction of stature (87 mm at 1.75 m)
+#: Weight of a segment's IK cluster over its child's: the IK settles the joints from the root down.
+IK_WEIGHT_RATIO = 30.0
+#: OpenSim IK accuracy with the weighted clusters (1e-6, OpenSim's usual, leaves the lightest
+#: clusters short of convergence: walking ankle 2.1° RMS off at a ratio of 10, 0.14° at 1e-8).
+IK_ACCURACY = 1e-8
 
 
 @dataclass
@@ -159,6 +187,62 @@ def place_markers(mapping: MotionMapping, body: BodyModel, defs: Sequence[Marker
                         {s: centres[s][2] for s in centres})
 
 
+def ik_clusters(mapping: MotionMapping, body: BodyModel) -> tuple[MarkerDef, ...]:
+    """The technical markers that pin each fitted coordinate (see the module docstring).
+
+    Per segment of ``body`` whose chain has a free coordinate: markers at
+    ±:data:`CLUSTER_RADIUS` × stature from its joint centre (its origin) along its neutral
+    axes, named ``<segment>_<axis><p|m>`` (``right_shank_zp``): all three axes, or only the
+    long axis (z) where the chain has no coordinate for the child's axial rotation.
+    """
+    chain_of = {ch.child_segment: ch for ch in mapping.chains}
+    out = []
+    for seg in body.segments:
+        ch = chain_of.get(seg)
+        if ch is None or not ch.free:
+            continue
+        axes = "z" if ch.twist_axis is not None else "xyz"
+        for a in axes:
+            for sign, tag in ((1.0, "p"), (-1.0, "m")):
+                off = sign * CLUSTER_RADIUS * np.eye(3)["xyz".index(a)]
+                out.append(MarkerDef(f"{seg}_{a}{tag}", seg, SEGMENTS[seg].origin_joint, (off[0], off[1], off[2]),
+                                     f"IK cluster of {seg}, {'+' if sign > 0 else '-'}{a} from its joint centre"))
+    return tuple(out)
+
+
+def joint_orientations(mapping: MotionMapping, body: BodyModel, q_VCS_BCS: Array, motion: ModelMotion) -> Array:
+    """Each segment turned from its parent as the model places that parent by ergocap's measured
+    joint rotation: ``q_child = q_parent,model ⊗ (q_parent* ⊗ q_child)``, parents first.
+
+    The root keeps its measured orientation (the model's ground joints have its three degrees of
+    freedom); a parent that drives no body keeps the orientation this function gave it.
+    """
+    q = np.asarray(q_VCS_BCS, dtype=float)
+    segs = list(mapping.segments)
+    on_model = motion.segment_orientations()
+    out = q.copy()
+    for s in body.segments:
+        p = body.parents[s]
+        if p is None or s not in segs or p not in segs:
+            continue
+        i, j = segs.index(s), segs.index(p)
+        base = np.where(np.all(np.isfinite(on_model[:, j]), axis=-1, keepdims=True), on_model[:, j], out[:, j])
+        out[:, i] = multiply(base, relative(q[:, j], q[:, i]))
+    return out
+
+
+def ik_weights(body: BodyModel, carriers: dict[str, str], ratio: float = IK_WEIGHT_RATIO) -> dict[str, float]:
+    """Marker → IK weight: ``ratio ** (D − d)`` for a marker on a segment at depth ``d`` of the
+    body's tree among the carrying segments (``D`` the deepest), the deepest at 1."""
+    depth: dict[str, int] = {}
+    for s in body.segments:  # parents first
+        p = body.parents[s]
+        depth[s] = 0 if p is None else depth[p] + 1
+    used = {depth[c] for c in carriers.values()}
+    D = max(used) if used else 0
+    return {m: float(ratio ** (D - depth[c])) for m, c in carriers.items()}
+
+
 def model_skeleton(mapping: MotionMapping, body: BodyModel, placed: ModelMarkers,
                    defs: Sequence[MarkerDef] = MARKERS) -> MarkerSkeleton:
     """The skeleton of the *scaled model* in its N-pose, as ergocap's segments carry it.
@@ -241,6 +325,8 @@ class OpenSimSetup:
     placed: ModelMarkers
     markers: VirtualMarkers
     skeleton: MarkerSkeleton
+    follow: str = "model"
+    weights: dict[str, float] | None = None
 
 
 def _sub(parent: ET.Element, tag: str, text: object | None = None, **attrib: str) -> ET.Element:
@@ -261,13 +347,14 @@ def _pinnable(model, coordinates) -> list[str]:
             and model.coordinates[c].motion_type != "translational"]
 
 
-def _ik_tasks(tool: ET.Element, markers: Sequence[str], pinned: Sequence[str], value_type: str) -> None:
-    """An ``IKTaskSet``: every marker at weight 1, each pinned coordinate at weight 1000."""
+def _ik_tasks(tool: ET.Element, markers: Sequence[str], pinned: Sequence[str], value_type: str,
+              weights: dict[str, float] | None = None) -> None:
+    """An ``IKTaskSet``: every marker at its weight (default 1), each pinned coordinate at weight 1000."""
     tasks = _sub(_sub(tool, "IKTaskSet"), "objects")
     for n in markers:
         t = _sub(tasks, "IKMarkerTask", name=n)
         _sub(t, "apply", "true")
-        _sub(t, "weight", "1")
+        _sub(t, "weight", f"{(weights or {}).get(n, 1.0):g}")
     for c in pinned:
         t = _sub(tasks, "IKCoordinateTask", name=c)
         _sub(t, "apply", "true")
@@ -282,7 +369,7 @@ def _write_xml(path: Path, root: ET.Element) -> None:
 
 def write_opensim_setup(out_dir: str | Path, stem: str, mapping: MotionMapping, body: BodyModel,
                         q_VCS_BCS: Array, time_s: Array, mass_kg: float | None = None,
-                        defs: Sequence[MarkerDef] = MARKERS, follow: str = "model",
+                        defs: Sequence[MarkerDef] | None = None, follow: str = "model",
                         motion: ModelMotion | None = None) -> OpenSimSetup:
     """Write the model-shaped virtual markers of a take with everything OpenSim needs to run IK on them.
 
@@ -305,13 +392,20 @@ def write_opensim_setup(out_dir: str | Path, stem: str, mapping: MotionMapping, 
     time_s : numpy.ndarray, shape (N,)
     mass_kg : float, optional
         Written into the scale setup (OpenSim scales the masses to it); default: keep the model's.
-    defs : sequence of MarkerDef
-    follow : {"model", "measured"}
+    defs : sequence of MarkerDef, optional
+        The markers; default: the anatomical set :data:`~ergocap.export.markers.MARKERS` for
+        ``follow="model"``, the :func:`ik_clusters` otherwise.
+    follow : {"model", "joints", "measured"}
         ``"model"`` (default): the markers move with the scaled model at the take's
         coordinates (ergocap's angles on the model, its joint translations and couplings
-        included), so OpenSim's IK gives the ``.mot`` back; ``"measured"``: the model-shaped
-        skeleton turned by ergocap's segment orientations as measured, and the IK spreads
-        what the model's joints cannot follow (a 1-DoF knee's missing rotation) over the chain.
+        included), so OpenSim's IK gives the ``.mot`` back; ``"joints"``: the model-shaped
+        skeleton, each segment turned from its parent as the model places it by ergocap's
+        measured joint rotation (:func:`joint_orientations`): the IK returns each joint's
+        measured rotation projected on the model's coordinates, and what a joint cannot
+        follow stays in its segment's marker error; ``"measured"``: the skeleton turned by
+        ergocap's segment orientations as measured (a segment's markers then also carry the
+        rotation the joints above it could not follow). ``"joints"`` and ``"measured"`` are
+        solved with the clusters weighted from the root down (:func:`ik_weights`).
     motion : ModelMotion, optional
         The take's motion for this mapping, if already solved.
 
@@ -319,18 +413,23 @@ def write_opensim_setup(out_dir: str | Path, stem: str, mapping: MotionMapping, 
     -------
     OpenSimSetup
     """
-    if follow not in ("model", "measured"):
-        raise UsageError(f"follow = {follow!r}: expected 'model' or 'measured'")
+    if follow not in FOLLOW:
+        raise UsageError(f"follow = {follow!r}: expected one of {', '.join(FOLLOW)}")
     q_VCS_BCS = np.asarray(q_VCS_BCS, dtype=float)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     model = mapping.model
+    if defs is None:
+        defs = MARKERS if follow == "model" else ik_clusters(mapping, body)
     mm = place_markers(mapping, body, defs)
     skeleton = model_skeleton(mapping, body, mm, defs)
     segs = list(mapping.segments)
-    if follow == "model":
+    if follow != "measured":
         motion = motion or mapping.solve(q_VCS_BCS, time_s)
+    if follow == "model":
         markers = model_markers(mapping, mm, skeleton, motion)
+    elif follow == "joints":
+        markers = virtual_markers(skeleton, segs, joint_orientations(mapping, body, q_VCS_BCS, motion), time_s)
     else:
         markers = virtual_markers(skeleton, segs, q_VCS_BCS, time_s)
     trc = out / f"{stem}_{model.name}.trc"
@@ -401,10 +500,11 @@ def write_opensim_setup(out_dir: str | Path, stem: str, mapping: MotionMapping, 
     ik = _sub(doc, "InverseKinematicsTool", name=f"{stem}_ik")
     _sub(ik, "model_file", rel(scaled_model))
     _sub(ik, "constraint_weight", "Inf")
-    _sub(ik, "accuracy", "1e-06")
+    _sub(ik, "accuracy", "1e-06" if follow == "model" else f"{IK_ACCURACY:g}")
     # What ergocap does not drive stays put (a trunk-rooted suit has no pelvis markers: without
     # this the pelvis and lumbar joints would share the trunk's rotation arbitrarily).
-    _ik_tasks(ik, names, _pinnable(model, mapping.held), "default_value")
+    weights = None if follow == "model" else ik_weights(body, {n: mm.carriers[n] for n in names})
+    _ik_tasks(ik, names, _pinnable(model, mapping.held), "default_value", weights)
     _sub(ik, "marker_file", rel(trc))
     _sub(ik, "coordinate_file", "Unassigned")
     ok = np.isfinite(markers.time_s)
@@ -415,4 +515,4 @@ def write_opensim_setup(out_dir: str | Path, stem: str, mapping: MotionMapping, 
     ik_setup = out / f"{stem}_ik_setup.xml"
     _write_xml(ik_setup, doc)
     return OpenSimSetup(trc, marker_set, static_trc, npose_mot, scale_setup, ik_setup, scaled_model, ik_motion, mm,
-                        markers, skeleton)
+                        markers, skeleton, follow, weights)

@@ -101,8 +101,8 @@ def export_take(take: Take, *, mot_model: str | Path | None = None, mot: str | P
         Keep clamped coordinates in the model's ranges (default, as OpenSim does).
     absorb_twist : bool
         See :meth:`~ergocap.export.MotionMapping.build`.
-    follow : {"model", "measured"}
-        What the markers in ``opensim_dir`` carry.
+    follow : {"model", "joints", "measured"}
+        What the markers in ``opensim_dir`` carry (:func:`~ergocap.export.write_opensim_setup`).
     mass_kg : float, optional
         For the scale setup.
 
