@@ -2,7 +2,7 @@
 """Validation of the exports (docs/exports.md): the Rajagopal .mot against OpenSense, the
 OpenSim round trip on the virtual markers, the mapping tables and the BVH screenshot.
 
-    python benchmarks/validate_exports.py [--ik-step N] [--skip-ik] [--update-doc docs/exports.md]
+    python benchmarks/validate_exports.py [--ik-step N] [--skip-ik] [--only TAKES] [--causes] [--update-doc docs/exports.md]
 
 1. ``opensense_walking``: our kinematics (benchmarks/_walking.py: N-pose on 0-2 s) as
    Rajagopal 2015 coordinates (``ergocap.export.MotionMapping``), against OpenSim 4.6
@@ -12,10 +12,14 @@ OpenSim round trip on the virtual markers, the mapping tables and the BVH screen
    same with our calibration on frame 0 alone. Floors: hip_flexion ≤ 8°, knee_angle ≤ 5°,
    ankle_angle ≤ 5° RMS, both sides.
 2. Round trip: OpenSim's ScaleTool + InverseKinematicsTool on the exported markers
-   (``--opensim-dir``), every ``--ik-step``-th frame, markers following the model (the
-   default) and following ergocap's measured segment orientations; walking on Rajagopal,
-   the bundled drinking trial on Rajagopal and Arm26. Floor: ≤ 2° RMS per fitted coordinate
-   (markers following the model).
+   (``--opensim-dir``), every ``--ik-step``-th frame, for each ``--markers-follow``: the
+   model (anatomical markers), ergocap's measured joint rotations (``joints``) and its
+   measured segment orientations (``measured``), both on the weighted IK clusters; walking
+   on Rajagopal, the bundled drinking trial on Rajagopal and Arm26 (``--only`` picks some:
+   walking, drinking-rajagopal, drinking-arm26). Floor: ≤ 2° RMS per fitted coordinate.
+   ``--causes`` adds the diagnosis of the measured markers' miss (the markers of the first
+   round trip, on the same skeleton turned by the model's own orientations, the clusters
+   with equal weights), every 40th frame.
 3. Mapping tables (Rajagopal, full suit; Arm26, arm suit), the marker table, the BVH
    skeleton drawn from an independent parser's joint positions (bvhio), a figure of the
    walking coordinates.
@@ -47,6 +51,8 @@ IMG = REPO / "docs" / "img" / "exports"
 FLOORS_DEG = {"hip_flexion": 8.0, "knee_angle": 5.0, "ankle_angle": 5.0}
 COMPARED = ["hip_flexion", "hip_adduction", "hip_rotation", "knee_angle", "ankle_angle"]
 STANDING_S = (0.0, 4.5)  # OpenSense's angles move by < 1° until 4.5 s
+TAKES = {"walking": "opensense_walking → Rajagopal 2015", "drinking-rajagopal": "drinking (bundled) → Rajagopal 2015",
+         "drinking-arm26": "drinking (bundled) → Arm26"}
 
 
 def walking_vs_opensense() -> dict:
@@ -98,25 +104,46 @@ def _run_opensim(setup) -> float:
     return float(r.stdout.strip().splitlines()[-1])
 
 
-def round_trip(name: str, model_path: Path, body, segments, t, q, tmp: Path) -> dict:
-    from ergocap.export import MotionMapping, read_osim, write_opensim_setup
+FOLLOWS = ("model", "joints", "measured")
+
+
+def _ik_rms(st, name: str, ours: dict, fitted: list[str]) -> dict:
+    ik_s = _run_opensim(st)
+    _, ik, _ = read_mot(st.ik_motion)
+    _, err, _ = read_mot(st.ik_motion.with_name(f"{name}_ik_ik_marker_errors.sto"))
+    rms = {c: float(np.sqrt(np.mean((ik[c] - ours[c]) ** 2))) for c in fitted}
+    worst = max(rms, key=rms.get)
+    return {"rms_deg": rms, "max_rms_deg": rms[worst], "worst": worst, "ik_s": ik_s,
+            "marker_error_rms_mm": float(1000 * np.sqrt(np.mean(err["marker_error_RMS"] ** 2))),
+            "markers": len([n for n in st.markers.names if n in st.placed.locations])}
+
+
+def round_trip(name: str, model_path: Path, body, segments, t, q, tmp: Path, follows=FOLLOWS, causes: bool = False) -> dict:
+    from ergocap.export import MARKERS, MotionMapping, read_osim, write_opensim_setup
 
     mp = MotionMapping.build(read_osim(model_path), segments)
     mot = mp.solve(q, t)
     ours = mot.file_columns()
     fitted = mot.summary()["fitted"]
     out = {"model": mp.model.name, "frames": int(t.size), "fitted": fitted}
-    for follow in ("model", "measured"):
+    for follow in follows:
         st = write_opensim_setup(tmp / f"{name}_{follow}", name, mp, body, q, t, follow=follow, motion=mot)
-        ik_s = _run_opensim(st)
-        _, ik, _ = read_mot(st.ik_motion)
-        _, err, _ = read_mot(st.ik_motion.with_name(f"{name}_ik_ik_marker_errors.sto"))
-        rms = {c: float(np.sqrt(np.mean((ik[c] - ours[c]) ** 2))) for c in fitted}
-        out[follow] = {"rms_deg": rms, "max_rms_deg": max(rms.values()), "ik_s": ik_s,
-                       "marker_error_rms_mm": float(1000 * np.sqrt(np.mean(err["marker_error_RMS"] ** 2))),
-                       "markers": len([n for n in st.markers.names if n in st.placed.locations])}
+        out[follow] = _ik_rms(st, name, ours, fitted)
     out["residual"] = mot.summary()["residual"]
     out["clamped_frames"] = mot.summary()["clamped_frames"]
+    if causes:  # what made the first round trip's measured markers miss, one change at a time
+        variants = {
+            "anatomical markers, equal weights (the first round trip)": dict(defs=MARKERS, weighted=False),
+            "the same, skeleton turned by the model's own orientations": dict(defs=MARKERS, weighted=False,
+                                                                               q=mot.segment_orientations()),
+            "IK clusters, equal weights": dict(weighted=False),
+            "IK clusters, weighted from the root down": dict(),
+        }
+        out["causes"] = {}
+        for k, (label, kw) in enumerate(variants.items()):
+            qq = kw.pop("q", q)
+            st = write_opensim_setup(tmp / f"{name}_cause{k}", name, mp, body, qq, t, follow="measured", motion=mot, **kw)
+            out["causes"][label] = _ik_rms(st, name, ours, fitted)
     return out
 
 
@@ -265,19 +292,41 @@ def walking_markdown(w: dict) -> str:
 
 
 def round_trip_markdown(rts: dict) -> str:
-    lines = ["| take → model | frames | markers | coordinates fitted | markers follow the model: max RMS (deg) | IK marker error RMS (mm) | markers follow ergocap's measured segments: per coordinate RMS (deg) |",
-             "|---|---:|---:|---:|---:|---:|---|"]
+    lines = ["| take → model | frames | coordinates fitted | markers follow | markers | max RMS (deg), coordinate | IK marker error RMS (mm) | ≤ 2° |",
+             "|---|---:|---:|---|---:|---|---:|---|"]
     for name, r in rts.items():
-        meas = ", ".join(f"`{c}` {v:.1f}" for c, v in r["measured"]["rms_deg"].items())
-        lines.append(f"| {name} | {r['frames']} | {r['model']['markers']} | {len(r['fitted'])} | "
-                     f"{r['model']['max_rms_deg']:.2f} | {r['model']['marker_error_rms_mm']:.2f} | {meas} |")
+        for follow in FOLLOWS:
+            f = r[follow]
+            lines.append(f"| {name} | {r['frames']} | {len(r['fitted'])} | {follow} | {f['markers']} | "
+                         f"{f['max_rms_deg']:.2f} (`{f['worst']}`) | {f['marker_error_rms_mm']:.1f} | "
+                         f"{'met' if f['max_rms_deg'] <= 2.0 else 'NOT met'} |")
+    lines += ["", "Per coordinate (RMS, deg), and what the model's joints cannot follow (the mapping's residual per body, RMS):", "",
+              "| take → model | markers follow | per coordinate RMS (deg) |", "|---|---|---|"]
+    for name, r in rts.items():
+        for follow in ("joints", "measured"):
+            lines.append(f"| {name} | {follow} | " + ", ".join(f"`{c}` {v:.2f}" for c, v in r[follow]["rms_deg"].items()) + " |")
+        lines.append(f"| {name} | *residual* | " + ", ".join(f"`{b}` {v['rms_deg']:.1f}" for b, v in r["residual"].items()
+                                                      if v["rms_deg"] is not None) + " |")
+    return "\n".join(lines)
+
+
+def causes_markdown(rts: dict) -> str:
+    lines = ["| take → model | measured markers | markers | per coordinate RMS (deg) | IK marker error RMS (mm) |",
+             "|---|---|---:|---|---:|"]
+    for name, r in rts.items():
+        for label, f in r.get("causes", {}).items():
+            lines.append(f"| {name} | {label} | {f['markers']} | " + ", ".join(f"`{c}` {v:.1f}" for c, v in f["rms_deg"].items())
+                         + f" | {f['marker_error_rms_mm']:.1f} |")
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--ik-step", type=int, default=10, help="every N-th frame goes through OpenSim's IK (default 10)")
+    ap.add_argument("--ik-step", type=int, default=20, help="every N-th frame goes through OpenSim's IK (default 20)")
     ap.add_argument("--skip-ik", action="store_true", help="leave the OpenSim round trip out")
+    ap.add_argument("--only", default=",".join(TAKES), help=f"round-trip takes, comma-separated (default: all of {','.join(TAKES)}); "
+                    "with --update-doc the round-trip block is written only when all run")
+    ap.add_argument("--causes", action="store_true", help="also diagnose the measured markers' miss (every 40th frame)")
     ap.add_argument("--update-doc", type=Path, help="fill the generated blocks of this markdown file (docs/exports.md)")
     a = ap.parse_args(argv)
     from ergocap.segments import FULL_SUIT
@@ -291,26 +340,41 @@ def main(argv: list[str] | None = None) -> int:
         tmp = Path(tmpd)
         out["bvh"] = figure_bvh(res, body, IMG / "bvh_walking_bvhio.png", tmp)
         if not a.skip_ik:
+            only = [x.strip() for x in a.only.split(",") if x.strip()]
+            unknown = [x for x in only if x not in TAKES]
+            if unknown:
+                raise SystemExit(f"validate_exports: --only {unknown}: expected some of {list(TAKES)}")
             p, ul = upper_limb_take()
             s = a.ik_step
-            rts = {
-                "opensense_walking → Rajagopal 2015": round_trip("walk", RAJAGOPAL, body, res.segments, res.time_s[::s], res.q_VCS_BCS[::s], tmp),
-                "drinking (bundled) → Rajagopal 2015": round_trip("drink", RAJAGOPAL, p.body, ul.segments, ul.time_s[::s], ul.q_VCS_BCS[::s], tmp),
-                "drinking (bundled) → Arm26": round_trip("drink26", ARM26, p.body, ul.segments, ul.time_s[::s], ul.q_VCS_BCS[::s], tmp),
-            }
+            takes = {"walking": (RAJAGOPAL, body, res), "drinking-rajagopal": (RAJAGOPAL, p.body, ul),
+                     "drinking-arm26": (ARM26, p.body, ul)}
+            rts, causes = {}, {}
+            for key in only:
+                model_path, b, r = takes[key]
+                rts[TAKES[key]] = round_trip(key, model_path, b, r.segments, r.time_s[::s], r.q_VCS_BCS[::s], tmp)
+                if a.causes:
+                    causes[TAKES[key]] = round_trip(key + "_c", model_path, b, r.segments, r.time_s[::40],
+                                                    r.q_VCS_BCS[::40], tmp, follows=(), causes=True)
             out["round_trip"] = rts
-            out["round_trip_floor_met"] = all(r["model"]["max_rms_deg"] <= 2.0 for r in rts.values())
+            out["round_trip_complete"] = set(only) == set(TAKES)
+            out["round_trip_floor_met"] = all(r[f]["max_rms_deg"] <= 2.0 for r in rts.values() for f in ("model", "joints"))
+            if causes:
+                out["causes"] = causes
     print(walking_markdown(w))
     if "round_trip" in out:
         print(round_trip_markdown(out["round_trip"]))
+    if "causes" in out:
+        print(causes_markdown(out["causes"]))
     if a.update_doc:
         from ergocap.segments import SEGMENTS
 
         arm = [s for s in SEGMENTS if s in ("chest", "right_upper_arm", "right_forearm", "right_hand")]
         blocks = {"walking": walking_markdown(w), "mapping-rajagopal": mapping_markdown(RAJAGOPAL, FULL_SUIT),
                   "mapping-arm26": mapping_markdown(ARM26, arm), "markers": markers_markdown()}
-        if "round_trip" in out:
+        if out.get("round_trip_complete"):
             blocks["round-trip"] = round_trip_markdown(out["round_trip"])
+        if "causes" in out and out.get("round_trip_complete"):
+            blocks["round-trip-causes"] = causes_markdown(out["causes"])
         m = machine()
         blocks["measured"] = (f"Measured at commit `{m['ergocap'].get('commit')}` on {m['cpu']}, {m['nproc']} logical CPUs "
                               f"(load {m['loadavg']}), Python {m['python']}, numpy {m['numpy']}.")

@@ -370,7 +370,7 @@ def _write_xml(path: Path, root: ET.Element) -> None:
 def write_opensim_setup(out_dir: str | Path, stem: str, mapping: MotionMapping, body: BodyModel,
                         q_VCS_BCS: Array, time_s: Array, mass_kg: float | None = None,
                         defs: Sequence[MarkerDef] | None = None, follow: str = "model",
-                        motion: ModelMotion | None = None) -> OpenSimSetup:
+                        motion: ModelMotion | None = None, weighted: bool | None = None) -> OpenSimSetup:
     """Write the model-shaped virtual markers of a take with everything OpenSim needs to run IK on them.
 
     Files (in ``out_dir``, paths inside them relative to it; run the tools from there):
@@ -408,6 +408,10 @@ def write_opensim_setup(out_dir: str | Path, stem: str, mapping: MotionMapping, 
         solved with the clusters weighted from the root down (:func:`ik_weights`).
     motion : ModelMotion, optional
         The take's motion for this mapping, if already solved.
+    weighted : bool, optional
+        Weight the markers from the root down (:func:`ik_weights`) with OpenSim's IK accuracy
+        at :data:`IK_ACCURACY`; default: for ``"joints"`` and ``"measured"``. False: every
+        marker at weight 1 and OpenSim's usual accuracy (1e-6).
 
     Returns
     -------
@@ -500,10 +504,12 @@ def write_opensim_setup(out_dir: str | Path, stem: str, mapping: MotionMapping, 
     ik = _sub(doc, "InverseKinematicsTool", name=f"{stem}_ik")
     _sub(ik, "model_file", rel(scaled_model))
     _sub(ik, "constraint_weight", "Inf")
-    _sub(ik, "accuracy", "1e-06" if follow == "model" else f"{IK_ACCURACY:g}")
+    if weighted is None:
+        weighted = follow != "model"
+    _sub(ik, "accuracy", f"{IK_ACCURACY:g}" if weighted else "1e-06")
     # What ergocap does not drive stays put (a trunk-rooted suit has no pelvis markers: without
     # this the pelvis and lumbar joints would share the trunk's rotation arbitrarily).
-    weights = None if follow == "model" else ik_weights(body, {n: mm.carriers[n] for n in names})
+    weights = ik_weights(body, {n: mm.carriers[n] for n in names}) if weighted else None
     _ik_tasks(ik, names, _pinnable(model, mapping.held), "default_value", weights)
     _sub(ik, "marker_file", rel(trc))
     _sub(ik, "coordinate_file", "Unassigned")
