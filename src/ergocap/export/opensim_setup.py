@@ -214,8 +214,9 @@ def joint_orientations(mapping: MotionMapping, body: BodyModel, q_VCS_BCS: Array
     """Each segment turned from its parent as the model places that parent by ergocap's measured
     joint rotation: ``q_child = q_parent,model ⊗ (q_parent* ⊗ q_child)``, parents first.
 
-    The root keeps its measured orientation (the model's ground joints have its three degrees of
-    freedom); a parent that drives no body keeps the orientation this function gave it.
+    The root keeps its measured orientation; a parent that drives no body keeps the orientation
+    this function gave it. Where the model's joint has ergocap's three degrees of freedom the
+    segment keeps its own orientation (the model places it there).
     """
     q = np.asarray(q_VCS_BCS, dtype=float)
     segs = list(mapping.segments)
