@@ -419,7 +419,7 @@ def write_opensim_setup(out_dir: str | Path, stem: str, mapping: MotionMapping, 
     OpenSimSetup
     """
     if follow not in FOLLOW:
-        raise UsageError(f"follow = {follow!r}: expected one of {', '.join(FOLLOW)}")
+        raise UsageError(f"--markers-follow (follow) = {follow!r}: expected one of {', '.join(FOLLOW)}")
     q_VCS_BCS = np.asarray(q_VCS_BCS, dtype=float)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
