@@ -51,9 +51,10 @@ def shift_task(job: tuple[int, float, float]) -> dict:
     from ergocap.ergonomics.ocra import PostureConfig, PostureExposure
     from ergocap.ergonomics.reba import RebaConfig, reba_scores
     from ergocap.ergonomics.rula import RulaConfig, rula_scores
-    from ergocap.kinematics import compute_kinematics
+    from ergocap.kinematics import _compiled, compute_kinematics
 
     w0, c0 = time.perf_counter(), time.process_time()
+    _compiled.preload()  # as the fleet worker does: the compiled kernel for every 60-s chunk (counted)
     gen = 0.0
     sim = SyntheticSuit(segments=FULL_SUIT, rate_hz=100.0, seed=seed)
     suit, body = sim.suit(), build_body_model(FULL_SUIT)

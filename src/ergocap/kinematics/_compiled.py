@@ -201,6 +201,17 @@ def loaded() -> bool:
     return _KERNEL is not None
 
 
+def preload() -> bool:
+    """Load the kernel now, when numba is installed, so that every later ``solve`` runs it
+    whatever the block's size: for a long-lived process (a fleet worker assessing shift after
+    shift, the live service) numba's import is paid once, not weighed per call. True when
+    loaded."""
+    if not available():
+        return False
+    kernel()
+    return True
+
+
 def kernel() -> Callable[..., None]:
     """The compiled ``_solve`` (numba ``njit``, cached on disk next to this module)."""
     global _KERNEL
