@@ -131,7 +131,7 @@ def test_mvn_over_udp_several_avatars_faults_and_burst():
     assert st.dropped_unknown_sensor == 5
     assert sum(n_bad.values()) == 10
     # Avatar 5's lone samples (counters 10**6 + k, a hundred apart) never make a worker.
-    assert {p.worker for p in got} == {"mvn0", "mvn1"} and st.extra["dropped_unconfirmed_worker"] + src.gate.holding == 5
+    assert {p.worker for p in got} == {"mvn0", "mvn1"} and st.extra.get("dropped_unconfirmed_worker", 0) + src.gate.holding == 5
 
 
 def test_mvn_burst_decoder_equals_one_by_one():

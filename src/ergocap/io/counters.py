@@ -22,6 +22,23 @@ continue each other, with nothing new from the current epoch in between, confirm
 epoch, and the held samples are released in order, continuing the worker's counter
 (no frames are invented or lost at the seam). A run that is interrupted by the current
 epoch — the sender was alive all along — is dropped: duplicates or garbage.
+
+Two rules keep a flood of forged and replayed samples from faking or spoiling a
+restart (issue 11):
+
+- a held sample that continues no run starts a run of its own beside the others (at
+  most ``MAX_RUNS``; the one extended longest ago is given up first), so a stray counter
+  cannot throw away a restarted sender's held run;
+- a run that lies on the current epoch's own counter → time line (each sample carries
+  the time its counter had in this epoch: replays of its past, older than the
+  ``recent`` pairs remembered) confirms only once its samples have *arrived* over as
+  long as ``confirm_frames`` frames take at the nominal rate, or once it fills
+  ``max_held``. A live sender interrupts such a run within one frame period, so
+  replays, however many arrive between two of its frames, never open an epoch (four
+  consecutive replays did: 4 frames counted twice and a gap of hundreds of frames
+  invented). A genuine restart is off that line (its counter or its time starts
+  afresh) and still confirms after ``confirm_frames`` counters; one that is on it
+  waits ``confirm_frames`` frame periods. Either way its held samples are released.
 """
 
 from __future__ import annotations
@@ -80,6 +97,9 @@ class CounterEpochs:
         bring several per counter).
     """
 
+    #: Candidate runs held at most (each a run of counters that continue each other).
+    MAX_RUNS = 4
+
     def __init__(self, jump_frames: int = 2000, confirm_frames: int = 4, recent: int = 512, max_held: int = 256) -> None:
         self.jump_frames = max(1, int(jump_frames))
         self.confirm_frames = max(1, int(confirm_frames))
@@ -90,15 +110,16 @@ class CounterEpochs:
         self.t_max = math.nan
         self.epochs = 0
         self.wraps = 0
-        self._held: list[tuple[int, float, Any]] = []
-        self._held_ahead = False
+        # Held runs, the one extended longest ago first. Each: [items (raw, t, item, arrival),
+        # ahead of the newest when it began, every sample on the epoch's own line so far].
+        self._runs: list[list[Any]] = []
         self._recent: collections.OrderedDict[int, float] = collections.OrderedDict()
         self._recent_n = max(1, int(recent))
 
     @property
     def holding(self) -> int:
         """Samples held, waiting for a new epoch to be confirmed."""
-        return len(self._held)
+        return sum(len(r[0]) for r in self._runs)
 
     def _remember(self, raw: int, t: float) -> None:
         r = self._recent
@@ -131,6 +152,17 @@ class CounterEpochs:
         back_s = (self.c_max - e) / rate_hz
         return abs((self.t_max - back_s) - t) <= 0.25 + 0.05 * back_s
 
+    def _on_line(self, raw: int, t: float, rate_hz: float | None) -> bool:
+        """``raw`` (behind the newest) carries the time its counter had in the current epoch:
+        what a replay of this epoch's past looks like."""
+        if not rate_hz or not math.isfinite(t) or not math.isfinite(self.t_max) or self.raw_max is None:
+            return False
+        back = self.raw_max - raw
+        if back <= 0:
+            return False
+        back_s = back / rate_hz
+        return abs((self.t_max - back_s) - t) <= 2.0 / rate_hz + 0.01 * back_s
+
     def _accept_new(self, e: int, raw: int, t: float) -> None:
         self.c_max, self.raw_max, self.t_max = e, raw, t
         self._remember(raw, t)
@@ -139,7 +171,7 @@ class CounterEpochs:
         """The effective counter of ``raw`` if it is the frame right after the newest and
         nothing is held (accepted as :meth:`place` would, at a fraction of the cost), else None."""
         c = self.c_max
-        if c is None or self._held:
+        if c is None or self._runs:
             return None
         e = raw + self.offset
         if e != c + 1:
@@ -153,14 +185,31 @@ class CounterEpochs:
             r.popitem(last=False)
         return e
 
+    @staticmethod
+    def _why(run: list[Any]) -> str:
+        return "implausible" if run[1] else "duplicate"
+
     def drop_held(self) -> list[tuple[str, Any]]:
-        """Give up the held run (end of stream, or the current epoch moved on)."""
-        why = "implausible" if self._held_ahead else "duplicate"
-        out = [(why, it) for _, _, it in self._held]
-        self._held = []
+        """Give up the held runs (end of stream, or the current epoch moved on)."""
+        out = [(self._why(r), it) for r in self._runs for _, _, it, _ in r[0]]
+        self._runs = []
         return out
 
-    def place(self, raw: int, t: float, item: Any, known: Callable[[int], bool], rate_hz: float | None = None) -> Placement:
+    def _confirms(self, run: list[Any], rate_hz: float | None) -> bool:
+        items = run[0]
+        if len({r for r, _, _, _ in items}) < self.confirm_frames:
+            return False
+        if not run[2] or len(items) >= self.max_held:
+            return True
+        # On the epoch's own line: only when the current epoch has been silent for as long
+        # as confirm_frames frames take (a live sender would have interrupted the run).
+        a0, a1 = items[0][3], items[-1][3]
+        if not rate_hz or not (math.isfinite(a0) and math.isfinite(a1)):
+            return False
+        return a1 - a0 >= 0.9 * (self.confirm_frames - 1) / rate_hz
+
+    def place(self, raw: int, t: float, item: Any, known: Callable[[int], bool], rate_hz: float | None = None,
+              arrival: float = math.nan) -> Placement:
         """Decide where sample ``item`` with raw counter ``raw`` and sample time ``t`` goes.
 
         Parameters
@@ -175,6 +224,9 @@ class CounterEpochs:
             newest there (a frame being assembled, a late frame filling a gap).
         rate_hz : float, optional
             Nominal rate, for believing long jumps whose sample times agree.
+        arrival : float, optional
+            Arrival time (s) of the sample, for runs that look like replays (see the
+            module docstring); NaN if unknown (such a run then waits for ``max_held``).
         """
         out = Placement()
         raw = int(raw)
@@ -205,24 +257,36 @@ class CounterEpochs:
                 return out
             ahead = False
         # Held: a run of consecutive counters confirms a new epoch.
-        held = self._held
-        if held and not (held[-1][0] <= raw <= held[-1][0] + 2):
-            out.dropped.extend(self.drop_held())
-            held = self._held
-        if not held:
-            self._held_ahead = ahead
-        held.append((raw, t, item))
-        if len(held) > self.max_held:
-            out.dropped.append(("duplicate" if not self._held_ahead else "implausible", held.pop(0)[2]))
-        if len({r for r, _, _ in held}) >= self.confirm_frames:
+        runs = self._runs
+        run = next((r for r in reversed(runs) if r[0][-1][0] <= raw <= r[0][-1][0] + 2), None)
+        on_line = not ahead and self._on_line(raw, t, rate_hz)
+        if run is None:
+            run = [[], ahead, True]
+            runs.append(run)
+            if len(runs) > self.MAX_RUNS:
+                old = runs.pop(0)
+                out.dropped.extend((self._why(old), it) for _, _, it, _ in old[0])
+        elif run is not runs[-1]:
+            runs.remove(run)
+            runs.append(run)  # the run extended last is given up last
+        run[0].append((raw, t, item, float(arrival)))
+        run[2] = run[2] and on_line
+        while self.holding > self.max_held:
+            victim = runs[0] if len(runs) > 1 else run
+            out.dropped.append((self._why(victim), victim[0].pop(0)[2]))
+            if not victim[0]:
+                runs.remove(victim)
+        if run[0] and self._confirms(run, rate_hz):
+            held = run[0]
             base = held[0][0]
             self.offset = self.c_max + 1 - base
             self.epochs += 1
             out.new_epoch = True
-            for r, tt, it in held:
+            runs.remove(run)
+            out.dropped.extend(self.drop_held())  # the other runs: the old epoch's strays
+            for r, tt, it, _ in held:
                 eff = r + self.offset
                 if eff > self.c_max:
                     self._accept_new(eff, r, tt)
                 out.accept.append((eff, it))
-            self._held = []
         return out

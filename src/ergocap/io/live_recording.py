@@ -512,7 +512,7 @@ def recording_from_packets(pk: list[SensorPacket], path: str | Path, worker: str
         for i, x in enumerate(pk):
             names = set(x.sensors)
             placed = ce.place(int(x.counter), float(x.sample_time_s), i,  # type: ignore[arg-type]
-                              lambda e: not names <= seen.get(e, set()), guess)
+                              lambda e: not names <= seen.get(e, set()), guess, float(x.arrival_time_s))
             for why, _ in placed.dropped:
                 if why == "duplicate":
                     dup += 1

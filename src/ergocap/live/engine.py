@@ -390,7 +390,7 @@ class LivePipeline:
         if eff is not None:
             self._place(w, eff, item)
             return
-        placed = ce.place(counter, t, item, w.known, w.rate_hz or cfg.rate_hz)
+        placed = ce.place(counter, t, item, w.known, w.rate_hz or cfg.rate_hz, arrival)
         for why, _ in placed.dropped:
             if why == "duplicate":
                 st.dropped_duplicate += 1

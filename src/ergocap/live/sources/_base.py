@@ -34,6 +34,15 @@ class WorkerGate:
     of a real worker is lost, its first samples are only ``confirm - 1`` frames late.
     At most ``max_workers`` are let through; the rest is dropped and counted.
 
+    A sample that does not continue the run being built starts a run of its own beside
+    it (up to ``MAX_RUNS`` per worker; the one extended longest ago is given up first),
+    and an exact repeat of a held sample is ignored: a forged far counter or a replayed
+    datagram of that worker cannot reset the real stream's run (it used to, and the
+    real first samples were lost). When a run confirms, it is released together with
+    the held samples near it (within ``RELEASE_SPAN`` counters: the real stream's first
+    samples when a run of replays of them happened to confirm first), in counter order;
+    the engine drops what repeats.
+
     Parameters
     ----------
     stats : SourceStats
@@ -47,8 +56,12 @@ class WorkerGate:
         Samples with continuing counters that admit a new worker (1: at once).
     """
 
-    #: Workers on probation at most (the oldest is forgotten first), samples held per worker.
+    #: Workers on probation at most (the oldest is forgotten first).
     MAX_PENDING = 64
+    #: Candidate runs per worker on probation (each holds fewer than ``confirm`` samples).
+    MAX_RUNS = 8
+    #: Held samples this close (in counter) to a confirming run are released with it.
+    RELEASE_SPAN = 64
 
     def __init__(self, stats: SourceStats, allow: Sequence[str] | None = None, max_workers: int = 64,
                  confirm: int = 3) -> None:
@@ -57,7 +70,8 @@ class WorkerGate:
         self.max_workers = max(1, int(max_workers))
         self.confirm = max(1, int(confirm))
         self.admitted: set[str] = set()
-        self._pending: collections.OrderedDict[str, list[SensorPacket]] = collections.OrderedDict()
+        # Worker -> its candidate runs, the one extended longest ago first.
+        self._pending: collections.OrderedDict[str, list[list[SensorPacket]]] = collections.OrderedDict()
 
     def _count(self, key: str, n: int = 1) -> None:
         self.stats.extra[key] = self.stats.extra.get(key, 0) + n
@@ -65,7 +79,7 @@ class WorkerGate:
     @property
     def holding(self) -> int:
         """Samples held for workers on probation."""
-        return sum(len(v) for v in self._pending.values())
+        return sum(len(r) for runs in self._pending.values() for r in runs)
 
     def _allowed(self, worker: str) -> bool:
         return self.allow is None or any(worker == a or fnmatch.fnmatchcase(worker, a) for a in self.allow)
@@ -96,21 +110,58 @@ class WorkerGate:
                 self.admitted.add(w)
                 out.append(p)
                 continue
-            held = self._pending.get(w)
-            if held is None:
-                held = self._pending[w] = []
+            runs = self._pending.get(w)
+            if runs is None:
+                runs = self._pending[w] = []
                 if len(self._pending) > self.MAX_PENDING:
                     _, old = self._pending.popitem(last=False)
-                    self._count("dropped_unconfirmed_worker", len(old))
-            elif not _continues(held[-1], p):
-                self._count("dropped_unconfirmed_worker", len(held))
-                held.clear()
-            held.append(p)
-            if len(held) >= self.confirm:
+                    self._count("dropped_unconfirmed_worker", sum(map(len, old)))
+            run = next((r for r in reversed(runs) if _continues(r[-1], p)), None)
+            if run is None:
+                if any(_same_sample(q, p) for r in runs for q in r):
+                    self._count("dropped_unconfirmed_worker")  # a repeat proves nothing and breaks nothing
+                    continue
+                run = [p]
+                runs.append(run)
+                if len(runs) > self.MAX_RUNS:
+                    self._count("dropped_unconfirmed_worker", len(runs.pop(0)))
+            else:
+                run.append(p)
+                runs.remove(run)
+                runs.append(run)  # the run extended last goes last (given up last)
+            if len(run) >= self.confirm:
                 del self._pending[w]
                 self.admitted.add(w)
-                out.extend(held)
+                out.extend(self._release(run, runs))
         return out
+
+    def _release(self, run: list[SensorPacket], runs: list[list[SensorPacket]]) -> list[SensorPacket]:
+        """The confirming run with the held samples near it, in counter order; the rest is counted dropped."""
+        lo, hi = _order(run[0]), _order(run[-1])
+        span = self.RELEASE_SPAN if run[0].counter is not None else self.RELEASE_SPAN / 100.0
+        keep, dropped = list(run), 0
+        for r in runs:
+            if r is run:
+                continue
+            for q in r:
+                if lo - span <= _order(q) <= hi + span:
+                    keep.append(q)
+                else:
+                    dropped += 1
+        if dropped:
+            self._count("dropped_unconfirmed_worker", dropped)
+        keep.sort(key=_order)  # stable: samples of one counter keep their order of arrival
+        return keep
+
+
+def _order(p: SensorPacket) -> float:
+    """Place of a sample in its stream: its counter, else its sample time."""
+    return p.counter if p.counter is not None else p.sample_time_s
+
+
+def _same_sample(a: SensorPacket, b: SensorPacket) -> bool:
+    """``b`` repeats ``a``: the same counter and sample time, the same sensors."""
+    return a.counter == b.counter and a.sample_time_s == b.sample_time_s and a.sensors == b.sensors
 
 
 def _continues(a: SensorPacket, b: SensorPacket) -> bool:
