@@ -155,11 +155,6 @@ def test_counter_wrap_datagram_and_sender_restart(suit, tmp_path):
     assert read_live_recording_trial(tmp_path / "rec", worker="mvn1").source["epochs"] == 1
 
 
-@pytest.mark.xfail(strict=False, reason="open defect (issue 11): under a flood that interleaves four junk datagrams "
-                   "per real one, a real avatar loses 1-16 of its 700 frames in about half the runs (684/0, 699/0, "
-                   "699/1 and 698/2 frames/lost seen): forged far-counter or replayed datagrams of that avatar "
-                   "displace real ones in the counter gate or the socket buffer; every other assertion of the "
-                   "test holds when the frames are whole")
 def test_garbage_flood_costs_no_valid_data(suit, tmp_path):
     real = _datagrams({0: list(range(N)), 1: list(range(N))})
     rng = random.Random(11)
@@ -222,12 +217,19 @@ def test_garbage_flood_costs_no_valid_data(suit, tmp_path):
 
     svc, src = asyncio.run(_serve(suit, tmp_path / "rec", plan))
     assert plan.n_junk > 5000, plan.n_junk
+    # The flood threads share the GIL with the service, which then reads in bursts with
+    # pauses of ~0.1 s: what waits must fit in the socket buffer (8 MiB overflowed, losing
+    # 16-80 real frames in a row in a third of the runs on a loaded machine).
+    assert src.rcvbuf_bytes >= 32 * 2**20, (
+        f"receive buffer {src.rcvbuf_bytes} B: run as root (SO_RCVBUFFORCE) or raise net.core.rmem_max")
     _check(svc, _reference(suit, real), tmp_path / "rec", real)
     st, ss = svc.pipeline.stats, src.stats
     assert st.dropped_duplicate > 0 and st.counter_rejected > 0  # replays and far counters: seen and dropped
     assert ss.extra.get("dropped_unconfirmed_worker", 0) + src.gate.holding > 0
     text = svc.metrics_text()
     assert "ergocap_source_kernel_drops_total" in text and 'ergocap_workers_refused_total{reason="unconfirmed"}' in text
+    assert f"ergocap_source_receive_buffer_bytes {src.rcvbuf_bytes}" in text
+    assert "ergocap_host_udp_rcvbuf_errors_total" in text and 'ergocap_source_dropped_total{reason="backlog"} 0' in text
 
 
 def test_memory_per_worker_and_workers_are_bounded(suit):

@@ -101,6 +101,20 @@ def metrics_text(svc: Any) -> str:
         counter("ergocap_source_kernel_drops_total",
                 "Datagrams the kernel dropped for the source's socket: receive buffer full, or refused by its "
                 "socket filter (not MXTP02).", drops)
+    hb = getattr(svc.source, "host_buffer_overflows", None)
+    overflows = hb() if callable(hb) else None
+    if overflows is not None:
+        counter("ergocap_host_udp_rcvbuf_errors_total",
+                "UDP datagrams the host dropped for a full receive buffer, all sockets of the machine together "
+                "(/proc/net/snmp RcvbufErrors): overflows only, not what a socket filter refused.", overflows)
+    rb = getattr(svc.source, "rcvbuf_bytes", None)
+    if isinstance(rb, int):
+        lines += ["# HELP ergocap_source_receive_buffer_bytes Receive buffer the kernel granted the source's socket.",
+                  "# TYPE ergocap_source_receive_buffer_bytes gauge", f"ergocap_source_receive_buffer_bytes {rb}"]
+    if ss is not None:
+        counter("ergocap_source_dropped_total", "Messages the source dropped after reading them, by reason: "
+                "the consumer's backlog full, samples whose other datagrams never came.",
+                {"backlog": ss.extra.get("dropped_backlog", 0), "incomplete_sample": ss.extra.get("incomplete_samples", 0)})
     counter("ergocap_source_received_total", "Messages the source received.", ss.received if ss is not None else 0)
     counter("ergocap_frames_lost_total", "Frames never received (counter gaps), as of now.", st.frames_lost)
     counter("ergocap_frames_late_total", "Frames received out of order and still processed.", st.frames_late)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import asyncio
 import socket
 import struct
+import sys
 import time
 from dataclasses import dataclass
 from typing import Any, Iterable, Sequence
@@ -33,7 +34,8 @@ from ._base import AddressBudget, QueueSource, WorkerGate
 
 __all__ = [
     "HEADER", "ITEM", "MVN_MAX_BYTES", "MVN_SEGMENTS", "MVN_TO_ERGOCAP", "DEFAULT_PORT", "MvnPose", "encode_pose", "decode_datagram",
-    "MvnAssembler", "MvnUdpSource", "MvnSender",
+    "MvnAssembler", "MvnUdpSource", "MvnSender", "raise_receive_buffer",
+    "host_udp_rcvbuf_errors",
 ]
 
 HEADER = struct.Struct(">6sIBBIBBBB2sH")
@@ -405,6 +407,31 @@ def attach_mxtp02_filter(sock: socket.socket) -> bool:
     return True
 
 
+#: ``SO_RCVBUFFORCE`` (Linux): like ``SO_RCVBUF`` but not capped by ``net.core.rmem_max``
+#: (needs ``CAP_NET_ADMIN``). Not named by Python's socket module; 33 on Linux only.
+_SO_RCVBUFFORCE = getattr(socket, "SO_RCVBUFFORCE", 33 if sys.platform.startswith("linux") else None)
+
+
+def raise_receive_buffer(sock: socket.socket, nbytes: int) -> int:
+    """Ask for a receive buffer of ``nbytes``; returns the size the kernel granted.
+
+    ``SO_RCVBUFFORCE`` first (granted with ``CAP_NET_ADMIN``: root, or a service given
+    that capability), else ``SO_RCVBUF``, which the kernel caps at ``net.core.rmem_max``
+    (212,992 bytes by default on many systems; raise it with
+    ``sysctl -w net.core.rmem_max=33554432``). Linux reports (and accounts) twice the
+    size asked for.
+    """
+    for opt in (_SO_RCVBUFFORCE, socket.SO_RCVBUF):
+        if opt is None:
+            continue
+        try:
+            sock.setsockopt(socket.SOL_SOCKET, opt, int(nbytes))
+            break
+        except OSError:
+            continue
+    return sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+
+
 def _set_flag(sock: socket.socket, option: int) -> bool:
     """Turn a SOL_SOCKET flag on; False where the system does not have it."""
     try:
@@ -435,6 +462,24 @@ def proc_udp_drops(inode: int) -> int | None:
                         return int(parts[12])
         except (OSError, ValueError):
             continue
+    return None
+
+
+def host_udp_rcvbuf_errors() -> int | None:
+    """UDP datagrams the host dropped because a socket's receive buffer was full, all
+    sockets together (``RcvbufErrors`` of ``/proc/net/snmp``; None where it is absent).
+
+    A socket's own drop counter (:func:`proc_udp_drops`) also counts what its filter
+    refused; this one counts overflows only, so an operator can tell a flood the filter
+    stopped from valid datagrams lost for want of buffer.
+    """
+    try:
+        with open("/proc/net/snmp") as f:
+            rows = [line.split() for line in f if line.startswith("Udp:")]
+        if len(rows) >= 2:
+            return int(dict(zip(rows[0][1:], rows[1][1:]))["RcvbufErrors"])
+    except (OSError, ValueError, KeyError):
+        pass
     return None
 
 
@@ -472,7 +517,11 @@ class MvnUdpSource(QueueSource):
     host : str
         Address to bind; loopback unless told otherwise.
     rcvbuf_bytes : int
-        Requested receive buffer (the kernel may cap it at ``net.core.rmem_max``).
+        Requested receive buffer (see :func:`raise_receive_buffer`: the kernel caps it at
+        ``net.core.rmem_max`` unless the process may force it). 32 MiB (the kernel
+        accounts 64) hold ~29,000 whole-suit datagrams (~2.3 KB each as the kernel counts
+        them), 14 s of 20 suits at 100 Hz: a flood or a stall of the loop is absorbed
+        instead of dropping real samples.
     avatars : sequence of int, optional
         Allow-list of avatar ids (workers ``mvn<id>``); others are dropped.
     max_avatars : int
@@ -488,16 +537,12 @@ class MvnUdpSource(QueueSource):
     #: Datagrams read per readable event at most (then the loop serves others again).
     MAX_BURST = 2048
 
-    def __init__(self, port: int = DEFAULT_PORT, host: str = "127.0.0.1", rcvbuf_bytes: int = 8 * 1024 * 1024,
+    def __init__(self, port: int = DEFAULT_PORT, host: str = "127.0.0.1", rcvbuf_bytes: int = 32 * 1024 * 1024,
                  avatars: Sequence[int] | None = None, max_avatars: int = 32, confirm_samples: int = 3,
                  kernel_filter: bool = True) -> None:
         super().__init__()
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, rcvbuf_bytes)
-        except OSError:
-            pass
-        self.rcvbuf_bytes = self._sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+        self.rcvbuf_bytes = raise_receive_buffer(self._sock, rcvbuf_bytes)
         self.kernel_filter = kernel_filter and attach_mxtp02_filter(self._sock)
         self._sock.bind((host, port))
         self.host, self.port = self._sock.getsockname()[:2]
@@ -519,6 +564,10 @@ class MvnUdpSource(QueueSource):
         if d is None:
             return self._ovfl if self.kernel_overflow else None
         return max(d, self._ovfl)
+
+    def host_buffer_overflows(self) -> int | None:
+        """See :func:`host_udp_rcvbuf_errors` (host-wide: every UDP socket of the machine)."""
+        return host_udp_rcvbuf_errors()
 
     def _deliver(self, pkts: list[SensorPacket], quat: Any) -> None:
         through = self.gate.passes(pkts)
