@@ -112,17 +112,23 @@ async def _serve(n: int, seconds: float, src, svc, ready, start, done, n_procs: 
             break
     await asyncio.sleep(0.3)
     names = {f"mvn{i}" for i in range(n)}
+    kd = getattr(src, "kernel_drops", None)
+    hb = getattr(src, "host_buffer_overflows", None)
+    kernel = kd() if callable(kd) else None  # read while the socket is open
+    overflows = hb() if callable(hb) else None
+    # The record as the service leaves it: stop() drains and finishes the stages (each
+    # worker's newest frame waits in the engine for the next tick until then).
+    await svc.stop()
     real_w = [w for k, w in svc.pipeline.workers.items() if k in names]
     lat = np.array(svc.latency.recent)
-    kd = getattr(src, "kernel_drops", None)
     out = {"suits": n, "frames_expected": expected, "frames": sum(w.frames for w in real_w),
            "frames_lost": sum(w.frames_lost for w in real_w), "workers": len(svc.pipeline.workers),
            "fake_workers": len(svc.pipeline.workers) - len(real_w),
            "p50_ms": float(np.percentile(lat, 50) * 1e3) if lat.size else None,
            "p99_ms": float(np.percentile(lat, 99) * 1e3) if lat.size else None,
-           "kernel_drops": kd() if callable(kd) else None,
+           "kernel_drops": kernel, "host_rcvbuf_errors_end": overflows,
+           "receive_buffer_bytes": getattr(src, "rcvbuf_bytes", None),
            "source": {"received": src.stats.received, "malformed": src.stats.dropped_malformed, **src.stats.extra}}
-    await svc.stop()
     return out
 
 

@@ -109,3 +109,39 @@ def test_the_worker_gate_keeps_a_real_avatars_first_samples_among_replays_and_fo
     # Avatars that only ever send lone samples never get through.
     lone = [_pkt(f"mvn{a}", random.Random(a).randrange(2**32), 0.0) for a in range(2, 40)]
     assert gate.filter(lone) == [] and gate.admitted == {"mvn0"}
+
+
+def test_a_spray_of_fake_avatars_does_not_push_a_real_one_out_of_probation():
+    """196 fake avatars (ids 60-255, random counters, as benchmarks/live_flood.py sends them)
+    between a real suit's samples: with room for 64 avatars on probation, the real one was
+    pushed out and lost its first sample (each of 20 suits began at counter 1)."""
+    rng = random.Random(5)
+    st = SourceStats()
+    gate = WorkerGate(st, None, 32, 3)
+    out = []
+    for k in range(10):
+        out += gate.filter([_pkt("mvn0", k, k / RATE)])
+        out += gate.filter([_pkt(f"mvn{rng.randrange(60, 256)}", rng.randrange(2**32), 0.0) for _ in range(400)])
+    assert [p.counter for p in out] == list(range(10)) and gate.admitted == {"mvn0"}
+    assert gate.holding <= WorkerGate.MAX_PENDING * WorkerGate.MAX_RUNS
+
+
+def test_held_runs_are_told_apart_by_identity_not_by_value():
+    """Items are the engine's tuples of arrays, and runs are interleaved: an older run extended
+    while another is the newest. Runs were once removed from their list by value, which compares
+    the items (``ValueError: the truth value of an array ...``, found by the fuzz suite's MVN
+    target on runs that began with the same sample); the fuzz suite holds that case, this one
+    the interleaving."""
+    import numpy as np
+
+    ce = CounterEpochs()
+    for k in range(100):
+        ce.place(k, k / RATE, (np.zeros(4), k), lambda e: False, RATE, k / RATE)
+    # Two interleaved held runs far ahead: the older one is extended while another is the newest.
+    for j in range(3):
+        for base in (10**6, 5 * 10**6):
+            pl = ce.place(base + j, 0.0, (np.zeros(4), base + j), lambda e: False, RATE, 1.0 + j / RATE)
+            assert not pl.accept
+    assert ce.holding == 6
+    pl = ce.place(100, 1.0, (np.zeros(4), 100), lambda e: False, RATE, 1.1)
+    assert [e for e, _ in pl.accept] == [100] and len(pl.dropped) == 6 and ce.holding == 0

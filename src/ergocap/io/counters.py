@@ -258,31 +258,31 @@ class CounterEpochs:
             ahead = False
         # Held: a run of consecutive counters confirms a new epoch.
         runs = self._runs
-        run = next((r for r in reversed(runs) if r[0][-1][0] <= raw <= r[0][-1][0] + 2), None)
+        i = next((i for i in range(len(runs) - 1, -1, -1) if runs[i][0][-1][0] <= raw <= runs[i][0][-1][0] + 2), None)
         on_line = not ahead and self._on_line(raw, t, rate_hz)
-        if run is None:
+        if i is None:
             run = [[], ahead, True]
             runs.append(run)
             if len(runs) > self.MAX_RUNS:
                 old = runs.pop(0)
                 out.dropped.extend((self._why(old), it) for _, _, it, _ in old[0])
-        elif run is not runs[-1]:
-            runs.remove(run)
+        else:
+            run = runs.pop(i)
             runs.append(run)  # the run extended last is given up last
         run[0].append((raw, t, item, float(arrival)))
         run[2] = run[2] and on_line
         while self.holding > self.max_held:
-            victim = runs[0] if len(runs) > 1 else run
+            victim = runs[0]  # the run extended longest ago (``run`` itself when it is alone)
             out.dropped.append((self._why(victim), victim[0].pop(0)[2]))
             if not victim[0]:
-                runs.remove(victim)
+                runs.pop(0)
         if run[0] and self._confirms(run, rate_hz):
             held = run[0]
             base = held[0][0]
             self.offset = self.c_max + 1 - base
             self.epochs += 1
             out.new_epoch = True
-            runs.remove(run)
+            runs.pop()  # ``run`` is the last (runs are compared by identity: items may be arrays)
             out.dropped.extend(self.drop_held())  # the other runs: the old epoch's strays
             for r, tt, it, _ in held:
                 eff = r + self.offset

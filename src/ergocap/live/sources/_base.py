@@ -56,8 +56,11 @@ class WorkerGate:
         Samples with continuing counters that admit a new worker (1: at once).
     """
 
-    #: Workers on probation at most (the oldest is forgotten first).
-    MAX_PENDING = 64
+    #: Workers on probation at most (the one heard from longest ago is forgotten first).
+    #: An MVN avatar id is one byte: every possible avatar fits, so a spray of samples of
+    #: fake avatars cannot push a real one out of probation (with 64, a flood of 196 fake
+    #: avatars did, and each real suit lost its first sample).
+    MAX_PENDING = 256
     #: Candidate runs per worker on probation (each holds fewer than ``confirm`` samples).
     MAX_RUNS = 8
     #: Held samples this close (in counter) to a confirming run are released with it.
@@ -70,8 +73,9 @@ class WorkerGate:
         self.max_workers = max(1, int(max_workers))
         self.confirm = max(1, int(confirm))
         self.admitted: set[str] = set()
-        # Worker -> its candidate runs, the one extended longest ago first.
-        self._pending: collections.OrderedDict[str, list[list[SensorPacket]]] = collections.OrderedDict()
+        # Worker -> its candidate runs, the one extended longest ago first, and the
+        # (counter, sample time) of its held samples; the worker heard from longest ago first.
+        self._pending: collections.OrderedDict[str, tuple[list[list[SensorPacket]], set]] = collections.OrderedDict()
 
     def _count(self, key: str, n: int = 1) -> None:
         self.stats.extra[key] = self.stats.extra.get(key, 0) + n
@@ -79,7 +83,7 @@ class WorkerGate:
     @property
     def holding(self) -> int:
         """Samples held for workers on probation."""
-        return sum(len(r) for runs in self._pending.values() for r in runs)
+        return sum(len(r) for runs, _ in self._pending.values() for r in runs)
 
     def _allowed(self, worker: str) -> bool:
         return self.allow is None or any(worker == a or fnmatch.fnmatchcase(worker, a) for a in self.allow)
@@ -110,24 +114,31 @@ class WorkerGate:
                 self.admitted.add(w)
                 out.append(p)
                 continue
-            runs = self._pending.get(w)
-            if runs is None:
-                runs = self._pending[w] = []
+            entry = self._pending.get(w)
+            if entry is None:
+                entry = self._pending[w] = ([], set())
                 if len(self._pending) > self.MAX_PENDING:
-                    _, old = self._pending.popitem(last=False)
+                    _, (old, _) = self._pending.popitem(last=False)
                     self._count("dropped_unconfirmed_worker", sum(map(len, old)))
-            run = next((r for r in reversed(runs) if _continues(r[-1], p)), None)
-            if run is None:
-                if any(_same_sample(q, p) for r in runs for q in r):
-                    self._count("dropped_unconfirmed_worker")  # a repeat proves nothing and breaks nothing
-                    continue
+            else:
+                self._pending.move_to_end(w)
+            runs, keys = entry
+            key = _key(p)
+            if key in keys:
+                self._count("dropped_unconfirmed_worker")  # a repeat proves nothing and breaks nothing
+                continue
+            keys.add(key)
+            i = next((i for i in range(len(runs) - 1, -1, -1) if _continues(runs[i][-1], p)), None)
+            if i is None:
                 run = [p]
                 runs.append(run)
                 if len(runs) > self.MAX_RUNS:
-                    self._count("dropped_unconfirmed_worker", len(runs.pop(0)))
+                    gone = runs.pop(0)
+                    keys.difference_update(_key(q) for q in gone)
+                    self._count("dropped_unconfirmed_worker", len(gone))
             else:
+                run = runs.pop(i)  # by index: packets hold arrays, lists of them do not compare
                 run.append(p)
-                runs.remove(run)
                 runs.append(run)  # the run extended last goes last (given up last)
             if len(run) >= self.confirm:
                 del self._pending[w]
@@ -154,14 +165,15 @@ class WorkerGate:
         return keep
 
 
+def _key(p: SensorPacket) -> tuple:
+    """What makes a held sample's exact repeat: counter, sample time, sensors."""
+    s = p.sensors
+    return (p.counter, p.sample_time_s, s if type(s) is tuple else tuple(s))
+
+
 def _order(p: SensorPacket) -> float:
     """Place of a sample in its stream: its counter, else its sample time."""
     return p.counter if p.counter is not None else p.sample_time_s
-
-
-def _same_sample(a: SensorPacket, b: SensorPacket) -> bool:
-    """``b`` repeats ``a``: the same counter and sample time, the same sensors."""
-    return a.counter == b.counter and a.sample_time_s == b.sample_time_s and a.sensors == b.sensors
 
 
 def _continues(a: SensorPacket, b: SensorPacket) -> bool:
