@@ -98,6 +98,8 @@ def _flood(port: int, rate: float, seconds: float, kind: str, core: int | None, 
 
 async def _serve(n: int, seconds: float, src, svc, ready, start, done, n_procs: int) -> dict:
     await svc.start()
+    hb = getattr(src, "host_buffer_overflows", None)
+    overflows0 = hb() if callable(hb) else None
     expected = n * int(seconds * live_load.RATE_HZ)
     while ready.value < n_procs:  # the senders have imported what they need
         await asyncio.sleep(0.05)
@@ -113,9 +115,10 @@ async def _serve(n: int, seconds: float, src, svc, ready, start, done, n_procs: 
     await asyncio.sleep(0.3)
     names = {f"mvn{i}" for i in range(n)}
     kd = getattr(src, "kernel_drops", None)
-    hb = getattr(src, "host_buffer_overflows", None)
     kernel = kd() if callable(kd) else None  # read while the socket is open
-    overflows = hb() if callable(hb) else None
+    # Receive-buffer overflows of the host during the run (RcvbufErrors; kernel_drops also
+    # counts what the socket filter refused).
+    overflows = hb() - overflows0 if callable(hb) and overflows0 is not None else None
     # The record as the service leaves it: stop() drains and finishes the stages (each
     # worker's newest frame waits in the engine for the next tick until then).
     await svc.stop()
@@ -126,7 +129,7 @@ async def _serve(n: int, seconds: float, src, svc, ready, start, done, n_procs: 
            "fake_workers": len(svc.pipeline.workers) - len(real_w),
            "p50_ms": float(np.percentile(lat, 50) * 1e3) if lat.size else None,
            "p99_ms": float(np.percentile(lat, 99) * 1e3) if lat.size else None,
-           "kernel_drops": kernel, "host_rcvbuf_errors_end": overflows,
+           "kernel_drops": kernel, "host_rcvbuf_errors": overflows,
            "receive_buffer_bytes": getattr(src, "rcvbuf_bytes", None),
            "source": {"received": src.stats.received, "malformed": src.stats.dropped_malformed, **src.stats.extra}}
     return out
@@ -190,7 +193,7 @@ def main() -> None:
         res["loadavg_1min"] = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
         print(f"# rate {rate:g}/s ({res['garbage_rate']}/s sent): valid {100 * res['valid_share']:.1f} %, lost "
               f"{res['frames_lost']}, fake workers {res['fake_workers']}, p99 {res['p99_ms']} ms, kernel drops "
-              f"{res['kernel_drops']}", file=sys.stderr, flush=True)
+              f"{res['kernel_drops']}, buffer overflows (host) {res.get('host_rcvbuf_errors')}", file=sys.stderr, flush=True)
         out.append(res)
     print(json.dumps({"benchmark": "live_flood", "code": code_state(), "suits": args.suits, "seconds": args.seconds,
                       "kind": args.kind, "runs": out}))

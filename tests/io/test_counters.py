@@ -145,3 +145,22 @@ def test_held_runs_are_told_apart_by_identity_not_by_value():
     assert ce.holding == 6
     pl = ce.place(100, 1.0, (np.zeros(4), 100), lambda e: False, RATE, 1.1)
     assert [e for e, _ in pl.accept] == [100] and len(pl.dropped) == 6 and ce.holding == 0
+
+
+def test_a_burst_of_forged_counters_naming_the_avatar_does_not_evict_its_real_run():
+    """Forty distinct forged counters of mvn0 between its first two real samples (a flood
+    thread's burst): with eight candidate runs the real one was given up, once in ~25 runs of
+    the flood test, and mvn0 began at counter 1. The held samples stay bounded all the same."""
+    rng = random.Random(6)
+    st = SourceStats()
+    gate = WorkerGate(st, None, 32, 3)
+    out = []
+    for k in range(3):
+        out += gate.filter([_pkt("mvn0", k, k / RATE)])
+        if k < 2:
+            out += gate.filter([_pkt("mvn0", rng.randrange(10**6, 2**32), 0.0) for _ in range(40)])
+    # Admitted at its third sample, with its first two; none of the 80 forged let through (once
+    # admitted, the worker's samples go to the engine, whose counter epochs judge them).
+    assert [p.counter for p in out] == [0, 1, 2] and gate.admitted == {"mvn0"}
+    flood = [_pkt(f"w{rng.randrange(10**6)}", rng.randrange(2**32), 0.0) for _ in range(20_000)]
+    assert gate.filter(flood) == [] and gate.holding <= WorkerGate.MAX_HELD

@@ -62,7 +62,12 @@ class WorkerGate:
     #: avatars did, and each real suit lost its first sample).
     MAX_PENDING = 256
     #: Candidate runs per worker on probation (each holds fewer than ``confirm`` samples).
-    MAX_RUNS = 8
+    #: The real stream's run is lost only if more strays naming that worker arrive
+    #: between two of its samples (with 8, a burst of forged counters did, once in ~25).
+    MAX_RUNS = 64
+    #: Samples held on probation at most, all workers together (the worker heard from
+    #: longest ago is forgotten first): ~1.4 KB each for a whole MVN suit.
+    MAX_HELD = 4096
     #: Held samples this close (in counter) to a confirming run are released with it.
     RELEASE_SPAN = 64
 
@@ -73,9 +78,9 @@ class WorkerGate:
         self.max_workers = max(1, int(max_workers))
         self.confirm = max(1, int(confirm))
         self.admitted: set[str] = set()
-        # Worker -> its candidate runs, the one extended longest ago first, and the
-        # (counter, sample time) of its held samples; the worker heard from longest ago first.
-        self._pending: collections.OrderedDict[str, tuple[list[list[SensorPacket]], set]] = collections.OrderedDict()
+        # Workers on probation, the one heard from longest ago first.
+        self._pending: collections.OrderedDict[str, _Probation] = collections.OrderedDict()
+        self._held = 0
 
     def _count(self, key: str, n: int = 1) -> None:
         self.stats.extra[key] = self.stats.extra.get(key, 0) + n
@@ -83,7 +88,7 @@ class WorkerGate:
     @property
     def holding(self) -> int:
         """Samples held for workers on probation."""
-        return sum(len(r) for runs, _ in self._pending.values() for r in runs)
+        return self._held
 
     def _allowed(self, worker: str) -> bool:
         return self.allow is None or any(worker == a or fnmatch.fnmatchcase(worker, a) for a in self.allow)
@@ -95,6 +100,11 @@ class WorkerGate:
             if p.worker not in adm:
                 return self.filter(packets)
         return None
+
+    def _forget_oldest(self) -> None:
+        _, old = self._pending.popitem(last=False)
+        self._held -= old.held
+        self._count("dropped_unconfirmed_worker", old.held)
 
     def filter(self, packets: Iterable[SensorPacket]) -> list[SensorPacket]:
         """The packets let through (held ones released in order when their worker confirms)."""
@@ -114,36 +124,32 @@ class WorkerGate:
                 self.admitted.add(w)
                 out.append(p)
                 continue
-            entry = self._pending.get(w)
-            if entry is None:
-                entry = self._pending[w] = ([], set())
+            pr = self._pending.get(w)
+            if pr is None:
+                pr = self._pending[w] = _Probation()
                 if len(self._pending) > self.MAX_PENDING:
-                    _, (old, _) = self._pending.popitem(last=False)
-                    self._count("dropped_unconfirmed_worker", sum(map(len, old)))
+                    self._forget_oldest()
             else:
                 self._pending.move_to_end(w)
-            runs, keys = entry
             key = _key(p)
-            if key in keys:
+            if key in pr.keys:
                 self._count("dropped_unconfirmed_worker")  # a repeat proves nothing and breaks nothing
                 continue
-            keys.add(key)
-            i = next((i for i in range(len(runs) - 1, -1, -1) if _continues(runs[i][-1], p)), None)
-            if i is None:
-                run = [p]
-                runs.append(run)
-                if len(runs) > self.MAX_RUNS:
-                    gone = runs.pop(0)
-                    keys.difference_update(_key(q) for q in gone)
-                    self._count("dropped_unconfirmed_worker", len(gone))
-            else:
-                run = runs.pop(i)  # by index: packets hold arrays, lists of them do not compare
-                run.append(p)
-                runs.append(run)  # the run extended last goes last (given up last)
+            run = pr.add(p, key)
+            self._held += 1
+            if len(pr.runs) > self.MAX_RUNS:
+                n = pr.drop_oldest_run()
+                self._held -= n
+                self._count("dropped_unconfirmed_worker", n)
+            while self._held > self.MAX_HELD and len(self._pending) > 1:
+                if next(iter(self._pending)) == w:
+                    self._pending.move_to_end(w)
+                self._forget_oldest()
             if len(run) >= self.confirm:
                 del self._pending[w]
+                self._held -= pr.held
                 self.admitted.add(w)
-                out.extend(self._release(run, runs))
+                out.extend(self._release(run, list(pr.runs.values())))
         return out
 
     def _release(self, run: list[SensorPacket], runs: list[list[SensorPacket]]) -> list[SensorPacket]:
@@ -163,6 +169,62 @@ class WorkerGate:
             self._count("dropped_unconfirmed_worker", dropped)
         keep.sort(key=_order)  # stable: samples of one counter keep their order of arrival
         return keep
+
+
+class _Probation:
+    """One worker on probation: its candidate runs (the one extended longest ago first), the
+    runs by the counter of their newest sample (a continuation is found with a few look-ups,
+    however many runs), and the keys of its held samples (exact repeats)."""
+
+    __slots__ = ("runs", "by_last", "keys", "held", "_next")
+
+    def __init__(self) -> None:
+        self.runs: collections.OrderedDict[int, list[SensorPacket]] = collections.OrderedDict()
+        self.by_last: dict[int, int] = {}
+        self.keys: set[tuple] = set()
+        self.held = 0
+        self._next = 0
+
+    def _find(self, p: SensorPacket) -> int | None:
+        if p.counter is not None:
+            for d in range(1, 9):  # what _continues accepts
+                rid = self.by_last.get(p.counter - d)
+                if rid is not None:
+                    return rid
+            return None
+        for rid in reversed(self.runs):
+            if _continues(self.runs[rid][-1], p):
+                return rid
+        return None
+
+    def add(self, p: SensorPacket, key: tuple) -> list[SensorPacket]:
+        """Hold ``p`` in the run it continues, else in a new run; returns that run."""
+        rid = self._find(p)
+        if rid is None:
+            rid, self._next = self._next, self._next + 1
+            run = self.runs[rid] = []
+        else:
+            run = self.runs[rid]
+            self.runs.move_to_end(rid)  # the run extended last is given up last
+            self._unindex(rid, run[-1])
+        run.append(p)
+        if p.counter is not None:
+            self.by_last[p.counter] = rid
+        self.keys.add(key)
+        self.held += 1
+        return run
+
+    def _unindex(self, rid: int, last: SensorPacket) -> None:
+        if last.counter is not None and self.by_last.get(last.counter) == rid:
+            del self.by_last[last.counter]
+
+    def drop_oldest_run(self) -> int:
+        """Give up the run extended longest ago; returns its number of samples."""
+        rid, run = self.runs.popitem(last=False)
+        self._unindex(rid, run[-1])
+        self.keys.difference_update(_key(q) for q in run)
+        self.held -= len(run)
+        return len(run)
 
 
 def _key(p: SensorPacket) -> tuple:
