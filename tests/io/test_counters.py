@@ -111,17 +111,23 @@ def test_the_worker_gate_keeps_a_real_avatars_first_samples_among_replays_and_fo
     assert gate.filter(lone) == [] and gate.admitted == {"mvn0"}
 
 
+def _real_among_strays(gate: WorkerGate, n: int, strays) -> list[SensorPacket]:
+    """mvn0's samples 0..n-1 through the gate, each followed by ``strays(k)``; what gets through."""
+    out = []
+    for k in range(n):
+        out += gate.filter([_pkt("mvn0", k, k / RATE)])
+        out += gate.filter(strays(k))
+    return out
+
+
 def test_a_spray_of_fake_avatars_does_not_push_a_real_one_out_of_probation():
     """196 fake avatars (ids 60-255, random counters, as benchmarks/live_flood.py sends them)
     between a real suit's samples: with room for 64 avatars on probation, the real one was
     pushed out and lost its first sample (each of 20 suits began at counter 1)."""
     rng = random.Random(5)
-    st = SourceStats()
-    gate = WorkerGate(st, None, 32, 3)
-    out = []
-    for k in range(10):
-        out += gate.filter([_pkt("mvn0", k, k / RATE)])
-        out += gate.filter([_pkt(f"mvn{rng.randrange(60, 256)}", rng.randrange(2**32), 0.0) for _ in range(400)])
+    gate = WorkerGate(SourceStats(), None, 32, 3)
+    out = _real_among_strays(gate, 10, lambda k: [_pkt(f"mvn{rng.randrange(60, 256)}", rng.randrange(2**32), 0.0)
+                                                  for _ in range(400)])
     assert [p.counter for p in out] == list(range(10)) and gate.admitted == {"mvn0"}
     assert gate.holding <= WorkerGate.MAX_PENDING * WorkerGate.MAX_RUNS
 
@@ -152,13 +158,9 @@ def test_a_burst_of_forged_counters_naming_the_avatar_does_not_evict_its_real_ru
     thread's burst): with eight candidate runs the real one was given up, once in ~25 runs of
     the flood test, and mvn0 began at counter 1. The held samples stay bounded all the same."""
     rng = random.Random(6)
-    st = SourceStats()
-    gate = WorkerGate(st, None, 32, 3)
-    out = []
-    for k in range(3):
-        out += gate.filter([_pkt("mvn0", k, k / RATE)])
-        if k < 2:
-            out += gate.filter([_pkt("mvn0", rng.randrange(10**6, 2**32), 0.0) for _ in range(40)])
+    gate = WorkerGate(SourceStats(), None, 32, 3)
+    out = _real_among_strays(gate, 3, lambda k: [_pkt("mvn0", rng.randrange(10**6, 2**32), 0.0)
+                                                 for _ in range(40 if k < 2 else 0)])
     # Admitted at its third sample, with its first two; none of the 80 forged let through (once
     # admitted, the worker's samples go to the engine, whose counter epochs judge them).
     assert [p.counter for p in out] == [0, 1, 2] and gate.admitted == {"mvn0"}

@@ -95,18 +95,18 @@ def metrics_text(svc: Any) -> str:
     counter("ergocap_source_rate_limited_total",
             "Datagrams dropped unread from senders whose messages kept failing to decode.",
             ss.extra.get("dropped_rate_limited", 0) if ss else 0)
-    kd = getattr(svc.source, "kernel_drops", None)
-    drops = kd() if callable(kd) else None
-    if drops is not None:
-        counter("ergocap_source_kernel_drops_total",
-                "Datagrams the kernel dropped for the source's socket: receive buffer full, or refused by its "
-                "socket filter (not MXTP02).", drops)
-    hb = getattr(svc.source, "host_buffer_overflows", None)
-    overflows = hb() if callable(hb) else None
-    if overflows is not None:
-        counter("ergocap_host_udp_rcvbuf_errors_total",
-                "UDP datagrams the host dropped for a full receive buffer, all sockets of the machine together "
-                "(/proc/net/snmp RcvbufErrors): overflows only, not what a socket filter refused.", overflows)
+    # Counters only some sources have (a socket's): each read by a method of the source.
+    for method, name, help_ in (
+            ("kernel_drops", "ergocap_source_kernel_drops_total",
+             "Datagrams the kernel dropped for the source's socket: receive buffer full, or refused by its "
+             "socket filter (not MXTP02)."),
+            ("host_buffer_overflows", "ergocap_host_udp_rcvbuf_errors_total",
+             "UDP datagrams the host dropped for a full receive buffer, all sockets of the machine together "
+             "(/proc/net/snmp RcvbufErrors): overflows only, not what a socket filter refused.")):
+        read = getattr(svc.source, method, None)
+        value = read() if callable(read) else None
+        if value is not None:
+            counter(name, help_, value)
     rb = getattr(svc.source, "rcvbuf_bytes", None)
     if isinstance(rb, int):
         lines += ["# HELP ergocap_source_receive_buffer_bytes Receive buffer the kernel granted the source's socket.",
