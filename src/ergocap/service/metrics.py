@@ -95,12 +95,26 @@ def metrics_text(svc: Any) -> str:
     counter("ergocap_source_rate_limited_total",
             "Datagrams dropped unread from senders whose messages kept failing to decode.",
             ss.extra.get("dropped_rate_limited", 0) if ss else 0)
-    kd = getattr(svc.source, "kernel_drops", None)
-    drops = kd() if callable(kd) else None
-    if drops is not None:
-        counter("ergocap_source_kernel_drops_total",
-                "Datagrams the kernel dropped for the source's socket: receive buffer full, or refused by its "
-                "socket filter (not MXTP02).", drops)
+    # Counters only some sources have (a socket's): each read by a method of the source.
+    for method, name, help_ in (
+            ("kernel_drops", "ergocap_source_kernel_drops_total",
+             "Datagrams the kernel dropped for the source's socket: receive buffer full, or refused by its "
+             "socket filter (not MXTP02)."),
+            ("host_buffer_overflows", "ergocap_host_udp_rcvbuf_errors_total",
+             "UDP datagrams the host dropped for a full receive buffer, all sockets of the machine together "
+             "(/proc/net/snmp RcvbufErrors): overflows only, not what a socket filter refused.")):
+        read = getattr(svc.source, method, None)
+        value = read() if callable(read) else None
+        if value is not None:
+            counter(name, help_, value)
+    rb = getattr(svc.source, "rcvbuf_bytes", None)
+    if isinstance(rb, int):
+        lines += ["# HELP ergocap_source_receive_buffer_bytes Receive buffer the kernel granted the source's socket.",
+                  "# TYPE ergocap_source_receive_buffer_bytes gauge", f"ergocap_source_receive_buffer_bytes {rb}"]
+    if ss is not None:
+        counter("ergocap_source_dropped_total", "Messages the source dropped after reading them, by reason: "
+                "the consumer's backlog full, samples whose other datagrams never came.",
+                {"backlog": ss.extra.get("dropped_backlog", 0), "incomplete_sample": ss.extra.get("incomplete_samples", 0)})
     counter("ergocap_source_received_total", "Messages the source received.", ss.received if ss is not None else 0)
     counter("ergocap_frames_lost_total", "Frames never received (counter gaps), as of now.", st.frames_lost)
     counter("ergocap_frames_late_total", "Frames received out of order and still processed.", st.frames_late)

@@ -34,6 +34,15 @@ class WorkerGate:
     of a real worker is lost, its first samples are only ``confirm - 1`` frames late.
     At most ``max_workers`` are let through; the rest is dropped and counted.
 
+    A sample that does not continue the run being built starts a run of its own beside
+    it (up to ``MAX_RUNS`` per worker; the one extended longest ago is given up first),
+    and an exact repeat of a held sample is ignored: a forged far counter or a replayed
+    datagram of that worker cannot reset the real stream's run (it used to, and the
+    real first samples were lost). When a run confirms, it is released together with
+    the held samples near it (within ``RELEASE_SPAN`` counters: the real stream's first
+    samples when a run of replays of them happened to confirm first), in counter order;
+    the engine drops what repeats.
+
     Parameters
     ----------
     stats : SourceStats
@@ -47,8 +56,20 @@ class WorkerGate:
         Samples with continuing counters that admit a new worker (1: at once).
     """
 
-    #: Workers on probation at most (the oldest is forgotten first), samples held per worker.
-    MAX_PENDING = 64
+    #: Workers on probation at most (the one heard from longest ago is forgotten first).
+    #: An MVN avatar id is one byte: every possible avatar fits, so a spray of samples of
+    #: fake avatars cannot push a real one out of probation (with 64, a flood of 196 fake
+    #: avatars did, and each real suit lost its first sample).
+    MAX_PENDING = 256
+    #: Candidate runs per worker on probation (each holds fewer than ``confirm`` samples).
+    #: The real stream's run is lost only if more strays naming that worker arrive
+    #: between two of its samples (with 8, a burst of forged counters did, once in ~25).
+    MAX_RUNS = 64
+    #: Samples held on probation at most, all workers together (the worker heard from
+    #: longest ago is forgotten first): ~1.4 KB each for a whole MVN suit.
+    MAX_HELD = 4096
+    #: Held samples this close (in counter) to a confirming run are released with it.
+    RELEASE_SPAN = 64
 
     def __init__(self, stats: SourceStats, allow: Sequence[str] | None = None, max_workers: int = 64,
                  confirm: int = 3) -> None:
@@ -57,7 +78,9 @@ class WorkerGate:
         self.max_workers = max(1, int(max_workers))
         self.confirm = max(1, int(confirm))
         self.admitted: set[str] = set()
-        self._pending: collections.OrderedDict[str, list[SensorPacket]] = collections.OrderedDict()
+        # Workers on probation, the one heard from longest ago first.
+        self._pending: collections.OrderedDict[str, _Probation] = collections.OrderedDict()
+        self._held = 0
 
     def _count(self, key: str, n: int = 1) -> None:
         self.stats.extra[key] = self.stats.extra.get(key, 0) + n
@@ -65,7 +88,7 @@ class WorkerGate:
     @property
     def holding(self) -> int:
         """Samples held for workers on probation."""
-        return sum(len(v) for v in self._pending.values())
+        return self._held
 
     def _allowed(self, worker: str) -> bool:
         return self.allow is None or any(worker == a or fnmatch.fnmatchcase(worker, a) for a in self.allow)
@@ -77,6 +100,11 @@ class WorkerGate:
             if p.worker not in adm:
                 return self.filter(packets)
         return None
+
+    def _forget_oldest(self) -> None:
+        _, old = self._pending.popitem(last=False)
+        self._held -= old.held
+        self._count("dropped_unconfirmed_worker", old.held)
 
     def filter(self, packets: Iterable[SensorPacket]) -> list[SensorPacket]:
         """The packets let through (held ones released in order when their worker confirms)."""
@@ -96,21 +124,118 @@ class WorkerGate:
                 self.admitted.add(w)
                 out.append(p)
                 continue
-            held = self._pending.get(w)
-            if held is None:
-                held = self._pending[w] = []
+            pr = self._pending.get(w)
+            if pr is None:
+                pr = self._pending[w] = _Probation()
                 if len(self._pending) > self.MAX_PENDING:
-                    _, old = self._pending.popitem(last=False)
-                    self._count("dropped_unconfirmed_worker", len(old))
-            elif not _continues(held[-1], p):
-                self._count("dropped_unconfirmed_worker", len(held))
-                held.clear()
-            held.append(p)
-            if len(held) >= self.confirm:
+                    self._forget_oldest()
+            else:
+                self._pending.move_to_end(w)
+            key = _key(p)
+            if key in pr.keys:
+                self._count("dropped_unconfirmed_worker")  # a repeat proves nothing and breaks nothing
+                continue
+            run = pr.add(p, key)
+            self._held += 1
+            if len(pr.runs) > self.MAX_RUNS:
+                n = pr.drop_oldest_run()
+                self._held -= n
+                self._count("dropped_unconfirmed_worker", n)
+            while self._held > self.MAX_HELD and len(self._pending) > 1:
+                if next(iter(self._pending)) == w:
+                    self._pending.move_to_end(w)
+                self._forget_oldest()
+            if len(run) >= self.confirm:
                 del self._pending[w]
+                self._held -= pr.held
                 self.admitted.add(w)
-                out.extend(held)
+                out.extend(self._release(run, list(pr.runs.values())))
         return out
+
+    def _release(self, run: list[SensorPacket], runs: list[list[SensorPacket]]) -> list[SensorPacket]:
+        """The confirming run with the held samples near it, in counter order; the rest is counted dropped."""
+        lo, hi = _order(run[0]), _order(run[-1])
+        span = self.RELEASE_SPAN if run[0].counter is not None else self.RELEASE_SPAN / 100.0
+        keep, dropped = list(run), 0
+        for r in runs:
+            if r is run:
+                continue
+            for q in r:
+                if lo - span <= _order(q) <= hi + span:
+                    keep.append(q)
+                else:
+                    dropped += 1
+        if dropped:
+            self._count("dropped_unconfirmed_worker", dropped)
+        keep.sort(key=_order)  # stable: samples of one counter keep their order of arrival
+        return keep
+
+
+class _Probation:
+    """One worker on probation: its candidate runs (the one extended longest ago first), the
+    runs by the counter of their newest sample (a continuation is found with a few look-ups,
+    however many runs), and the keys of its held samples (exact repeats)."""
+
+    __slots__ = ("runs", "by_last", "keys", "held", "_next")
+
+    def __init__(self) -> None:
+        self.runs: collections.OrderedDict[int, list[SensorPacket]] = collections.OrderedDict()
+        self.by_last: dict[int, int] = {}
+        self.keys: set[tuple] = set()
+        self.held = 0
+        self._next = 0
+
+    def _find(self, p: SensorPacket) -> int | None:
+        if p.counter is not None:
+            for d in range(1, 9):  # what _continues accepts
+                rid = self.by_last.get(p.counter - d)
+                if rid is not None:
+                    return rid
+            return None
+        for rid in reversed(self.runs):
+            if _continues(self.runs[rid][-1], p):
+                return rid
+        return None
+
+    def add(self, p: SensorPacket, key: tuple) -> list[SensorPacket]:
+        """Hold ``p`` in the run it continues, else in a new run; returns that run."""
+        rid = self._find(p)
+        if rid is None:
+            rid, self._next = self._next, self._next + 1
+            run = self.runs[rid] = []
+        else:
+            run = self.runs[rid]
+            self.runs.move_to_end(rid)  # the run extended last is given up last
+            self._unindex(rid, run[-1])
+        run.append(p)
+        if p.counter is not None:
+            self.by_last[p.counter] = rid
+        self.keys.add(key)
+        self.held += 1
+        return run
+
+    def _unindex(self, rid: int, last: SensorPacket) -> None:
+        if last.counter is not None and self.by_last.get(last.counter) == rid:
+            del self.by_last[last.counter]
+
+    def drop_oldest_run(self) -> int:
+        """Give up the run extended longest ago; returns its number of samples."""
+        rid, run = self.runs.popitem(last=False)
+        self._unindex(rid, run[-1])
+        self.keys.difference_update(_key(q) for q in run)
+        self.held -= len(run)
+        return len(run)
+
+
+def _key(p: SensorPacket) -> tuple:
+    """What makes a held sample's exact repeat: counter, sample time, sensors."""
+    s = p.sensors
+    return (p.counter, p.sample_time_s, s if type(s) is tuple else tuple(s))
+
+
+def _order(p: SensorPacket) -> float:
+    """Place of a sample in its stream: its counter, else its sample time."""
+    return p.counter if p.counter is not None else p.sample_time_s
 
 
 def _continues(a: SensorPacket, b: SensorPacket) -> bool:
