@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..body.model import SEGMENTS
+from ..errors import InputError
 from ..rotations import as_matrix, rotate
 
 __all__ = ["JointAxes", "JointConstraints", "joint_constraints", "axes_to_list", "axes_from_list", "hinge_offset",
@@ -90,8 +91,6 @@ def axes_to_list(axes: Sequence[JointAxes]) -> list[dict[str, Any]]:
 def axes_from_list(items: Any, where: str = "heading method parameters") -> list[JointAxes]:
     """Parse :func:`axes_to_list`'s form; a malformed entry is an :class:`~ergocap.errors.InputError`
     naming its index and field."""
-    from ..errors import InputError
-
     if not isinstance(items, list):
         raise InputError(f"{where}: field 'joint_axes' must be a list, got {type(items).__name__}")
     out = []
