@@ -43,6 +43,15 @@ def test_frames_of_a_synthetic_femur_in_mm(tmp_path):
 
 
 @pytest.mark.shared_data
+def test_loocv_command_with_its_progress_bar(ssm_dir):
+    """The README's `knee loocv` (here 8 folds): its rich progress bar takes the CLI's real
+    console (the lazy stand-in is no context manager: the README command failed on it)."""
+    r = _run("knee", "loocv", ssm_dir, "--subjects", "S001:S008", "--json")
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.stdout)
+    assert d["n_subjects"] == 8 and set(d["per_subject_mm"]) == {f"S00{i}" for i in range(1, 9)}
+
+
 def test_train_predict_markers_on_ssm(ssm_dir, tmp_path):
     model = tmp_path / "knee.npz"
     r = _run("knee", "train", ssm_dir, "-o", model, "--subjects", "S001:S012")

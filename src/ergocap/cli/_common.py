@@ -54,6 +54,11 @@ class _Console:
     def __getattr__(self, name: str) -> Any:
         return getattr(self._console(), name)
 
+    def rich(self) -> Any:
+        """The real ``rich.console.Console``, for what takes one (``rich.progress.Progress``
+        enters it as a context manager, which this stand-in is not)."""
+        return self._console()
+
     def __setattr__(self, name: str, value: Any) -> None:
         setattr(self._console(), name, value)
 

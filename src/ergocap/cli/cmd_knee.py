@@ -248,7 +248,7 @@ def loocv_cmd(
         conds = [Condition("exact", noise_sd_m=told(SkinModel()))]
         if not skin.is_exact:
             conds.append(Condition("scattered", skin, noise_sd_m=told(skin)))
-        with Progress(console=console, transient=True) as prog:
+        with Progress(console=console.rich(), transient=True) as prog:
             task = prog.add_task("LOOCV", total=len(knees.subjects))
             res = loocv(knees, cfg, conds, repeats, seed, progress=lambda i, n: prog.update(task, completed=i))
     s = res.summary()
