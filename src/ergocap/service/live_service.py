@@ -444,13 +444,13 @@ class LiveService:
         """
         from ..kinematics import _compiled
 
-        if not _compiled.available():
+        was_loaded = _compiled.loaded()
+        if not _compiled.preload():
             return False
-        if not _compiled.loaded():
+        if not was_loaded:
             from ..kinematics.motion import build_model, solve
             from ..live.engine import identity_calibration
 
-            _compiled.kernel()
             # numba compiles (or reads its cache) on the first call: one gap frame does it here.
             model = build_model(self.body, identity_calibration(self.body.segments))
             solve(model, np.full((1, len(self.body.segments), 4), np.nan), compiled=True)
