@@ -180,6 +180,17 @@ _CHECKLIST_ITEMS = {"frequency": "frequency", "force": "force", "posture": "post
 _LIGHT_COLOUR = {"green": "#2e9d4a", "yellow": "#e8b90c", "red": "#d33a2c", "not measured": "#bbb"}
 
 
+def page_css(max_width_px: int) -> str:
+    """The style an ergocap HTML page starts from: body, headings, tables, number cells and
+    band chips (the report and the fleet page share it; each adds its own rules after it)."""
+    return (f"body{{font:14px/1.45 system-ui,sans-serif;max-width:{max_width_px}px;margin:2em auto;color:#222;"
+            "padding:0 1em}h1{font-size:1.5em}h2{font-size:1.2em;border-bottom:1px solid #ccc;margin-top:2em}"
+            "h3{font-size:1.05em}table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;"
+            "padding:3px 8px;text-align:left;vertical-align:top}th{background:#f3f3f3}"
+            "td.n{text-align:right;font-variant-numeric:tabular-nums}"
+            ".band{color:#fff;padding:2px 8px;border-radius:4px;font-weight:600}")
+
+
 def write_html(ass: Assessment, path: str | Path, extra_sections: tuple[str, ...] = ()) -> None:
     """Write the self-contained HTML report of an assessment.
 
@@ -192,11 +203,7 @@ def write_html(ass: Assessment, path: str | Path, extra_sections: tuple[str, ...
     parts: list[str] = []
     P = parts.append
     P(f"<!doctype html><html lang='en'><head><meta charset='utf-8'><title>ergocap assessment: {E(ass.trial)}</title>")
-    P("<style>body{font:14px/1.45 system-ui,sans-serif;max-width:1000px;margin:2em auto;color:#222;padding:0 1em}"
-      "h1{font-size:1.5em}h2{font-size:1.2em;border-bottom:1px solid #ccc;margin-top:2em}h3{font-size:1.05em}"
-      "table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding:3px 8px;text-align:left;"
-      "vertical-align:top}th{background:#f3f3f3}td.n{text-align:right;font-variant-numeric:tabular-nums}"
-      ".band{color:#fff;padding:2px 8px;border-radius:4px;font-weight:600}"
+    P("<style>" + page_css(1000) +
       ".light{display:inline-block;width:64px;height:64px;border-radius:50%;vertical-align:middle;margin-right:16px;"
       "border:3px solid #333}.dot{display:inline-block;width:12px;height:12px;border-radius:50%;vertical-align:-1px;"
       "margin-right:6px;border:1px solid #555}.src{color:#666;font-size:12px}img{max-width:100%}.note{color:#7a4a00}"

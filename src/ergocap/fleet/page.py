@@ -21,6 +21,7 @@ from urllib.parse import quote
 
 from ..ergonomics.assessment import BAND_ORDER
 from ..ergonomics.report import _BAND_COLOUR as BAND_COLOUR  # the report's colours: one palette for both pages
+from ..ergonomics.report import page_css
 from .worker import WorkerOutcome
 
 __all__ = ["fleet_table", "write_fleet_page"]
@@ -110,11 +111,7 @@ def write_fleet_page(outcomes: Sequence[WorkerOutcome], path: str | Path, *, tit
     parts: list[str] = []
     P = parts.append
     P(f"<!doctype html><html lang='en'><head><meta charset='utf-8'><title>ergocap fleet: {E(title)}</title>")
-    P("<style>body{font:14px/1.45 system-ui,sans-serif;max-width:1100px;margin:2em auto;color:#222;padding:0 1em}"
-      "h1{font-size:1.5em}h2{font-size:1.2em;border-bottom:1px solid #ccc;margin-top:2em}"
-      "table{border-collapse:collapse;margin:.5em 0}td,th{border:1px solid #ccc;padding:3px 8px;text-align:left;"
-      "vertical-align:top}th{background:#f3f3f3}td.n{text-align:right;font-variant-numeric:tabular-nums}"
-      ".band{color:#fff;padding:2px 8px;border-radius:4px;font-weight:600;white-space:nowrap}"
+    P("<style>" + page_css(1100) + ".band{white-space:nowrap}"
       ".src{color:#666;font-size:12px}.err{color:#a00}.count{display:inline-block;margin-right:1.5em}</style>"
       "</head><body>")
     P(f"<h1>Fleet assessment — {E(title)}</h1>")
