@@ -62,7 +62,9 @@ class _WorkerOcra:
     cycle_cols: list[int]
     fed_counter: int | None = None
     late_skipped: int = 0
-    buf: list[tuple[int, Array, Any]] = field(default_factory=list)
+    # (counter, angles, the frame's scores dict): the scores, not the FrameResult, so that
+    # a second of buffered frames holds no object the garbage collector has to traverse.
+    buf: list[tuple[int, Array, dict[str, float]]] = field(default_factory=list)
     next_at: int = 0
     result: dict[str, Any] = field(default_factory=dict)
     # Decimated arm angles of the last minutes (cycle detection): counters and rows.
@@ -141,7 +143,7 @@ class OcraStage:
             s = self._state(w, names)
             if s is None:
                 continue
-            s.buf.append((f.counter, angles_rad[j], f))
+            s.buf.append((f.counter, angles_rad[j], f.scores))
             if len(s.buf) >= s.next_at:
                 due[w.name] = (w, s)
 
@@ -204,7 +206,7 @@ class OcraStage:
         self._keep_for_cycles(s, start, a, rate_hz)
         for side, lb in s.limbs.items():
             key = f"mvc_pct:{side}"
-            m = np.array([x[2].scores.get(key, math.nan) for x in buf])
+            m = np.array([x[2].get(key, math.nan) for x in buf])
             if pos is not None:
                 m = np.insert(m, pos, np.nan)
             lb.posture.update(a)

@@ -131,6 +131,7 @@ class WorkerState:
         self.scores_running: dict[str, float] = {}
         self.ocra: dict[str, Any] = {}  # running OCRA figures per limb (OcraStage)
         self.heading_spec: HeadingSpec | None = None
+        self._earth: tuple[HeadingSpec, EarthFrame] | None = None  # (spec, its earth frame)
         self.heading: HeadingStream | None = None
         self.heading_counter: int | None = None  # last counter fed to the heading stream
         self.heading_time_s: float | None = None  # its sample time
@@ -183,10 +184,16 @@ class WorkerState:
         """Frame of the worker's aligned orientations (None before the first heading update)."""
         from ..calibration.domain import heading_method
 
-        if self.heading_spec is None:
+        spec = self.heading_spec
+        if spec is None:
             return None
-        suit = self.models.suit
-        return heading_method(self.heading_spec.method).earth(getattr(suit, "ecs", "ENU"), self.heading_spec.params, suit)
+        # Once per heading spec, not per frame: every frame of the worker refers to the
+        # same (frozen) EarthFrame, so that a tick allocates no object per frame for it.
+        hit = self._earth
+        if hit is None or hit[0] is not spec:
+            suit = self.models.suit
+            hit = self._earth = (spec, heading_method(spec.method).earth(getattr(suit, "ecs", "ENU"), spec.params, suit))
+        return hit[1]
 
     # -- exposure ----------------------------------------------------------------------------
     @property

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import gc
 import json
 import logging
 import math
@@ -441,20 +442,30 @@ class LiveService:
         operations, the largest part of a 50-suit tick (``docs/performance.md``). Its import
         and first call cost about a second of start-up, paid before the service's own
         source is opened (with an injected source, in :meth:`start`). True when it is loaded.
+
+        It also moves every object alive after start-up (modules, models, tables: ~150 000
+        of them) out of the garbage collector's way (:func:`gc.freeze`): a full collection
+        then walks only what the stream made since, instead of stalling one tick ~100 ms.
         """
         from ..kinematics import _compiled
 
         was_loaded = _compiled.loaded()
-        if not _compiled.preload():
-            return False
-        if not was_loaded:
-            from ..kinematics.motion import build_model, solve
-            from ..live.engine import identity_calibration
+        try:
+            if not _compiled.preload():
+                return False
+            if not was_loaded:
+                self._warm_kernel()
+            return True
+        finally:
+            gc.freeze()
 
-            # numba compiles (or reads its cache) on the first call: one gap frame does it here.
-            model = build_model(self.body, identity_calibration(self.body.segments))
-            solve(model, np.full((1, len(self.body.segments), 4), np.nan), compiled=True)
-        return True
+    def _warm_kernel(self) -> None:
+        from ..kinematics.motion import build_model, solve
+        from ..live.engine import identity_calibration
+
+        # numba compiles (or reads its cache) on the first call: one gap frame does it here.
+        model = build_model(self.body, identity_calibration(self.body.segments))
+        solve(model, np.full((1, len(self.body.segments), 4), np.nan), compiled=True)
 
     async def start(self) -> None:
         """Start the source and broadcast tasks (the compiled kernel loaded first, :meth:`prepare`)."""
