@@ -6,8 +6,8 @@ These tests run the same MVN datagrams of several simulated 17-segment suits thr
 services: one flushing once per tick (all suits together, as ``ergocap serve`` does), one
 flushing after every suit's datagram (one suit per pass). Every frame's orientations,
 angles, positions and scores, every worker's running figures, exposure counts and
-running OCRA figures, and every warning must be identical — with the array form of the
-motion kernel and with the compiled one. A lost and a late frame are in the stream.
+running OCRA figures, and every warning must be identical — with the array forms of the
+motion kernel and of RULA/REBA and with the compiled ones. A lost and a late frame are in the stream.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import pytest
 
 import ergocap.live.engine as engine_module
 from ergocap.body.model import FULL_SUIT
+from ergocap.ergonomics import _compiled as scorers_compiled
 from ergocap.kinematics.motion import solve
 from ergocap.live.sources.mvn import MvnUdpSource, encode_pose, segment_id
 from ergocap.live.sources.sim import SimSource
@@ -58,8 +59,11 @@ def _service(tmp_path):
     return svc, src
 
 
-def _run(tmp_path, per_suit: bool, ticks: int) -> tuple[LiveService, dict, int]:
+def _run(tmp_path, per_suit: bool, ticks: int, compiled: bool) -> tuple[LiveService, dict, int]:
     svc, src = _service(tmp_path)
+    for stage in svc.pipeline.score_stages:  # RULA/REBA: the compiled scorers of every side, or the array form
+        if hasattr(stage, "compiled"):
+            stage.compiled = compiled
     frames: dict[tuple[str, int], object] = {}
     passes = 0
 
@@ -104,8 +108,10 @@ def _same(a, b) -> bool:
 @pytest.mark.parametrize("compiled, ticks", [(False, 800), (True, 2100)], ids=["array-form", "compiled"])
 def test_one_pass_per_tick_gives_exactly_the_per_suit_results(tmp_path, monkeypatch, compiled, ticks):
     monkeypatch.setattr(engine_module, "solve", functools.partial(solve, compiled=compiled))
-    tick, tf, tick_passes = _run(tmp_path, False, ticks)
-    single, sf, single_passes = _run(tmp_path, True, ticks)
+    if compiled:
+        assert scorers_compiled.preload()
+    tick, tf, tick_passes = _run(tmp_path, False, ticks, compiled)
+    single, sf, single_passes = _run(tmp_path, True, ticks, compiled)
     # The batched service really ran all suits in one pass per tick, the other one per suit.
     assert tick_passes <= ticks + LATE[2] + 1 < single_passes
     assert tf.keys() == sf.keys() and len(tf) == SUITS * ticks - 1

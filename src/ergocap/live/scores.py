@@ -36,12 +36,26 @@ class IndexScoreStage:
     collect : bool
         Keep every frame's per-side result per worker (:meth:`collected`): what
         ``assess --live`` builds its report from. Off in the service (memory).
+    sides_kernel : callable, optional
+        ``sides_kernel(angles_rad (N, D), names, sides) -> (score (S, N) int8, valid (S, N))``:
+        the grand scores of ``kernel`` for every side at once
+        (:func:`ergocap.ergonomics._compiled.rula_sides`), used while not collecting.
     """
 
     def __init__(self, name: str, kernel: Callable[[Array, Sequence[str], str], Any], top: int, high: int,
-                 collect: bool = False) -> None:
+                 collect: bool = False,
+                 sides_kernel: Callable[[Array, Sequence[str], Sequence[str]], tuple[NDArray[np.int8], NDArray[np.bool_]]]
+                 | None = None) -> None:
         self.name, self.kernel, self.top, self.high = name, kernel, top, high
         self.collect = collect
+        self.sides_kernel = sides_kernel
+        #: Score with :attr:`sides_kernel` (the compiled scorer: every side of every frame of the
+        #: tick in one call): None = when it is loaded (``ergonomics._compiled``), or always/never.
+        self.compiled: bool | None = None
+        # Running state of every worker, one row each: frames per score (column 0: unscored).
+        self._hist = np.zeros((0, top + 2), dtype=np.int64)
+        self._rows_used = 0
+        self._weights = np.arange(top + 2, dtype=np.int64)
         self._sides: dict[int, tuple[Sequence[str], list[str]]] = {}
         k = name
         self._keys = (f"{k}_max", f"{k}_mean", f"{k}_high_share", f"{k}_uncovered_s")
@@ -72,48 +86,78 @@ class IndexScoreStage:
             k = self._side_keys[side] = f"{self.name}:{side}"
         return k
 
+    def _use_sides_kernel(self) -> bool:
+        if self.sides_kernel is None or self.collect:
+            return False
+        if self.compiled is None:
+            from ..ergonomics import _compiled
+
+            return _compiled.loaded()
+        return self.compiled
+
     def __call__(self, workers: Sequence[Any], frames: Sequence[Any], angles_rad: Array,
                  names: Sequence[str]) -> None:
-        res = self.per_side(angles_rad, names)
-        per = {side: np.where(r.valid, r.score.astype(float), np.nan).tolist() for side, r in res.items()}
-        worst = _worst(res).tolist()
-        key, high = self.name, self.high
-        side_keys = [(self._side_key(side), v) for side, v in per.items()]
-        touched: dict[int, Any] = {}
-        for j, (w, f) in enumerate(zip(workers, frames)):
-            # Plain-Python running state ([histogram, scored frames, sum, max, high]): a few
-            # int operations per frame, no numpy calls; the running figures once per worker.
-            h = w.score_state.get(key)
-            if h is None:
-                h = w.score_state[key] = [[0] * (self.top + 2), 0, 0, 0, 0]
-            v = worst[j]
-            sc = f.scores
-            sc[key] = v
-            for sk, vals in side_keys:
-                sc[sk] = vals[j]
-            if v != v:
-                h[0][0] += 1
-            else:
-                iv = int(v)
-                h[0][iv] += 1
-                h[1] += 1
-                h[2] += iv
-                if iv >= high:
-                    h[4] += 1
-                if iv > h[3]:
-                    h[3] = iv
-            touched[id(w)] = w
+        sides = self.sides(names) or ["right"]
+        res = None
+        if self._use_sides_kernel():
+            score, valid = self.sides_kernel(angles_rad, names, sides)
+        else:
+            res = self.per_side(angles_rad, names)
+            score = np.stack([r.score for r in res.values()])
+            valid = np.stack([r.valid for r in res.values()])
+        # Per side, NaN where unscored; the worst side (NaN when a side is unscored, _worst).
+        per = np.where(valid, score.astype(float), np.nan)
+        worst = per[0]
+        for v in per[1:]:
+            worst = np.maximum(worst, v)
+        # The frames' scores: one dict update per frame from one tolist of the whole tick.
+        keys = (self.name, *(self._side_key(side) for side in sides))
+        table = np.vstack((worst[None], per)).T.tolist()
+        for f, row in zip(frames, table):
+            f.scores.update(zip(keys, row))
+        # Running figures: every worker's score histogram is a row of one matrix, counted
+        # with one bincount per tick; the figures of the tick's workers from their rows.
+        rows = np.fromiter((self._row(w) for w in workers), dtype=np.int64, count=len(workers))
+        cols = np.where(valid.all(axis=0), score.max(axis=0), 0).astype(np.int64)
+        hist = self._hist
+        width = hist.shape[1]
+        hist += np.bincount(rows * width + cols, minlength=hist.size).reshape(hist.shape)
+        touched = dict(zip(rows.tolist(), workers))
         if self.collect:
             self._keep(workers, frames, res)
+        self._publish(list(touched.values()), np.fromiter(touched, dtype=np.int64, count=len(touched)))
+
+    def _row(self, w: Any) -> int:
+        """The worker's row of the histogram matrix (a new, empty one after a restart:
+        ``WorkerState.set_calibration`` gives the worker a new ``score_state``)."""
+        r = w.score_state.get(self.name)
+        if r is None:
+            r = w.score_state[self.name] = self._rows_used
+            self._rows_used += 1
+            if r >= self._hist.shape[0]:  # room for twice as many workers
+                grown = np.zeros((max(8, 2 * self._hist.shape[0]), self._hist.shape[1]), dtype=np.int64)
+                grown[:self._hist.shape[0]] = self._hist
+                self._hist = grown
+        return r
+
+    def _publish(self, workers: Sequence[Any], rows: NDArray[np.int64]) -> None:
+        """``<name>_max/_mean/_high_share/_uncovered_s`` of the workers from their rows."""
+        h = self._hist[rows]
+        scored = h[:, 1:]
+        n = scored.sum(axis=1).tolist()
+        tot = (h @ self._weights).tolist()
+        hi = h[:, self.high:].sum(axis=1).tolist()
+        mx = np.where(scored > 0, self._weights[1:], 0).max(axis=1).tolist()
+        unscored = h[:, 0].tolist()
         k_max, k_mean, k_high, k_unc = self._keys
-        for w in touched.values():
-            hist, n, tot, mx, hi = w.score_state[key]
+        for j, w in enumerate(workers):
             r = w.scores_running
-            if n:
-                r[k_max] = float(mx)
-                r[k_mean] = tot / n
-                r[k_high] = hi / n
-            r[k_unc] = hist[0] / (w.rate_hz or float("nan"))
+            nj = n[j]
+            if nj:
+                r[k_max] = float(mx[j])
+                r[k_mean] = tot[j] / nj
+                r[k_high] = hi[j] / nj
+            r[k_unc] = unscored[j] / (w.rate_hz or float("nan"))
 
     def _keep(self, workers: Sequence[Any], frames: Sequence[Any], res: dict[str, Any]) -> None:
         rows: dict[str, list[int]] = {}
@@ -169,6 +213,7 @@ def _concat(results: Sequence[Any]) -> Any:
 
 def default_score_stages(collect: bool = False) -> list[IndexScoreStage]:
     """RULA and REBA stages over :mod:`ergocap.ergonomics`'s batch scorers."""
+    from ..ergonomics import _compiled
     from ..ergonomics.reba import RebaConfig, reba_scores
     from ..ergonomics.rula import RulaConfig, rula_scores
 
@@ -178,4 +223,14 @@ def default_score_stages(collect: bool = False) -> list[IndexScoreStage]:
     def _reba(a: Array, names: Sequence[str], side: str) -> Any:
         return reba_scores(a, names, RebaConfig(side=side))
 
-    return [IndexScoreStage("rula", _rula, 7, 5, collect), IndexScoreStage("reba", _reba, 15, 8, collect)]
+    configs = {"rula": {s: RulaConfig(side=s) for s in ("right", "left")},
+               "reba": {s: RebaConfig(side=s) for s in ("right", "left")}}
+
+    def _rula_sides(a: Array, names: Sequence[str], sides: Sequence[str]) -> Any:
+        return _compiled.rula_sides(a, names, [configs["rula"][s] for s in sides])
+
+    def _reba_sides(a: Array, names: Sequence[str], sides: Sequence[str]) -> Any:
+        return _compiled.reba_sides(a, names, [configs["reba"][s] for s in sides])
+
+    return [IndexScoreStage("rula", _rula, 7, 5, collect, _rula_sides),
+            IndexScoreStage("reba", _reba, 15, 8, collect, _reba_sides)]

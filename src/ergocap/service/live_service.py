@@ -439,7 +439,8 @@ class LiveService:
         """Load, before the first frame, what the ticks would otherwise run slower without:
         the compiled motion kernel (extra ``fast``: numba), which :func:`ergocap.kinematics.solve`
         then runs for every tick — one loop over the tick's frames instead of ~40 array
-        operations, the largest part of a 50-suit tick (``docs/performance.md``). Its import
+        operations, the largest part of a 50-suit tick (``docs/performance.md``) — and the
+        compiled RULA and REBA scorers (:mod:`ergocap.ergonomics._compiled`). Its import
         and first call cost about a second of start-up, paid before the service's own
         source is opened (with an injected source, in :meth:`start`). True when it is loaded.
 
@@ -447,12 +448,14 @@ class LiveService:
         of them) out of the garbage collector's way (:func:`gc.freeze`): a full collection
         then walks only what the stream made since, instead of stalling one tick ~100 ms.
         """
+        from ..ergonomics import _compiled as _scorers
         from ..kinematics import _compiled
 
         was_loaded = _compiled.loaded()
         try:
             if not _compiled.preload():
                 return False
+            _scorers.preload()  # RULA and REBA of every side of a tick in one call each
             if not was_loaded:
                 self._warm_kernel()
             return True
