@@ -62,9 +62,13 @@ class _WorkerOcra:
     cycle_cols: list[int]
     fed_counter: int | None = None
     late_skipped: int = 0
-    # (counter, angles, the frame's scores dict): the scores, not the FrameResult, so that
-    # a second of buffered frames holds no object the garbage collector has to traverse.
-    buf: list[tuple[int, Array, dict[str, float]]] = field(default_factory=list)
+    # The buffered frames as three parallel lists (counter, angles, the frame's scores dict)
+    # rather than a tuple and the FrameResult per frame: a second of fifty workers' frames
+    # then holds no object the garbage collector has to traverse (ints, arrays and dicts of
+    # floats are not tracked), and a young-generation collection stays short.
+    buf_c: list[int] = field(default_factory=list)
+    buf_a: list[Array] = field(default_factory=list)
+    buf_s: list[dict[str, float]] = field(default_factory=list)
     next_at: int = 0
     result: dict[str, Any] = field(default_factory=dict)
     # Decimated arm angles of the last minutes (cycle detection): counters and rows.
@@ -143,8 +147,10 @@ class OcraStage:
             s = self._state(w, names)
             if s is None:
                 continue
-            s.buf.append((f.counter, angles_rad[j], f.scores))
-            if len(s.buf) >= s.next_at:
+            s.buf_c.append(f.counter)
+            s.buf_a.append(angles_rad[j])
+            s.buf_s.append(f.scores)
+            if len(s.buf_c) >= s.next_at:
                 due[w.name] = (w, s)
 
     def run_due(self) -> None:
@@ -166,15 +172,18 @@ class OcraStage:
         """Hand the buffered frames to the stateful stages, in counter order, lost frames as NaN.
 
         The newest ``settle`` counters stay buffered (their %MVC comes later)."""
-        if not s.buf:
+        if not s.buf_c:
             return
-        buf = sorted(s.buf, key=lambda x: x[0])
+        buf = sorted(zip(s.buf_c, s.buf_a, s.buf_s), key=lambda x: x[0])
+        s.buf_c, s.buf_a, s.buf_s = [], [], []
         if settle:
             lim = buf[-1][0] - settle
-            s.buf = [x for x in buf if x[0] > lim]
+            for x in buf:
+                if x[0] > lim:
+                    s.buf_c.append(x[0])
+                    s.buf_a.append(x[1])
+                    s.buf_s.append(x[2])
             buf = [x for x in buf if x[0] <= lim]
-        else:
-            s.buf = []
         last = s.fed_counter
         if last is not None:
             keep = [x for x in buf if x[0] > last]

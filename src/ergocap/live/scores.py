@@ -144,20 +144,17 @@ class IndexScoreStage:
         """``<name>_max/_mean/_high_share/_uncovered_s`` of the workers from their rows."""
         h = self._hist[rows]
         scored = h[:, 1:]
-        n = scored.sum(axis=1).tolist()
-        tot = (h @ self._weights).tolist()
-        hi = h[:, self.high:].sum(axis=1).tolist()
-        mx = np.where(scored > 0, self._weights[1:], 0).max(axis=1).tolist()
-        unscored = h[:, 0].tolist()
-        k_max, k_mean, k_high, k_unc = self._keys
-        for j, w in enumerate(workers):
+        n = scored.sum(axis=1)
+        d = np.maximum(n, 1)  # quotients of integers below 2**53: the same doubles as Python's int / int
+        table = np.column_stack((np.where(scored > 0, self._weights[1:], 0).max(axis=1).astype(float),
+                                 (h @ self._weights) / d, h[:, self.high:].sum(axis=1) / d)).tolist()
+        k_unc = self._keys[3]
+        keys = self._keys[:3]
+        for w, nj, row, u in zip(workers, n.tolist(), table, h[:, 0].tolist()):
             r = w.scores_running
-            nj = n[j]
             if nj:
-                r[k_max] = float(mx[j])
-                r[k_mean] = tot[j] / nj
-                r[k_high] = hi[j] / nj
-            r[k_unc] = unscored[j] / (w.rate_hz or float("nan"))
+                r.update(zip(keys, row))
+            r[k_unc] = u / (w.rate_hz or float("nan"))
 
     def _keep(self, workers: Sequence[Any], frames: Sequence[Any], res: dict[str, Any]) -> None:
         rows: dict[str, list[int]] = {}
