@@ -403,6 +403,29 @@ class _RuleState:
         self.episode = 0
 
 
+class _BandRun:
+    """A worker's band rules while they are quiet: their figures unchanged since the last full
+    step, each either without a figure, still short of its ``min_time_s``, or in the band it
+    has raised. Every frame of such a run steps each rule the same way — covered time + 1,
+    nothing else — so the frames are counted (``pending``) and the rules' ``covered`` brought
+    up to date in one go when the run ends (a figure changes, the ``min_time_s`` of one is
+    reached, a figure appears in the frame's own scores, the rate changes)."""
+
+    __slots__ = ("targets", "tset", "values", "rate", "counted", "horizon", "pending")
+
+    def __init__(self, targets: tuple[str, ...], values: list[Any], rate: float, counted: list[_RuleState],
+                 horizon: int) -> None:
+        self.targets, self.tset, self.values, self.rate = targets, frozenset(targets), values, rate
+        self.counted, self.horizon, self.pending = counted, horizon, 0
+
+    def settle(self) -> None:
+        """Bring the rules' covered counts up to date."""
+        if self.pending:
+            for st in self.counted:
+                st.covered += self.pending
+            self.pending = 0
+
+
 class AlertEngine:
     """Evaluates the rules on every frame of every worker.
 
@@ -429,6 +452,7 @@ class AlertEngine:
         self._state: dict[tuple[str, str], _RuleState] = {}
         self._compiled: dict[int, tuple[tuple[str, ...], list[tuple[Rule, int]]]] = {}
         self._plans: dict[str, tuple[list[tuple[Rule, int]], list[tuple[Rule, int, _RuleState]]]] = {}
+        self._runs: dict[str, _BandRun] = {}  # per worker: its band rules' quiet run (_BandRun)
         self.sink_errors = 0
         self._seq = 0
 
@@ -464,6 +488,9 @@ class AlertEngine:
         hit = self._plans.get(worker.name)
         if hit is not None and hit[0] is rules:
             return hit[1]
+        run = self._runs.pop(worker.name, None)
+        if run is not None:
+            run.settle()
         plan = []
         for r, col in rules:
             st = self._state.get((worker.name, r.id))
@@ -488,16 +515,33 @@ class AlertEngine:
         running = worker.scores_running
         out: list[Alert] = []
         plan = None
+        others = None
         degrees = math.degrees
+        run = self._runs.get(worker.name)
         for f in frames:
             if f.late or f.angles_rad is None:
                 continue
             if plan is None:  # states are made on the first frame a rule sees, as before
                 plan = self._plan(worker, rules)
+                run = self._runs.get(worker.name)
             t = f.sample_time_s
             fs = f.scores
             ang = None
-            for r, col, st in plan:
+            steps = plan
+            if run is not None:
+                if (run.horizon > 0 and rate == run.rate and run.tset.isdisjoint(fs)
+                        and list(map(running.get, run.targets)) == run.values):
+                    # The band rules step as on the frame before: counted, not evaluated.
+                    run.pending += 1
+                    run.horizon -= 1
+                    if others is None:
+                        others = [x for x in plan if x[0].kind != "band"]
+                    steps = others
+                else:
+                    run.settle()
+                    run = None
+                    del self._runs[worker.name]
+            for r, col, st in steps:
                 kind = r.kind
                 if kind == "band":
                     # The band rule's step inline while nothing changes (the common case);
@@ -566,9 +610,52 @@ class AlertEngine:
                     st.since = None
                 elif not beyond and not st.active:
                     st.since = None
+            if run is None and steps is plan:
+                run = self._quiet_run(worker, plan, fs, running, rate)
         for a in out:
             self._deliver(a)
         return out
+
+    def _quiet_run(self, worker: WorkerState, plan: list[tuple[Rule, int, _RuleState]], fs: dict[str, float],
+                   running: dict[str, float], rate: float) -> _BandRun | None:
+        """After a fully evaluated frame: the run its band rules start if each would step the
+        next frame exactly as this one (see :class:`_BandRun`), else None. Its horizon: the
+        frames before the first rule still short of its ``min_time_s`` reaches it."""
+        bands = [(r, st) for r, _, st in plan if r.kind == "band"]
+        if not bands or rate != rate:
+            return None
+        targets = tuple(r.target for r, _ in bands)
+        if not frozenset(targets).isdisjoint(fs):
+            return None
+        values = list(map(running.get, targets))
+        counted = []
+        horizon = 1 << 40
+        for (r, st), value in zip(bands, values):
+            if value is None or value != value:
+                continue  # no figure: not stepped
+            counted.append(st)
+            if st.covered / rate < r.min_time_s:
+                # Still short of its minimum time: quiet for m - 1 more frames, m the first
+                # count that reaches it (the rule's own test, in floating point).
+                c0 = st.covered
+                m = max(1, int(r.min_time_s * rate) - c0 - 2)
+                while m > 1 and not ((c0 + m - 1) / rate < r.min_time_s):
+                    m -= 1
+                while (c0 + m) / rate < r.min_time_s:
+                    m += 1
+                horizon = min(horizon, m - 1)
+                continue
+            level = 0
+            for b in r.bands:
+                if value > b:
+                    level += 1
+            if level != st.level or st.cand != level:
+                return None  # a change of band under way: every frame evaluated until it settles
+        if horizon <= 0:
+            return None
+        run = _BandRun(targets, values, rate, counted, horizon)
+        self._runs[worker.name] = run
+        return run
 
     def _band_change(self, r: Rule, st: _RuleState, w: WorkerState, value: float, level: int,
                      t: float) -> Alert | None:
