@@ -411,12 +411,13 @@ class _BandRun:
     up to date in one go when the run ends (a figure changes, the ``min_time_s`` of one is
     reached, a figure appears in the frame's own scores, the rate changes)."""
 
-    __slots__ = ("targets", "tset", "values", "rate", "counted", "horizon", "pending")
+    __slots__ = ("targets", "tset", "values", "rate", "counted", "horizon", "pending", "others")
 
     def __init__(self, targets: tuple[str, ...], values: list[Any], rate: float, counted: list[_RuleState],
-                 horizon: int) -> None:
+                 horizon: int, others: list[Any]) -> None:
         self.targets, self.tset, self.values, self.rate = targets, frozenset(targets), values, rate
         self.counted, self.horizon, self.pending = counted, horizon, 0
+        self.others = others  # the worker's plan without its band rules (the steps of a quiet frame)
 
     def settle(self) -> None:
         """Bring the rules' covered counts up to date."""
@@ -515,7 +516,6 @@ class AlertEngine:
         running = worker.scores_running
         out: list[Alert] = []
         plan = None
-        others = None
         degrees = math.degrees
         run = self._runs.get(worker.name)
         for f in frames:
@@ -534,9 +534,7 @@ class AlertEngine:
                     # The band rules step as on the frame before: counted, not evaluated.
                     run.pending += 1
                     run.horizon -= 1
-                    if others is None:
-                        others = [x for x in plan if x[0].kind != "band"]
-                    steps = others
+                    steps = run.others
                 else:
                     run.settle()
                     run = None
@@ -653,7 +651,7 @@ class AlertEngine:
                 return None  # a change of band under way: every frame evaluated until it settles
         if horizon <= 0:
             return None
-        run = _BandRun(targets, values, rate, counted, horizon)
+        run = _BandRun(targets, values, rate, counted, horizon, [x for x in plan if x[0].kind != "band"])
         self._runs[worker.name] = run
         return run
 

@@ -445,8 +445,9 @@ class LiveService:
         source is opened (with an injected source, in :meth:`start`). True when it is loaded.
 
         It also moves every object alive after start-up (modules, models, tables: ~150 000
-        of them) out of the garbage collector's way (:func:`gc.freeze`): a full collection
-        then walks only what the stream made since, instead of stalling one tick ~100 ms.
+        of them) out of the garbage collector's way (:func:`gc.freeze`, undone by :meth:`stop`):
+        a full collection then walks only what the stream made since, instead of stalling
+        one tick ~100 ms.
         """
         from ..ergonomics import _compiled as _scorers
         from ..kinematics import _compiled
@@ -501,6 +502,7 @@ class LiveService:
         close = getattr(self.pipeline, "close", None)  # the Ray engine's actors
         if close is not None:
             close()
+        gc.unfreeze()  # what start-up froze (prepare) is the collector's again once the service is stopped
 
     # -- metrics ------------------------------------------------------------------------------
     def metrics_text(self) -> str:
