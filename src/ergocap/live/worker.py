@@ -182,8 +182,6 @@ class WorkerState:
     @property
     def earth(self) -> EarthFrame | None:
         """Frame of the worker's aligned orientations (None before the first heading update)."""
-        from ..calibration.domain import heading_method
-
         spec = self.heading_spec
         if spec is None:
             return None
@@ -191,6 +189,8 @@ class WorkerState:
         # same (frozen) EarthFrame, so that a tick allocates no object per frame for it.
         hit = self._earth
         if hit is None or hit[0] is not spec:
+            from ..calibration.domain import heading_method
+
             suit = self.models.suit
             hit = self._earth = (spec, heading_method(spec.method).earth(getattr(suit, "ecs", "ENU"), spec.params, suit))
         return hit[1]
