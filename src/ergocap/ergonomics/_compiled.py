@@ -44,28 +44,31 @@ _ASSUMED = {"{s}_elbow_flexion": 80.0}
 _DEG = 180.0 / math.pi  # np.degrees multiplies by this double
 
 
+def _gather(a, i, cols, s, assumed, v):  # noqa: ANN001, ANN202 - compiled arrays
+    """Frame ``i``'s angles in degrees into ``v`` in slot order (the assumed value where the
+    suit lacks one); False when one it has is not finite (the frame is not scored)."""
+    for j in range(cols.shape[1]):
+        c = cols[s, j]
+        if c < 0:
+            v[j] = assumed[j]
+        else:
+            x = a[i, c] * _DEG
+            if not math.isfinite(x):
+                return False
+            v[j] = x
+    return True
+
+
 def _rula(a, cols, assumed, prm, TA, TB, TC, score, valid):  # noqa: ANN001, ANN202 - compiled arrays
     n = a.shape[0]
-    k = cols.shape[1]
-    v = np.empty(k)
+    v = np.empty(cols.shape[1])
     for s in range(cols.shape[0]):
         tol, abducted, wdev, twist_end, twist, bend = prm[s, 0], prm[s, 1], prm[s, 2], prm[s, 3], prm[s, 4], prm[s, 5]
         shift_ua = int(prm[s, 6]) - int(prm[s, 7])  # shoulder raised - arm supported
         midline, legs = int(prm[s, 8]), int(prm[s, 9])
         add_a, add_b = int(prm[s, 10]), int(prm[s, 11])  # muscle use + force, per table
         for i in range(n):
-            ok = True
-            for j in range(k):
-                c = cols[s, j]
-                if c < 0:
-                    v[j] = assumed[j]
-                else:
-                    x = a[i, c] * _DEG
-                    if not math.isfinite(x):
-                        ok = False
-                        break
-                    v[j] = x
-            if not ok:
+            if not _gather(a, i, cols, s, assumed, v):
                 score[s, i] = 0
                 valid[s, i] = False
                 continue
@@ -91,26 +94,14 @@ def _rula(a, cols, assumed, prm, TA, TB, TC, score, valid):  # noqa: ANN001, ANN
 
 def _reba(a, cols, assumed, prm, TA, TB, TC, score, valid):  # noqa: ANN001, ANN202 - compiled arrays
     n = a.shape[0]
-    k = cols.shape[1]
-    v = np.empty(k)
+    v = np.empty(cols.shape[1])
     for s in range(cols.shape[0]):
         tol, abducted, wdev, twist_end, twist, bend = prm[s, 0], prm[s, 1], prm[s, 2], prm[s, 3], prm[s, 4], prm[s, 5]
         shift_ua = int(prm[s, 6]) - int(prm[s, 7])
         rotated, legs_base, sitting = prm[s, 8], int(prm[s, 9]), prm[s, 10] != 0.0
         load, coupling, activity = int(prm[s, 11]), int(prm[s, 12]), int(prm[s, 13])
         for i in range(n):
-            ok = True
-            for j in range(k):
-                c = cols[s, j]
-                if c < 0:
-                    v[j] = assumed[j]
-                else:
-                    x = a[i, c] * _DEG
-                    if not math.isfinite(x):
-                        ok = False
-                        break
-                    v[j] = x
-            if not ok:
+            if not _gather(a, i, cols, s, assumed, v):
                 score[s, i] = 0
                 valid[s, i] = False
                 continue
@@ -168,6 +159,8 @@ def kernels() -> tuple[Callable[..., None], Callable[..., None]]:
         from numba import njit
 
         jit = njit(cache=True, nogil=True, error_model="numpy")
+        g = globals()
+        g["_gather"] = jit(g["_gather"])  # inlined into both kernels
         _KERNELS = (jit(_rula), jit(_reba))
     return _KERNELS
 
