@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import ConfigError, InputError
+from ..kinematics.conditioning import ScoringAngles
 from .ocra import (ForceExposure, PostureConfig, PostureExposure, compute_ocra, detect_cycles, mvc_from_torques,
                    ocra_checklist, torque_part_summary, torques_for_force)
 from .ocra_tables import get_tables
@@ -188,10 +189,11 @@ def assess(time_s: NDArray[np.float64], angle_names: Sequence[str], angles_rad: 
     a = np.asarray(angles_rad, float)
     names = tuple(angle_names)
     tb = get_tables(task.table_version)
+    sa = ScoringAngles(names)(a)  # the scorers' reading near a decomposition's lock (kinematics.conditioning)
     posture = {}
     for limb in arm_limbs(names):
         pe = PostureExposure(PostureConfig(limb, names, tb))
-        pe.update(a)
+        pe.update(sa)
         posture[limb] = pe
     force, mvc = {}, {}
     if torques is not None:
@@ -213,8 +215,8 @@ def assess(time_s: NDArray[np.float64], angle_names: Sequence[str], angles_rad: 
     rula, reba = {}, {}
     for side in ("right", "left"):
         if f"{side}_shoulder_flexion" in names:
-            rula[side] = rula_scores(a, names, RulaConfig(side=side, **dict(rula_config or {})))
-            reba[side] = reba_scores(a, names, RebaConfig(side=side, **dict(reba_config or {})))
+            rula[side] = rula_scores(sa, names, RulaConfig(side=side, **dict(rula_config or {})))
+            reba[side] = reba_scores(sa, names, RebaConfig(side=side, **dict(reba_config or {})))
     tq = None
     if torques is not None:
         tq = dict(torques)

@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .angles import JOINTS, dof_names
 
-__all__ = ["DEFAULT_MARGIN_DEG", "GimbalLock", "near_gimbal_lock", "gimbal_lock_notes"]
+__all__ = ["DEFAULT_MARGIN_DEG", "GimbalLock", "near_gimbal_lock", "gimbal_lock_notes", "ScoringAngles"]
 
 #: Middle angle within this of ±90°: the first and third angles' error gain exceeds 3.9 (on the
 #: shoulder-abduction trial 14 their RMSE against optical angles is 2.6-2.9° below 60° of
@@ -137,5 +137,66 @@ def gimbal_lock_notes(time_s: ArrayLike, angle_names: Sequence[str], angles_rad:
             f"{len(spans)} span{'s' if len(spans) > 1 else ''} from {t[spans[0][0]]:.1f} s): the gimbal lock of its "
             f"{g.sequence} decomposition, where {outer} are ill-conditioned (only one combination of the two is defined; "
             f"a degree of orientation error moves each by up to {1.0 / math.sin(math.radians(margin_deg)):.0f}°). "
-            f"Their values there are not a robust reading of either motion.")
+            f"Their values there are not a robust reading of either motion"
+            + (f"; the ergonomic scores read the {g.outer[0].rsplit('_', 1)[1]} there as the segment's elevation "
+               f"({90 - margin_deg:g}-{90 + margin_deg:g}°: raised to the side)." if g.outer[0].endswith("_flexion") else "."))
     return notes
+
+
+class ScoringAngles:
+    """The joint angles the ergonomic scorers read: the decomposition's, made robust near its lock.
+
+    RULA, REBA and OCRA bin the first angle of a ZXY joint (shoulder, hip, trunk, neck
+    flexion). Within ``margin_deg`` of the lock (the middle angle near ±90°: for the
+    shoulder, the arm raised to the side) that angle is the sagittal projection of a
+    segment pointing nearly sideways: noise and small orientation errors swing it through
+    ±180° (trial 14 shows 130-160° flexion spikes, and as many spikes into extension, at
+    each abduction to 80°). There the scorers read the segment's *elevation* instead, the
+    angle between its long axis and the parent's, ``acos(cos(flexion) · cos(middle))``: it
+    depends on the ill-conditioned angle only through ``cos(flexion) · cos(middle)``, whose
+    second factor is below ``sin(margin)``, so it is well-conditioned (between 90° ∓ margin
+    and 90° ± margin: "raised to shoulder height", which is what the scorers' bins ask).
+    Outside the spans the angles are passed through unchanged; the kinematics output is
+    never altered (the report's note says where this applies).
+
+    Parameters
+    ----------
+    angle_names : sequence of str
+        Column names of the angle blocks that will be passed (``KinematicsResult.angle_names``).
+    margin_deg : float
+        As :func:`near_gimbal_lock`.
+    """
+
+    def __init__(self, angle_names: Sequence[str], margin_deg: float = DEFAULT_MARGIN_DEG) -> None:
+        names = list(angle_names)
+        self.margin_deg = float(margin_deg)
+        self._limit = math.radians(90.0 - margin_deg)
+        probe = np.zeros((1, len(names)))
+        # (first-angle column, middle-angle column) of every checked joint whose first DOF is a flexion.
+        self.pairs = [(names.index(g.outer[0]), names.index(g.middle))
+                      for g in near_gimbal_lock(names, probe, margin_deg) if g.outer[0].endswith("_flexion")]
+
+    def __call__(self, angles_rad: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Angles for scoring, ``(N, D)`` radians: the input itself when no sample is near a lock.
+
+        Parameters
+        ----------
+        angles_rad : numpy.ndarray, shape (N, D)
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, D)
+            A copy with the first angle replaced by the elevation where the middle angle is
+            within the margin of ±90°; NaN samples stay NaN.
+        """
+        out = angles_rad
+        for fc, mc in self.pairs:
+            mid = angles_rad[:, mc]
+            with np.errstate(invalid="ignore"):
+                near = np.abs(mid) > self._limit
+            if not near.any():
+                continue
+            if out is angles_rad:
+                out = angles_rad.copy()
+            out[near, fc] = np.arccos(np.clip(np.cos(angles_rad[near, fc]) * np.cos(mid[near]), -1.0, 1.0))
+        return out

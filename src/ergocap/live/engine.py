@@ -41,6 +41,7 @@ from ..frames import SENSOR_FUSION
 from ..io.jsonable import finite_or_none, jsonable
 from ..io.packets import SensorPacket
 from ..io.suit import Suit
+from ..kinematics.conditioning import ScoringAngles
 from ..kinematics.motion import KinematicsModel, build_model, solve
 from .config import LiveConfig
 from .exposure import ExposureModel, ExposureStore
@@ -147,6 +148,7 @@ class LivePipeline:
         self._allowed: dict[str, bool] = {}
         self._models: dict[int, tuple[BodyCalibration, KinematicsModel]] = {}
         self._exposures: dict[int, ExposureModel] = {}
+        self._scoring: dict[int, ScoringAngles] = {}
         self._stores: dict[int, tuple[ExposureModel, ExposureStore]] = {}
         self._ready: list[tuple[WorkerState, FrameResult]] = []
         self._ident = identity_calibration(self.segments)
@@ -178,6 +180,12 @@ class LivePipeline:
             e = ExposureModel.build(self.config.zones, model.angle_names)
             self._exposures[id(model)] = e
         return e
+
+    def _scoring_for(self, model: KinematicsModel) -> ScoringAngles:
+        sc = self._scoring.get(id(model))
+        if sc is None:
+            sc = self._scoring[id(model)] = ScoringAngles(model.angle_names)
+        return sc
 
     def _exposure_store(self, em: ExposureModel) -> ExposureStore:
         hit = self._stores.get(id(em))
@@ -636,6 +644,9 @@ class LivePipeline:
             qv, ang, pos = solve(model, q)
             for j, f in enumerate(gf):
                 f.q_VCS_BCS, f.angles_rad, f.positions_m = qv[j], ang[j], pos[j]
+            # The scorers read the angles made robust near a decomposition's lock (as in the
+            # batch assessment); the frames keep the kinematics' own.
+            ang = self._scoring_for(model)(ang)
             # Exposure for the whole group at once, into the model's per-worker count matrix.
             em = gw[0].exposure_model
             if em is not None and em.specs:
