@@ -85,11 +85,8 @@ def server(tmp_path):
     th.join(10)
 
 
-@pytest.fixture
-def heading_server(tmp_path):
-    """The example suit with its heading stage, calibrated as the README does, replaying the
-    wrist-deviation take, where the forearm and hand sensors sit in a disturbed field (the
-    hand's heading has no evidence there; the forearm's comes from the elbow constraint)."""
+def _readme_calibrated_server(tmp_path, take: Path):
+    """The example suit with its heading stage, calibrated as the README does, replaying ``take``."""
     pytest.importorskip("uvicorn")
     from ergocap.pipeline import Pipeline
     from ergocap.service import ServiceSettings
@@ -102,9 +99,27 @@ def heading_server(tmp_path):
                 heading_trials=[t / "09_sEleCali", t / "10_sProCali"])
     p.calibration.save(tmp_path / "cal.json")
     settings = ServiceSettings(suit=EX / "suit.toml", calibration=tmp_path / "cal.json",
-                               source=f"replay:{t / '05_wDevCali'}@2?loop=1", token=TOKEN, port=_free_port())
+                               source=f"replay:{take}@2?loop=1", token=TOKEN, port=_free_port())
     srv, th = _serve(settings)
-    yield f"http://127.0.0.1:{settings.port}"
+    return f"http://127.0.0.1:{settings.port}", srv, th
+
+
+@pytest.fixture
+def heading_server(tmp_path):
+    """The wrist-deviation take, where the forearm and hand sensors sit in a disturbed field (the
+    hand's heading has no evidence there; the forearm's comes from the elbow constraint)."""
+    url, srv, th = _readme_calibrated_server(tmp_path, EX / "trials" / "05_wDevCali")
+    yield url
+    srv.should_exit = True
+    th.join(10)
+
+
+@pytest.fixture
+def gimbal_server(tmp_path, shared_data):
+    """The shoulder-abduction take 14 (real data): abduction to 80-90°, the ZXY shoulder's lock."""
+    url, srv, th = _readme_calibrated_server(
+        tmp_path, shared_data / "upperlimb_imu_optical" / "trials" / "14_shoulderAbduction")
+    yield url
     srv.should_exit = True
     th.join(10)
 
@@ -228,3 +243,18 @@ def test_dashboard_names_the_sensors_the_heading_stage_cannot_correct(heading_se
     assert not any(t.startswith("⚠ Right forearm:") for t in texts), texts
     assert not any("right_" in t.split(":")[0] for t in texts)  # the sensor in words
     assert (shots / "dashboard_heading.png").stat().st_size > 10_000
+
+
+def test_dashboard_flags_the_shoulder_near_its_gimbal_lock(gimbal_server, tmp_path):
+    """Issue 9: near 90° of abduction the shoulder's flexion and rotation are not robust; the
+    gauges say so (the flexion gauge shows the elevation the scorers read), the panel too."""
+    exe = _browser_ready()
+    shots = _shots(tmp_path)
+    res = _check(f"{gimbal_server}/dashboard/?token={TOKEN}", shots, exe, "gimbal")
+    flagged = {a: (title, val) for a, title, val in res["lock_gauges"]}
+    assert "right_shoulder_flexion" in flagged, flagged
+    title, val = flagged["right_shoulder_flexion"]
+    assert "gimbal lock" in title and "elevation" in title
+    assert 75 <= float(val.rstrip("°")) <= 105  # the elevation at ~90° of abduction, not the swinging flexion
+    assert any(t.startswith("⚠ Right shoulder:") and "gimbal lock" in t for t in res["sensor_warnings"]), res
+    assert (shots / "dashboard_gimbal.png").stat().st_size > 10_000

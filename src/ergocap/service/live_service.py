@@ -22,6 +22,7 @@ import numpy as np
 
 from ..errors import ConfigError, InputError
 from ..io.jsonable import finite_or_none, jsonable
+from ..kinematics.conditioning import DEFAULT_MARGIN_DEG, near_gimbal_lock
 from ..live.alerts import DEFAULT_RULES, Alert, AlertEngine, CallbackSink, Rule, load_rules
 from ..live.calibration import CalibrationSession
 from ..live.frames import FrameResult
@@ -296,7 +297,18 @@ class LiveService:
             "labels": labels_for([*p.angle_names, *self._score_keys()]),
             "task": str(self.spec.task.source) if self.spec.task is not None else None,
             "display_hz": self.settings.display_hz,
+            "gimbal_lock": self._gimbal_lock_model(),
         }
+
+    def _gimbal_lock_model(self) -> dict[str, Any]:
+        """Which angles the dashboard flags near a decomposition's lock, as the scorers read them
+        (:class:`ergocap.kinematics.conditioning.ScoringAngles`): each joint's middle angle, the
+        first angle the scorers replace by the elevation there, and the joint's ill-conditioned pair."""
+        names = list(self.pipeline.angle_names)
+        locks = near_gimbal_lock(names, np.zeros((1, len(names))))
+        return {"margin_deg": DEFAULT_MARGIN_DEG,
+                "joints": [{"joint": g.joint, "middle": g.middle, "outer": list(g.outer),
+                            "elevation": g.outer[0] if g.outer[0].endswith("_flexion") else None} for g in locks]}
 
     def _score_keys(self) -> list[str]:
         """Every score key the stages can write for this suit's arms (for their labels)."""

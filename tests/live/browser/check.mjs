@@ -5,7 +5,8 @@
 // the banner follows them, and sound says it is blocked until a click.
 // Usage: node check.mjs URL OUT_DIR [CHROMIUM] [MODE]   -> prints one JSON line of findings.
 //   MODE "single" (default): the replayed worker; "grid": several workers, one panel each;
-//   "heading": a worker whose heading stage reports sensors it cannot correct.
+//   "heading": a worker whose heading stage reports sensors it cannot correct;
+//   "gimbal": a worker whose shoulder passes its decomposition's gimbal lock.
 import { chromium } from "playwright-core";
 import { mkdirSync } from "node:fs";
 
@@ -33,6 +34,15 @@ try {
     await page.waitForTimeout(1500);
     result.sensor_warnings = await page.locator("article.worker .swarn li").allInnerTexts();
     await page.screenshot({ path: `${out}/dashboard_heading.png` });
+    result.ok = true;
+  } else if (mode === "gimbal") {
+    // a shoulder-abduction take: near 90° of abduction the gauges flag flexion and rotation
+    await page.waitForSelector("article.worker .gauge.lock", { timeout: 40000 });
+    // one read of the page (gauges and panel of the same frame): the lock comes and goes with each abduction
+    Object.assign(result, await page.evaluate(() => ({
+      lock_gauges: [...document.querySelectorAll("article.worker .gauge.lock")].map(e => [e.dataset.angle, e.title, e.querySelector(".val").textContent]),
+      sensor_warnings: [...document.querySelectorAll("article.worker .swarn li")].map(e => e.innerText) })));
+    await page.screenshot({ path: `${out}/dashboard_gimbal.png` });
     result.ok = true;
   } else if (mode === "grid") {
     await page.waitForFunction(() => document.querySelectorAll("article.worker").length >= 3, null, { timeout: 20000 });

@@ -309,10 +309,36 @@
       return `<div class="light" data-region="${k}" data-light="${r.light}" title="${r.why}"><i style="background:${LIGHT[r.light]}"></i><span>${r.label}</span><small>${r.light}</small></div>`;
     }).join("") || `<div class="light none">body regions: waiting for data</div>`;
   }
+  // Near a joint's gimbal lock (its middle angle within the margin of ±90°: the shoulder
+  // abducted to the horizontal) the decomposition's flexion and rotation are not robust. The
+  // gauges show what the scorers read there (ergocap.kinematics.conditioning.ScoringAngles):
+  // the flexion gauge the segment's elevation acos(cos f · cos m), both flagged, and the
+  // worker's panel says so while it lasts.
+  function scoringAngles(deg) {
+    const gl = state.model.gimbal_lock || { joints: [] }, names = state.model.angle_names;
+    const out = { deg: deg.slice(), flagged: {}, notes: [] };
+    for (const j of gl.joints) {
+      const m = deg[names.indexOf(j.middle)];
+      if (m === null || m === undefined || Math.abs(m) <= 90 - gl.margin_deg) continue;
+      const why = `${label(j.middle)} ${m.toFixed(0)}°, within ${gl.margin_deg}° of ±90°: the gimbal lock of the joint's decomposition`;
+      if (j.elevation) {
+        const i = names.indexOf(j.elevation), f = deg[i];
+        if (f !== null && f !== undefined) {
+          const r = Math.PI / 180;
+          out.deg[i] = Math.acos(Math.max(-1, Math.min(1, Math.cos(f * r) * Math.cos(m * r)))) / r;
+        }
+      }
+      for (const o of j.outer) out.flagged[o] = why + (o === j.elevation ? "; shown and scored as the elevation" : "; not a robust reading");
+      const pre = words(j.joint).toLowerCase() + " ", dof = n => label(n).toLowerCase().replace(pre, "");
+      out.notes.push(`${j.joint}: ${dof(j.middle)} within ${gl.margin_deg}° of ±90° (gimbal lock): ${j.outer.map(dof).join(" and ")} are not robust there`
+        + (j.elevation ? `; ${dof(j.elevation)} is shown and scored as the segment's elevation` : ""));
+    }
+    return out;
+  }
   // What the heading method could not correct (sensor, time span, reason): those sensors'
   // angles are gaps, and the worker's panel says why rather than leaving them blank.
-  function renderSensorWarnings(wk, d) {
-    const items = (d.heading_warnings || []).slice();
+  function renderSensorWarnings(wk, d, extra) {
+    const items = (d.heading_warnings || []).concat(extra || []);
     if (d.heading_error) items.unshift("heading: " + d.heading_error);
     const key = items.join("\n");
     if (key === wk.sensorWarnings) return;
@@ -380,17 +406,24 @@
         wk.lastPositions = d.positions;
       }
       drawSkeleton(wk);
+      let lockNotes = [];
       if (d.angles_deg) {
+        const shown = scoringAngles(d.angles_deg);
+        lockNotes = shown.notes;
         state.model.zones.forEach(z => {
           const i = state.model.angle_names.indexOf(z.angle);
-          updateGauge(wk.gauges[z.angle], z, d.angles_deg[i], d.exposure ? d.exposure[z.angle] : null);
+          updateGauge(wk.gauges[z.angle], z, shown.deg[i], d.exposure ? d.exposure[z.angle] : null);
+          const g = wk.gauges[z.angle];
+          const why = shown.flagged[z.angle];
+          g.classList.toggle("lock", !!why);
+          if (why) g.title = why; else g.removeAttribute("title");
         });
       }
       pushTrend(wk, d.t, d);
       drawTrend(wk);
       renderOcra(wk, d);
       renderScores(wk, d);
-      renderSensorWarnings(wk, d);
+      renderSensorWarnings(wk, d, lockNotes);
       const act = d.active_alerts || [];
       wk.el.classList.toggle("alerting", act.length > 0);
       $(".wal", wk.el).textContent = act.length ? "⚠ " + act.map(a => a.message).join(" · ") : "";
