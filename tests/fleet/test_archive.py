@@ -180,3 +180,67 @@ def test_record_and_serve_refuse_an_unknown_format(tmp_path):
     assert r.exit_code == 2 and "--record-format 'csv'" in r.stderr
     r = run(app, ["serve", "--suit", str(EX / "suit.toml"), "--source", "sim:1", "--ray-actors", "2"])
     assert r.exit_code == 2 and "go with --engine ray" in r.stderr
+
+
+def test_a_failed_conversion_is_kept_and_retried_not_hidden_by_a_later_success(tmp_path, monkeypatch):
+    """A part whose conversion fails stays an .ecr part (read as such) and stays reported until it
+    converts; the next part converting does not clear the report, and the retry archives it."""
+    import threading
+
+    import ergocap.live.recorder as recorder_mod
+
+    real = recorder_mod.convert_journal_part
+    calls: list[str] = []
+    failed, seen = threading.Event(), threading.Event()
+
+    def flaky(folder, part):
+        calls.append(os.path.basename(part))
+        if len(calls) == 1:
+            failed.set()
+            raise OSError(28, "No space left on device")
+        seen.wait(10)  # the archiver holds here until the test has looked at the report
+        return real(folder, part)
+
+    monkeypatch.setattr(recorder_mod, "convert_journal_part", flaky)
+    pk = _takes_packets()[:1500]
+    r = Recorder(tmp_path, archive="parquet", rotate_s=0.05, flush_s=0.01)
+    for i, p in enumerate(pk):
+        r.write_packet(p)
+        if i == 700:
+            assert failed.wait(10)  # a rotation closed part 0 and its conversion failed
+            time.sleep(0.05)
+            first = dict(r.archive_failures)
+            assert list(first) == ["part-000000.ecr"] and "No space left" in first["part-000000.ecr"]
+            assert "part-000000.ecr" in r.archive_error
+            assert (tmp_path / "part-000000.ecr").exists()  # the data is kept as the journal part
+            seen.set()
+    r.close()
+    # Before the next part was converted the failed one was tried again, and converted.
+    assert calls[0] == calls[1] == "part-000000.ecr" and len(calls) >= 3
+    assert r.archive_failures == {} and r.archive_error is None
+    assert not list(tmp_path.glob("part-*.ecr"))
+    _same(read_live_recording(tmp_path).packets, pk)
+
+
+def test_a_conversion_that_keeps_failing_stays_reported(tmp_path, monkeypatch):
+    import ergocap.live.recorder as recorder_mod
+
+    real = recorder_mod.convert_journal_part
+
+    def fails_on_part0(folder, part):
+        if os.path.basename(part) == "part-000000.ecr":
+            raise OSError(5, "Input/output error")
+        return real(folder, part)
+
+    monkeypatch.setattr(recorder_mod, "convert_journal_part", fails_on_part0)
+    pk = _takes_packets()[:1200]
+    with Recorder(tmp_path, archive="parquet", rotate_s=0.05, flush_s=0.01) as r:
+        for i, p in enumerate(pk):
+            r.write_packet(p)
+            if i % 400 == 399:
+                time.sleep(0.1)
+    assert r.archived_parts >= 2  # later parts converted...
+    assert list(r.archive_failures) == ["part-000000.ecr"]  # ...and the failure is still reported
+    assert r.archive_error.startswith("part-000000.ecr: OSError")
+    assert (tmp_path / "part-000000.ecr").exists()
+    _same(read_live_recording(tmp_path).packets, pk)  # journal part + archive: every packet

@@ -255,6 +255,11 @@ def test_live_calibration_over_http(tmp_path):
         snap = c.get("/api/workers/w1", headers=H).json()
         assert snap["frame"]["angles_deg"]["right_elbow_flexion"] is not None
         assert c.post(f"{w}/capture/yoga", headers=H).status_code == 422
+        svc.recorder.flush()
+        m = c.get("/metrics", headers=H).text
+        recorded = int(next(ln.split()[1] for ln in m.splitlines() if ln.startswith("ergocap_recorder_records_total ")))
+        assert recorded >= npose.n_samples + 2 * flex.n_samples  # every packet went to the journal
+        assert "ergocap_recorder_write_failing 0" in m
     assert (tmp_path / "rec" / "calibration_w1.json").exists()
 
 

@@ -12,7 +12,7 @@ from typing import Optional
 import typer
 
 from ..errors import ErgocapError
-from ._common import console, errors
+from ._common import console, errors, warn
 from ._common import fail as _fail
 from .main import app
 
@@ -186,6 +186,11 @@ def record(
                                  "dropped_unknown_sensor": st.dropped_unknown_sensor, "extra": st.extra})
         rec.close()
     console.print(f"{rec.packets} packets → {output} ({rec.bytes_written / 1e6:.1f} MB)")
+    for name, err in rec.archive_failures.items():  # the data is kept: the journal part stays readable
+        warn(f"{output / name}: not converted to the Parquet archive ({err}); kept as a journal part, "
+             "read like the archive (a later `record` in this folder tries again)")
+    if rec.error is not None:
+        warn(f"{output}: the last write failed ({rec.error}); records still queued at exit were lost")
 
 
 @app.command("export-recording")

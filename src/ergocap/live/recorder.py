@@ -81,9 +81,14 @@ class Recorder:
         if archive not in (None, "parquet"):
             raise ValueError(f"archive = {archive!r}: expected None or 'parquet'")
         self.archive = archive
-        #: Parts converted to the Parquet archive by this recorder, and the last conversion error.
+        #: Parts converted to the Parquet archive by this recorder.
         self.archived_parts = 0
-        self.archive_error: str | None = None
+        #: Parts whose conversion failed and has not succeeded since (name → error). Their
+        #: ``.ecr`` journal stays (read as such); each is tried again before the next part is
+        #: converted and at :meth:`close`, and leaves this map only once it converts — a later
+        #: part's success does not hide an earlier failure.
+        self.archive_failures: dict[str, str] = {}
+        self._archive_lock = threading.Lock()  # the archiver thread writes the map; anyone reads it
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
         self.rotate_s, self.flush_s, self.fsync_s = float(rotate_s), float(flush_s), float(fsync_s)
@@ -165,9 +170,28 @@ class Recorder:
         if closed is not None and self.archive is not None:
             self._to_convert.put(closed)
 
+    @property
+    def archive_error(self) -> str | None:
+        """The latest conversion failure still unresolved (``"part-….ecr: Error: …"``), or None."""
+        with self._archive_lock:
+            failures = list(self.archive_failures.items())
+        if not failures:
+            return None
+        name, err = failures[-1]
+        more = len(failures) - 1
+        return f"{name}: {err}" + (f" (and {more} more part{'s' if more > 1 else ''} not archived)" if more else "")
+
     def _archive_loop(self) -> None:
         while True:
             part = self._to_convert.get()
+            with self._archive_lock:
+                pending = list(self.archive_failures)
+            for name in pending:  # earlier failures first: the disk may be back
+                if (self.directory / name).exists():
+                    self._convert(self.directory / name)
+                else:  # converted or removed by someone else: nothing of it is left to archive here
+                    with self._archive_lock:
+                        self.archive_failures.pop(name, None)
             if part is None:
                 return
             self._convert(part)
@@ -176,10 +200,14 @@ class Recorder:
         """A closed part into the Parquet archive; on failure the ``.ecr`` part stays (and is read as such)."""
         try:
             convert_journal_part(self.directory, part)
-            self.archived_parts += 1
-            self.archive_error = None
         except Exception as e:  # noqa: BLE001 - the journal part keeps the data whatever went wrong
-            self.archive_error = f"{part.name}: {type(e).__name__}: {e}"
+            with self._archive_lock:
+                self.archive_failures.pop(part.name, None)  # re-insert: the map's last entry is the latest failure
+                self.archive_failures[part.name] = f"{type(e).__name__}: {e}"
+            return
+        self.archived_parts += 1
+        with self._archive_lock:
+            self.archive_failures.pop(part.name, None)
 
     # -- producer side ----------------------------------------------------------------
     #: Stream schemas remembered at most: a stream of packets that each name other sensors

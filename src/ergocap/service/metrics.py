@@ -126,6 +126,19 @@ def metrics_text(svc: Any) -> str:
         counter("ergocap_ft_samples_total", "F/T samples received.", fs.received)
         counter("ergocap_ft_dropped_total", "F/T datagrams dropped, by reason.",
                 {"oversize": fs.dropped_oversize, "malformed": fs.dropped_malformed, "unassigned": svc.ft_unassigned})
+    rec = svc.recorder
+    if rec is not None:
+        counter("ergocap_recorder_records_total", "Records the recorder handed to the kernel.", rec.records)
+        lines += ["# HELP ergocap_recorder_write_failing 1 while the recorder's last write failed (records kept "
+                  "queued and retried).", "# TYPE ergocap_recorder_write_failing gauge",
+                  f"ergocap_recorder_write_failing {int(rec.error is not None)}"]
+        if rec.archive is not None:
+            counter("ergocap_recorder_archived_parts_total", "Journal parts converted to the Parquet archive.",
+                    rec.archived_parts)
+            lines += ["# HELP ergocap_recorder_parts_not_archived Closed parts whose conversion failed and has not "
+                      "succeeded since (kept as .ecr journal parts, read as such).",
+                      "# TYPE ergocap_recorder_parts_not_archived gauge",
+                      f"ergocap_recorder_parts_not_archived {len(rec.archive_failures)}"]
     lines += ["# HELP ergocap_workers Workers seen.", "# TYPE ergocap_workers gauge",
               f"ergocap_workers {len(svc.pipeline.workers)}"]
     lines += svc.latency.prometheus("ergocap_frame_latency_seconds", "Packet arrival to scores computed.")
