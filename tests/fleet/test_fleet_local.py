@@ -165,3 +165,39 @@ def test_relative_paths_go_through_a_linked_folder_lexically(tmp_path, calibrati
         '[[workers]]\nname = "ana"\nrecording = "../takes/18_drinking"\n')
     m = load_manifest(d / "link" / "fleet.toml")
     assert m.workers[0].recording == d / "takes" / "18_drinking"
+
+
+def test_a_worker_with_muscles_equals_assess_with_muscles_byte_for_byte(tmp_path, calibration_file):
+    """``muscles = "myoarm"`` in the manifest is ``assess --muscles myoarm``: the same JSON, the muscle section."""
+    task = tmp_path / "task.toml"  # without the task's Borg rating, the force multiplier comes from the muscles
+    task.write_text((EX / "drinking_task.toml").read_text().replace("borg = 1.0", ""))
+    take = EX / "trials" / "18_drinking"
+    (tmp_path / "fleet.toml").write_text(
+        f'[defaults]\nsuit = "{EX / "suit.toml"}"\ncalibration = "{calibration_file}"\ntask = "{task}"\n'
+        f'muscles = "myoarm"\n[[workers]]\nname = "cup"\nrecording = "{take}"\n'
+        f'wrench = "{EX / "cup_wrench.csv"}"\nft_pose = "{EX / "cup_pose.toml"}"\n')
+    m = load_manifest(tmp_path / "fleet.toml")
+    assert m.workers[0].muscles == "myoarm"
+    res = assess_fleet(m, make_engine("local"), tmp_path / "out")
+    assert res.outcomes[0].ok, res.outcomes[0].error
+    alone = tmp_path / "alone.json"
+    r = subprocess.run(ERGOCAP + ["assess", str(take), "--suit", str(EX / "suit.toml"), "--calibration",
+                                  str(calibration_file), "--task", str(task), "--muscles", "myoarm",
+                                  "--wrench", str(EX / "cup_wrench.csv"), "--ft-pose", str(EX / "cup_pose.toml"),
+                                  "-o", str(tmp_path / "alone.html"), "--json", str(alone)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "out" / "cup.json").read_bytes() == alone.read_bytes()
+    s = json.loads(alone.read_text())
+    assert s["ocra"]["right"]["sources"]["force_multiplier"].startswith("recording: muscle activity (MyoArm")
+    assert "Force multiplier from muscle activity" in (tmp_path / "out" / "cup.html").read_text()
+
+
+def test_a_muscle_model_that_is_neither_known_nor_osim_names_the_field(tmp_path, calibration_file):
+    bad = tmp_path / "arm.xml"
+    bad.write_text("<mujoco/>")
+    (tmp_path / "fleet.toml").write_text(
+        f'[defaults]\nsuit = "{EX / "suit.toml"}"\ncalibration = "{calibration_file}"\n'
+        f'task = "{EX / "drinking_task.toml"}"\n[[workers]]\nname = "a"\nrecording = "{EX / "trials" / "18_drinking"}"\n'
+        f'muscles = "arm.xml"\n')
+    with pytest.raises(ConfigError, match=r"workers\[0\]\.muscles: 'arm.xml': expected 'myoarm' or an OpenSim model"):
+        load_manifest(tmp_path / "fleet.toml")

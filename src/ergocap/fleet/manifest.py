@@ -15,6 +15,7 @@ A TOML file; relative paths are taken from the manifest's folder, lexically as a
     wrench = "anna_wrench.csv"        # hand F/T recording: force multiplier from joint torques
     ft_pose = "ft_pose.toml"          # pose of the F/T sensor on the hand (with wrench)
     torque_limits = "limits.toml"     # joint-torque limits (default EN 1005-3)
+    muscles = "myoarm"                # force multiplier from muscle activity (or a model .osim), as assess --muscles
 
     [[archives]]                      # a Parquet shift archive (serve/record --record-format parquet)
     path = "shift-archive"
@@ -49,9 +50,11 @@ __all__ = ["FleetManifest", "WorkerSpec", "ArchiveSource", "load_manifest", "man
 RESERVED_NAMES = frozenset({"index", "fleet"})
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,127}$")
 _FILES = ("suit", "calibration", "task", "wrench", "ft_pose", "torque_limits")
-_WORKER_KEYS = ("name", "recording") + _FILES
-_ARCHIVE_KEYS = ("path", "workers", "date", "hours", "suit", "calibration", "task", "torque_limits")
-_DEFAULT_KEYS = ("suit", "calibration", "task", "torque_limits")
+_WORKER_KEYS = ("name", "recording", "muscles") + _FILES
+_ARCHIVE_KEYS = ("path", "workers", "date", "hours", "suit", "calibration", "task", "torque_limits", "muscles")
+_DEFAULT_KEYS = ("suit", "calibration", "task", "torque_limits", "muscles")
+#: Muscle models ``assess --muscles`` takes by name; anything else is a path to an OpenSim model.
+_MUSCLE_MODELS = ("myoarm",)
 _REQUIRED = ("suit", "calibration", "task")
 
 
@@ -90,6 +93,8 @@ class WorkerSpec:
     archive : ArchiveSource or None
     suit, calibration, task : Path
     wrench, ft_pose, torque_limits : Path or None
+    muscles : str, Path or None
+        ``"myoarm"`` or an OpenSim model: the force multiplier from muscle activity (``assess --muscles``).
     """
 
     name: str
@@ -101,6 +106,7 @@ class WorkerSpec:
     ft_pose: Path | None = None
     torque_limits: Path | None = None
     archive: ArchiveSource | None = None
+    muscles: str | Path | None = None
 
     @property
     def trial(self) -> str:
@@ -183,6 +189,18 @@ def manifest_from_dict(d: dict[str, Any], base: str | Path = ".", source: str = 
             raise ConfigError(f"{where}.ft_pose ({label}): an F/T pose needs a wrench recording (wrench = ...)")
         return out
 
+    def muscles_of(entry: dict[str, Any], where: str) -> str | Path | None:
+        v = entry.get("muscles", defaults.get("muscles"))
+        if v is None:
+            return None
+        src = f"{where}.muscles" if "muscles" in entry else f"{source}: [defaults].muscles"
+        if isinstance(v, str) and v in _MUSCLE_MODELS:
+            return v
+        m = path_of(v, src)
+        if m.suffix.lower() != ".osim":
+            raise ConfigError(f"{src}: {v!r}: expected {' or '.join(map(repr, _MUSCLE_MODELS))} or an OpenSim model (.osim)")
+        return m
+
     workers: list[WorkerSpec] = []
     seen: dict[str, str] = {}
 
@@ -211,7 +229,7 @@ def manifest_from_dict(d: dict[str, Any], base: str | Path = ".", source: str = 
         rec = path_of(e["recording"], f"{where}.recording")
         f = files(e, where, name)
         add(WorkerSpec(name, rec, f["suit"], f["calibration"], f["task"], f["wrench"], f["ft_pose"],  # type: ignore[arg-type]
-                       f["torque_limits"]), where)
+                       f["torque_limits"], muscles=muscles_of(e, where)), where)
 
     archives = d.get("archives", [])
     if not isinstance(archives, list):
@@ -258,7 +276,7 @@ def manifest_from_dict(d: dict[str, Any], base: str | Path = ".", source: str = 
             if cal is None:
                 raise ConfigError(f"{where} ({label}): no 'calibration' and no calibration_{w}.json in {folder}")
             add(WorkerSpec(w, None, f["suit"], cal, f["task"], None, None, f["torque_limits"],  # type: ignore[arg-type]
-                           archive=ArchiveSource(folder, w, date, hours)), label)
+                           archive=ArchiveSource(folder, w, date, hours), muscles=muscles_of(a, where)), label)
     if not workers:
         raise ConfigError(f"{source}: no [[workers]] and no [[archives]]: nothing to assess")
     return FleetManifest(Path(source) if source != "<manifest>" else None, workers)

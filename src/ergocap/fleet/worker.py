@@ -131,13 +131,18 @@ def assess_worker(spec: WorkerSpec, *partitions: list[tuple[int, int, Any]]) -> 
             rec = read_archive_trial(a.path, a.worker, a.date, a.hours, packets=packets)
         else:
             rec = p.read(spec.recording)
-        ass = p.assess(rec, spec.wrench, None, spec.torque_limits, trial=spec.trial)
+        ass = p.assess(rec, spec.wrench, None, spec.torque_limits, trial=spec.trial, muscles=spec.muscles)
         if ass.torques is not None:
             out.warnings.extend(f"note: {n}" for n in ass.torques.get("notes", []) or [])
         out.summary_json = summary_json(ass)
+        extra: tuple[str, ...] = ()
+        if ass.muscles:  # as assess --muscles: the muscle section in the report
+            from ..muscles.report import muscles_html
+
+            extra = (muscles_html(ass.muscles),)
         with tempfile.TemporaryDirectory(prefix="ergocap-fleet-") as tmp:
             html = Path(tmp) / "report.html"
-            write_html(ass, html)
+            write_html(ass, html, extra)
             out.report_html = html.read_text(encoding="utf-8")
         import json
 
