@@ -179,12 +179,18 @@ def preload() -> bool:
 
 
 _PLANS: dict[tuple[Any, ...], tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]] = {}
+_BY_ID: dict[tuple[Any, ...], tuple[Any, Any, tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]]] = {}
 
 
 def _plan(slots: Sequence[str], names: Sequence[str], configs: Sequence[Any], params: Callable[[Any], list[float]]
           ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
     """Column of each slot per config's side (-1: absent, scored from the assumed value), the
     assumed values and the configs' parameters; cached per (names, configs)."""
+    # By identity first (the live path passes the same names and configs tuples every tick;
+    # the objects are kept with the plan, so an id is never reused), then by value.
+    fast = _BY_ID.get((slots, id(names), id(configs)))
+    if fast is not None and fast[0] is names and fast[1] is configs:
+        return fast[2]
     key = (slots, tuple(names), tuple(configs))
     hit = _PLANS.get(key)
     if hit is None:
@@ -195,6 +201,8 @@ def _plan(slots: Sequence[str], names: Sequence[str], configs: Sequence[Any], pa
         hit = (cols, assumed, prm)
         if len(_PLANS) < 256:
             _PLANS[key] = hit
+    if len(_BY_ID) < 256:
+        _BY_ID[(slots, id(names), id(configs))] = (names, configs, hit)
     return hit
 
 

@@ -1,5 +1,10 @@
 """Running RULA and REBA scores: the batch scorers on each tick's frames, per side.
 
+With numba (extra ``fast``, loaded by ``serve``) the grand scores of every side of every
+frame of a tick come from one call of the compiled scorers (:mod:`ergocap.ergonomics._compiled`,
+equal to the array form); with ``collect`` (``assess --live``) or without numba, from the
+array scorers, one call per side.
+
 Per frame: ``scores["rula:right"]``, ``scores["rula:left"]`` (each side's score, NaN when a
 gap leaves it unscored) and ``scores["rula"]``, the worst side — exactly the per-side
 arrays of the batch assessment (:func:`ergocap.ergonomics.assess`) and their maximum.
@@ -13,6 +18,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
+
+from ..ergonomics import _compiled as _scorers
 
 __all__ = ["IndexScoreStage", "default_score_stages"]
 
@@ -90,9 +97,7 @@ class IndexScoreStage:
         if self.sides_kernel is None or self.collect:
             return False
         if self.compiled is None:
-            from ..ergonomics import _compiled
-
-            return _compiled.loaded()
+            return _scorers.loaded()
         return self.compiled
 
     def __call__(self, workers: Sequence[Any], frames: Sequence[Any], angles_rad: Array,
@@ -210,7 +215,6 @@ def _concat(results: Sequence[Any]) -> Any:
 
 def default_score_stages(collect: bool = False) -> list[IndexScoreStage]:
     """RULA and REBA stages over :mod:`ergocap.ergonomics`'s batch scorers."""
-    from ..ergonomics import _compiled
     from ..ergonomics.reba import RebaConfig, reba_scores
     from ..ergonomics.rula import RulaConfig, rula_scores
 
@@ -220,14 +224,22 @@ def default_score_stages(collect: bool = False) -> list[IndexScoreStage]:
     def _reba(a: Array, names: Sequence[str], side: str) -> Any:
         return reba_scores(a, names, RebaConfig(side=side))
 
-    configs = {"rula": {s: RulaConfig(side=s) for s in ("right", "left")},
-               "reba": {s: RebaConfig(side=s) for s in ("right", "left")}}
+    # One tuple of configs per set of sides, the same object every tick (the kernel's plan
+    # is cached by identity).
+    plans: dict[tuple[str, Sequence[str]], tuple[Any, ...]] = {}
+
+    def _configs(method: str, sides: Sequence[str]) -> tuple[Any, ...]:
+        key = (method, tuple(sides))
+        c = plans.get(key)
+        if c is None:
+            c = plans[key] = tuple((RulaConfig if method == "rula" else RebaConfig)(side=s) for s in sides)
+        return c
 
     def _rula_sides(a: Array, names: Sequence[str], sides: Sequence[str]) -> Any:
-        return _compiled.rula_sides(a, names, [configs["rula"][s] for s in sides])
+        return _scorers.rula_sides(a, names, _configs("rula", sides))
 
     def _reba_sides(a: Array, names: Sequence[str], sides: Sequence[str]) -> Any:
-        return _compiled.reba_sides(a, names, [configs["reba"][s] for s in sides])
+        return _scorers.reba_sides(a, names, _configs("reba", sides))
 
     return [IndexScoreStage("rula", _rula, 7, 5, collect, _rula_sides),
             IndexScoreStage("reba", _reba, 15, 8, collect, _reba_sides)]
