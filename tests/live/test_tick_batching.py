@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 import ergocap.live.engine as engine_module
+import ergocap.live.scores as scores_module
 from ergocap.body.model import FULL_SUIT
 from ergocap.ergonomics import _compiled as scorers_compiled
 from ergocap.kinematics.motion import solve
@@ -110,7 +111,11 @@ def test_one_pass_per_tick_gives_exactly_the_per_suit_results(tmp_path, monkeypa
     monkeypatch.setattr(engine_module, "solve", functools.partial(solve, compiled=compiled))
     if compiled:
         assert scorers_compiled.preload()
+    # The batched pass keeps its score bookkeeping as arrays, the one-suit passes in plain
+    # Python (what a tick of a few frames does): the two forms must agree too.
+    monkeypatch.setattr(scores_module, "_FEW", 0)
     tick, tf, tick_passes = _run(tmp_path, False, ticks, compiled)
+    monkeypatch.setattr(scores_module, "_FEW", 4)
     single, sf, single_passes = _run(tmp_path, True, ticks, compiled)
     # The batched service really ran all suits in one pass per tick, the other one per suit.
     assert tick_passes <= ticks + LATE[2] + 1 < single_passes

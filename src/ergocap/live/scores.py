@@ -14,6 +14,7 @@ scored frames at or above ``high``) and ``<name>_uncovered_s``, over the worst s
 
 from __future__ import annotations
 
+import math
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -24,6 +25,10 @@ from ..ergonomics import _compiled as _scorers
 __all__ = ["IndexScoreStage", "default_score_stages"]
 
 Array = NDArray[np.float64]
+
+#: Ticks of at most this many frames keep their score bookkeeping in plain Python (one or a
+#: few suits: cheaper than the array form's fixed dozen numpy calls; the same numbers).
+_FEW = 4
 
 
 class IndexScoreStage:
@@ -110,13 +115,18 @@ class IndexScoreStage:
             res = self.per_side(angles_rad, names)
             score = np.stack([r.score for r in res.values()])
             valid = np.stack([r.valid for r in res.values()])
+        keys = (self.name, *(self._side_key(side) for side in sides))
+        if len(frames) <= _FEW:
+            self._few(workers, frames, score.tolist(), valid.tolist(), keys)
+            if self.collect:
+                self._keep(workers, frames, res)
+            return
         # Per side, NaN where unscored; the worst side (NaN when a side is unscored, _worst).
         per = np.where(valid, score.astype(float), np.nan)
         worst = per[0]
         for v in per[1:]:
             worst = np.maximum(worst, v)
         # The frames' scores: one dict update per frame from one tolist of the whole tick.
-        keys = (self.name, *(self._side_key(side) for side in sides))
         table = np.vstack((worst[None], per)).T.tolist()
         for f, row in zip(frames, table):
             f.scores.update(zip(keys, row))
@@ -131,6 +141,31 @@ class IndexScoreStage:
         if self.collect:
             self._keep(workers, frames, res)
         self._publish(list(touched.values()), np.fromiter(touched, dtype=np.int64, count=len(touched)))
+
+    def _few(self, workers: Sequence[Any], frames: Sequence[Any], score: list[list[int]], valid: list[list[bool]],
+             keys: tuple[str, ...]) -> None:
+        """:meth:`__call__`'s bookkeeping for a tick of a few frames (one suit) in plain Python:
+        the same scores and running figures as the array form, without its dozen numpy calls."""
+        nan = math.nan
+        touched: dict[int, Any] = {}
+        for j, (w, f) in enumerate(zip(workers, frames)):
+            vals = [float(sc[j]) if ok[j] else nan for sc, ok in zip(score, valid)]
+            scored = all(ok[j] for ok in valid)
+            worst = max(vals) if scored else nan  # as np.maximum over the sides: NaN if one is unscored
+            f.scores.update(zip(keys, (worst, *vals)))
+            r = self._row(w)
+            self._hist[r, int(worst) if scored else 0] += 1
+            touched[r] = w
+        k_unc = self._keys[3]
+        keys3 = self._keys[:3]
+        for r, w in touched.items():
+            row = self._hist[r].tolist()
+            n = sum(row[1:])
+            run = w.scores_running
+            if n:
+                mx = max(i for i, c in enumerate(row) if i and c)
+                run.update(zip(keys3, (float(mx), sum(i * c for i, c in enumerate(row)) / n, sum(row[self.high:]) / n)))
+            run[k_unc] = row[0] / (w.rate_hz or nan)
 
     def _row(self, w: Any) -> int:
         """The worker's row of the histogram matrix (a new, empty one after a restart:
