@@ -131,12 +131,10 @@ class IndexScoreStage:
         for f, row in zip(frames, table):
             f.scores.update(zip(keys, row))
         # Running figures: every worker's score histogram is a row of one matrix, counted
-        # with one bincount per tick; the figures of the tick's workers from their rows.
+        # with one unbuffered add per tick; the figures of the tick's workers from their rows.
         rows = np.fromiter((self._row(w) for w in workers), dtype=np.int64, count=len(workers))
         cols = np.where(valid.all(axis=0), score.max(axis=0), 0).astype(np.int64)
-        hist = self._hist
-        width = hist.shape[1]
-        hist += np.bincount(rows * width + cols, minlength=hist.size).reshape(hist.shape)
+        np.add.at(self._hist, (rows, cols), 1)  # O(frames), however many rows restarts have made
         touched = dict(zip(rows.tolist(), workers))
         if self.collect:
             self._keep(workers, frames, res)
