@@ -18,7 +18,7 @@ SRC = Path(__file__).resolve().parents[2] / "src" / "ergocap"
 
 #: Layers, bottom first: a module may import its own layer and those before it.
 LAYERS: list[set[str]] = [
-    {"errors", "frames", "segments", "data"},
+    {"errors", "frames", "segments", "data", "_lazy"},  # _lazy: package names imported on first use (PEP 562)
     {"rotations"},
     {"io"},
     {"body", "imu_calibration", "fusion", "heading"},

@@ -166,21 +166,25 @@ def parse_trial_spec(spec: str, allowed: tuple[str, ...], option: str) -> tuple[
 def write_angles(kin: Any, body: Any, output: Path, positions: Optional[Path] = None, bvh: Optional[Path] = None,
                  mot: Optional[Path] = None, plot: Optional[Path] = None, title: str = "") -> None:
     """Write a kinematics result as the ``kinematics`` command does (CSV/Parquet angles and extras)."""
-    from ..export.skeleton import write_skeleton_bvh  # the one BVH writer (ergocap export --bvh too)
-    from ..io import write_mot, write_table_parquet
-    from ..io.table import write_table_csv
+    from ..io.table import write_table_csv  # each writer imported when its output is asked for
 
     table = kin.angles_table_deg()
     output.parent.mkdir(parents=True, exist_ok=True)
     if output.suffix == ".parquet":
+        from ..io.parquet import write_table_parquet
+
         write_table_parquet(output, table)
     else:
         write_table_csv(output, table)
     if positions is not None:
         write_table_csv(positions, kin.positions_table())
     if mot is not None:
+        from ..io.opensim_sto import write_mot
+
         write_mot(mot, kin.time_s, {k[:-4]: v for k, v in table.items() if k != "time_s"})
     if bvh is not None:
+        from ..export.skeleton import write_skeleton_bvh  # the one BVH writer (ergocap export --bvh too)
+
         write_skeleton_bvh(bvh, body, kin.segments, kin.time_s, kin.q_VCS_BCS)
     if plot is not None:
         from .plots import plot_angles

@@ -64,11 +64,31 @@ def only_invoked(argv: list[str]) -> Iterator[None]:
         app.registered_commands, app.registered_groups = saved
 
 
+#: The environment variables OpenBLAS (numpy's and scipy's BLAS) takes its thread count from, in its order.
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")
+
+
+def one_blas_thread(environ: dict[str, str]) -> None:
+    """Run numpy's BLAS on one thread in this process (and its children) unless the user chose a count.
+
+    OpenBLAS starts one worker thread per further core when numpy is imported, and the
+    workers spin before they sleep: 0.06-0.09 CPU s per command on this project's 2-core
+    machine (``docs/performance.md``), for nothing — ergocap's products are 3×3 and 4×4
+    per frame, which OpenBLAS runs on the calling thread anyway. A count the user set
+    (any of :data:`BLAS_THREAD_VARIABLES`) is left as it is; worker processes (``fleet``)
+    inherit the choice, as Ray's workers get ``OMP_NUM_THREADS=1`` from Ray.
+    """
+    if not any(k in environ for k in BLAS_THREAD_VARIABLES):
+        environ["OPENBLAS_NUM_THREADS"] = "1"
+
+
 def main() -> None:  # pragma: no cover - entry point
     """The console script: the app, with any expected error that escaped a command made one line."""
+    import os
     import sys
 
     from ._common import errors
 
+    one_blas_thread(os.environ)  # before the command imports numpy
     with errors(), only_invoked(sys.argv[1:]):
         app()

@@ -12,22 +12,43 @@ Entry points
 
 Modules: ``ocra_tables`` (versioned tables with sources and confidence tags), ``ocra``,
 ``task``, ``rula``, ``reba``, ``niosh``, ``en1005_3``, ``assessment``, ``report``.
+
+Each name is imported from its module on first use (:mod:`ergocap._lazy`): a task file or one scorer
+does not import every method and the report.
 """
 
-from .assessment import MAX_GAP_SHARE, Assessment, assess, assessment_from_stages
-from .en1005_3 import fb_n, joint_torque_limits
-from .niosh import LiftingTask, lifting_index, load_lifting_tasks
-from .ocra import ForceExposure, LimbOcra, PostureConfig, PostureExposure, PostureResult, compute_ocra, ocra_checklist
-from .ocra_tables import TABLES, get_tables
-from .reba import RebaConfig, RebaResult, reba_scores
-from .report import summary_json, write_html
-from .rula import RulaConfig, RulaResult, rula_scores
-from .task import TaskFile, load_task, task_from_dict
+from typing import TYPE_CHECKING
 
-__all__ = [
-    "MAX_GAP_SHARE", "Assessment", "assess", "assessment_from_stages", "fb_n", "joint_torque_limits", "LiftingTask",
-    "lifting_index", "load_lifting_tasks", "ForceExposure", "LimbOcra", "PostureConfig", "PostureExposure",
-    "PostureResult", "compute_ocra", "ocra_checklist", "TABLES", "get_tables", "RebaConfig", "RebaResult",
-    "reba_scores", "summary_json", "write_html", "RulaConfig", "RulaResult", "rula_scores", "TaskFile", "load_task",
-    "task_from_dict",
-]
+from .._lazy import lazy_exports
+
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    ".assessment": ("MAX_GAP_SHARE", "Assessment", "assess", "assessment_from_stages"),
+    ".en1005_3": ("fb_n", "joint_torque_limits"),
+    ".niosh": ("LiftingTask", "lifting_index", "load_lifting_tasks"),
+    ".ocra": ("ForceExposure", "LimbOcra", "PostureConfig", "PostureExposure", "PostureResult", "compute_ocra",
+              "ocra_checklist"),
+    ".ocra_tables": ("TABLES", "get_tables"),
+    ".reba": ("RebaConfig", "RebaResult", "reba_scores"),
+    ".report": ("summary_json", "write_html"),
+    ".rula": ("RulaConfig", "RulaResult", "rula_scores"),
+    ".task": ("TaskFile", "load_task", "task_from_dict"),
+})
+
+if TYPE_CHECKING:  # the same names, for type checkers and tests/architecture
+    from .assessment import MAX_GAP_SHARE, Assessment, assess, assessment_from_stages
+    from .en1005_3 import fb_n, joint_torque_limits
+    from .niosh import LiftingTask, lifting_index, load_lifting_tasks
+    from .ocra import (
+        ForceExposure,
+        LimbOcra,
+        PostureConfig,
+        PostureExposure,
+        PostureResult,
+        compute_ocra,
+        ocra_checklist,
+    )
+    from .ocra_tables import TABLES, get_tables
+    from .reba import RebaConfig, RebaResult, reba_scores
+    from .report import summary_json, write_html
+    from .rula import RulaConfig, RulaResult, rula_scores
+    from .task import TaskFile, load_task, task_from_dict

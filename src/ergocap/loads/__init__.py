@@ -9,21 +9,45 @@ Public API
   over the whole take; the live pipeline calls it frame by frame);
 - :data:`JOINT_AXES`: what each named axis means;
 - F/T input: :func:`read_wrench_csv`, :func:`read_ft_pose`, :func:`resample_wrench`.
+
+Each name is imported from its module on first use (:mod:`ergocap._lazy`): ``LoadsConfig`` alone does not
+import the solver and the F/T readers.
 """
 
-from .newton_euler import (
-    GRAVITY_M_S2, JOINT_AXES, LoadsConfig, LoadsModel, LoadsResult, build_loads_model, com_positions, compute_loads,
-    default_ft_pose, loads_for_trial, solve,
-)
-from .stream import POLYORDER, LoadsRows, LoadsStream, savgol_window
-from .wrench import (
-    WRENCH_COLUMNS, FtPose, HandMount, WrenchSeries, read_ft_pose, read_wrench_csv, resample_wrench, write_wrench_csv,
-)
+from typing import TYPE_CHECKING
 
-__all__ = [
-    "GRAVITY_M_S2", "JOINT_AXES", "LoadsConfig", "LoadsModel", "LoadsResult", "build_loads_model", "com_positions",
-    "compute_loads", "default_ft_pose", "loads_for_trial", "solve", "POLYORDER", "LoadsRows", "LoadsStream",
-    "savgol_window",
-    "WRENCH_COLUMNS", "FtPose", "HandMount", "WrenchSeries", "read_ft_pose", "read_wrench_csv", "resample_wrench",
-    "write_wrench_csv",
-]
+from .._lazy import lazy_exports
+
+__all__, __getattr__, __dir__ = lazy_exports(__name__, {
+    ".config": ("GRAVITY_M_S2", "LoadsConfig"),
+    ".newton_euler": ("JOINT_AXES", "LoadsModel", "LoadsResult", "build_loads_model",
+                      "com_positions", "compute_loads", "default_ft_pose", "loads_for_trial", "solve"),
+    ".stream": ("POLYORDER", "LoadsRows", "LoadsStream", "savgol_window"),
+    ".wrench": ("WRENCH_COLUMNS", "FtPose", "HandMount", "WrenchSeries", "read_ft_pose", "read_wrench_csv",
+                "resample_wrench", "write_wrench_csv"),
+})
+
+if TYPE_CHECKING:  # the same names, for type checkers and tests/architecture
+    from .config import GRAVITY_M_S2, LoadsConfig
+    from .newton_euler import (
+        JOINT_AXES,
+        LoadsModel,
+        LoadsResult,
+        build_loads_model,
+        com_positions,
+        compute_loads,
+        default_ft_pose,
+        loads_for_trial,
+        solve,
+    )
+    from .stream import POLYORDER, LoadsRows, LoadsStream, savgol_window
+    from .wrench import (
+        WRENCH_COLUMNS,
+        FtPose,
+        HandMount,
+        WrenchSeries,
+        read_ft_pose,
+        read_wrench_csv,
+        resample_wrench,
+        write_wrench_csv,
+    )

@@ -43,6 +43,7 @@ from ..body.model import SEGMENTS, BodyModel
 from ..errors import ConfigError
 from ..io.recording import InputError, Recording
 from ..rotations import as_matrix, conjugate, rotate
+from .config import GRAVITY_M_S2, LoadsConfig
 from .stream import LoadsStream, savgol_window
 from .wrench import FtPose, HandMount, Resampled, WrenchSeries, resample_wrench
 
@@ -50,8 +51,6 @@ __all__ = ["JOINT_AXES", "GRAVITY_M_S2", "LoadsConfig", "LoadsModel", "LoadsResu
            "external_model", "compute_loads", "loads_for_trial", "default_ft_pose", "com_positions"]
 
 Array = NDArray[np.float64]
-
-GRAVITY_M_S2 = 9.81
 
 #: Named axes of each joint moment, as unit vectors in the distal segment's BCS for the
 #: **right** side (left: mirrored through the sagittal plane, ``(-x, y, -z)``). The sign
@@ -69,39 +68,6 @@ JOINT_AXES: dict[str, tuple[tuple[str, tuple[float, float, float]], ...]] = {
 _JOINT_OF_KIND = {"hand": "wrist", "forearm": "elbow", "upper_arm": "shoulder", "shoulder": "sternoclavicular"}
 _CHAIN = ("hand", "forearm", "upper_arm", "shoulder")  # distal → proximal
 _MIRROR_AXIAL = np.array([-1.0, 1.0, -1.0])  # an axial vector reflected through the sagittal plane
-
-
-@dataclass(frozen=True)
-class LoadsConfig:
-    """Settings of the loads stage.
-
-    Attributes
-    ----------
-    mass_kg : float
-        Body mass.
-    inertia_model : str
-        ``"winter"`` (thesis), ``"deleva_male"`` or ``"deleva_female"``.
-    cutoff_hz : float
-        Smoothing of the differentiated signals: a quintic Savitzky-Golay filter whose
-        window is chosen for this -3 dB frequency (:func:`savgol_window`). 6 Hz is the
-        usual choice for upper-limb kinematics.
-    angular_velocity : {"auto", "gyroscope", "orientation"}
-        ``auto`` uses the gyroscopes when the recording has them, otherwise the
-        differentiated orientations.
-    gravity_m_s2 : float
-    """
-
-    mass_kg: float = 75.0
-    inertia_model: str = "winter"
-    cutoff_hz: float = 6.0
-    angular_velocity: str = "auto"
-    gravity_m_s2: float = GRAVITY_M_S2
-
-    def __post_init__(self) -> None:
-        if self.angular_velocity not in ("auto", "gyroscope", "orientation"):
-            raise ValueError(f"angular_velocity = {self.angular_velocity!r}: expected auto, gyroscope or orientation")
-        if not self.cutoff_hz > 0:
-            raise ValueError(f"cutoff_hz = {self.cutoff_hz}: expected a positive frequency")
 
 
 @dataclass(frozen=True)

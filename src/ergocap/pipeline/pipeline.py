@@ -19,17 +19,22 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
 from ..body.model import BodyModel, build_body_model
-from ..calibration import MOVEMENTS, POSES, BodyCalibration, calibrate
+from ..calibration.artifact import BodyCalibration
 from ..calibration.domain import STAGE_METHODS, HeadingSpec, heading_method, prepare, suit_heading
 from ..errors import ConfigError, InputError, UsageError
-from ..io import read_trial
 from ..io.recording import Recording
 from ..io.suit import Suit, load_suit
-from ..kinematics import KinematicsResult, compute_kinematics
-from ..loads import FtPose, LoadsConfig, LoadsResult, WrenchSeries, compute_loads, read_ft_pose, read_wrench_csv
+from ..io.trial import read_trial
+from ..kinematics.motion import KinematicsResult, compute_kinematics
+from ..loads.config import LoadsConfig
+
+if TYPE_CHECKING:  # imported where used: a command that computes no loads does not import the solver
+    from ..live.config import LiveConfig
+    from ..loads.newton_euler import LoadsResult
+    from ..loads.wrench import FtPose, WrenchSeries
 
 __all__ = ["Pipeline", "DEFAULT_HEIGHT_M", "DEFAULT_MASS_KG", "heading_notes", "kinematics_notes"]
 
@@ -42,8 +47,9 @@ DEFAULT_MASS_KG = 75.0
 class _LiveConfigOrDefault:
     """The ``live_config`` field: the one given, else the default :class:`~ergocap.live.LiveConfig`, made on first use.
 
-    Importing ``ergocap.live`` (the whole live engine and, through it, every ergonomic
-    scorer: 0.05-0.07 CPU s) is paid by the commands that use the live configuration,
+    The default configuration's posture zones come from the OCRA tables
+    (``ergocap.live.exposure`` builds ``DEFAULT_ZONES`` from ``ergocap.ergonomics.ocra_tables``
+    when imported): ~0.01 CPU s, paid by the commands that use the live configuration,
     not by every batch command that builds a pipeline.
     """
 
@@ -122,7 +128,7 @@ class Pipeline:
     @classmethod
     def create(cls, suit: Suit, calibration: BodyCalibration | None = None, *, height_m: float | None = None,
                body_model: str | None = None, mass_kg: float | None = None, loads_config: LoadsConfig | None = None,
-               ft_pose: FtPose | None = None, task: Any = None, live_config: Any = None) -> "Pipeline":
+               ft_pose: FtPose | None = None, task: Any = None, live_config: LiveConfig | None = None) -> "Pipeline":
         """Bind a suit (and a calibration) with every default decided here.
 
         Parameters
@@ -197,9 +203,13 @@ class Pipeline:
             from ..live.config import LiveConfig
 
             live = LiveConfig.load(live_config)
+        pose = None
+        if ft_pose is not None:
+            from ..loads.wrench import read_ft_pose
+
+            pose = read_ft_pose(ft_pose)
         return cls.create(s, cal, height_m=height_m, body_model=body_model, mass_kg=mass_kg, loads_config=loads_config,
-                          ft_pose=read_ft_pose(ft_pose) if ft_pose is not None else None, task=task_file,
-                          live_config=live)
+                          ft_pose=pose, task=task_file, live_config=live)
 
     def _need_calibration(self, what: str) -> BodyCalibration:
         if self.calibration is None:
@@ -264,6 +274,8 @@ class Pipeline:
             Its ``domain`` holds the heading method with the session's prior, which every
             later take of the session starts from.
         """
+        from ..calibration.sensor_to_segment import MOVEMENTS, POSES, calibrate
+
         if not static:
             raise UsageError("a body calibration needs at least one static pose (npose, tpose or cpose)")
         bad = [k for k in static if k not in POSES] + [k for k in (functional or {}) if k not in MOVEMENTS]
@@ -315,6 +327,9 @@ class Pipeline:
     def loads(self, recording: Recording | str | Path, wrench: WrenchSeries | str | Path | None = None,
               kinematics: KinematicsResult | None = None) -> LoadsResult:
         """Upper-limb joint moments (Newton-Euler) with an optional hand F/T recording."""
+        from ..loads.newton_euler import compute_loads
+        from ..loads.wrench import read_wrench_csv
+
         cal = self._need_calibration("joint loads")
         rec = recording if isinstance(recording, Recording) else self.read(recording)
         if kinematics is None:
