@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import random
 import signal
 import time
 from pathlib import Path
@@ -42,6 +41,8 @@ def simulate_suit(
     injectors = [FaultInjector(sim, spec) for _ in range(workers)]
     for i, inj in enumerate(injectors):
         inj._rng.seed(spec.seed + i)
+    import random  # imported here, not at the top: every command imports this module
+
     rng = random.Random(spec.seed + 1000)
     counts = {"samples": 0, "messages": 0, "oversize": 0, "malformed": 0}
     stop = {"now": False}

@@ -21,7 +21,6 @@ are not read.
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -77,6 +76,8 @@ def _local(tag: str) -> str:
 
 def _parse(path: str | Path) -> dict[str, Any]:
     """Stream through the XML once, keeping only what the readers need."""
+    import xml.etree.ElementTree as ET  # here: read_trial imports this module to sniff formats, not to parse XML
+
     where = str(path)
     out: dict[str, Any] = {"segments": [], "sensors": [], "frames": [], "skipped": {}, "attrs": {}}
     frame: dict[str, Any] | None = None

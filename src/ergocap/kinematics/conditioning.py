@@ -122,11 +122,13 @@ def gimbal_lock_notes(time_s: ArrayLike, angle_names: Sequence[str], angles_rad:
         none did.
     """
     t = np.asarray(time_s, dtype=float)
-    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    dt = None
     notes = []
     for g in near_gimbal_lock(angle_names, angles_rad, margin_deg):
         if not g.mask.any():
             continue
+        if dt is None:  # when a note is written: np.median imports numpy.ma (0.01 CPU s) on its first call
+            dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
         spans = _spans(g.mask)
         dur = float(g.mask.sum()) * dt
         label = g.joint.replace("_", " ")
