@@ -78,7 +78,7 @@ def _suffix(p: Path) -> str:
     return Path(name[:-3] if name.endswith(".gz") else name).suffix
 
 
-def read_trial(path: str | Path, format: str | None = None) -> Recording:
+def read_trial(path: str | Path, format: str | None = None, *, until_s: float | None = None) -> Recording:
     """Read one take of IMU data.
 
     Parameters
@@ -90,6 +90,14 @@ def read_trial(path: str | Path, format: str | None = None) -> Recording:
         are decompressed transparently.
     format : str, optional
         One of :data:`FORMATS`; detected from the content when omitted.
+    until_s : float, optional
+        Only the samples up to this time are needed (a calibration window's end): the
+        reader may stop after them. The recording then holds at least every sample with
+        ``time_s <= until_s`` — the same samples, times and gaps as the whole take's —
+        and ``source["read_until_s"]`` says it was read so; rows past the cut are neither
+        read nor checked. Xsens MT exports with an ``Update Rate`` header and a shared
+        packet counter stop there; any other take, or one whose files start too far
+        apart or that the cut would make fail, is read whole.
 
     Returns
     -------
@@ -133,7 +141,9 @@ def read_trial(path: str | Path, format: str | None = None) -> Recording:
             return _SINGLE[kind](next(iter(found)))
         reader, ecs, extra = _PER_SENSOR[kind]
         ignored = [f.name for f in p.iterdir() if f.is_file() and f not in found]
-        rec = align([reader(f) for f in found], kind, ecs=ecs, source=dict(extra))
+        rec = _prefix(list(found), kind, until_s) if until_s is not None else None
+        if rec is None:
+            rec = align([reader(f) for f in found], kind, ecs=ecs, source=dict(extra))
         rec.source["ignored_files"] = ignored
         return rec
     if not p.is_file():
@@ -145,5 +155,38 @@ def read_trial(path: str | Path, format: str | None = None) -> Recording:
         raise InputError(f"{p}: unknown recording format; expected one of {list(FORMATS)} (see ergocap.io.trial)")
     if kind in _PER_SENSOR:
         reader, ecs, extra = _PER_SENSOR[kind]
-        return align([reader(p)], kind, ecs=ecs, source=dict(extra))
+        rec = _prefix([p], kind, until_s) if until_s is not None else None
+        return rec if rec is not None else align([reader(p)], kind, ecs=ecs, source=dict(extra))
     return _SINGLE[kind](p)
+
+
+def _prefix(files: list[Path], kind: str, until_s: float) -> Recording | None:
+    """The take read up to ``until_s`` (:func:`read_trial`), or None when only a whole read is sure to give its samples.
+
+    Sure when every file states its rate and they share one packet counter: a sample's
+    place on the take's grid is then its counter, the grid starts at the latest first
+    counter whatever follows, and each file's first rows hold every counter up to its
+    last one read. Files whose first counters lie half a counter range apart (a wrap
+    between them, undone from the whole take's counters) and a cut that leaves the
+    window incomplete, or makes the reading fail, are read whole — so every error is
+    the whole take's.
+    """
+    if kind != "xsens_mt":
+        return None
+    _, ecs, extra = _PER_SENSOR[kind]
+    try:
+        streams = [xsens_mt.read_stream(f, until_s=until_s) for f in files]
+        if all(s.rate_hz is None for s in streams):
+            return align(streams, kind, ecs=ecs, source=dict(extra))  # no rate, no cut: the whole take
+        if any(s.rate_hz is None or s.counter is None for s in streams):
+            return None
+        firsts = [int(s.counter[0]) for s in streams]
+        if max(firsts) - min(firsts) > 1 << 15:
+            return None
+        rec = align(streams, kind, ecs=ecs, source=dict(extra))
+    except InputError:
+        return None
+    if rec.source.get("alignment") != "packet_counter" or not rec.time_s[-1] > until_s + 1e-9:
+        return None
+    rec.source["read_until_s"] = float(until_s)
+    return rec

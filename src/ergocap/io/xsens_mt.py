@@ -28,6 +28,7 @@ maps TRF to a z-up ECS: ``R = R_ECS_TRF``. MT Manager's default ECS is ENU.
 
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
@@ -75,11 +76,26 @@ def _header(lines: list[str]) -> tuple[int, dict[str, str]]:
     return i, info
 
 
-def read_stream(path: str | Path) -> Stream:
-    """Parse one MT Manager text export into a :class:`~ergocap.io._streams.Stream` (no alignment)."""
+#: Rows read past ``until_s`` by :func:`read_stream` (a second, plus a few rows): the files of
+#: one take start up to this much apart and still give the whole window (else the caller
+#: reads them whole).
+PREFIX_SLACK_S = 1.0
+PREFIX_SLACK_ROWS = 16
+
+
+def read_stream(path: str | Path, until_s: float | None = None) -> Stream:
+    """Parse one MT Manager text export into a :class:`~ergocap.io._streams.Stream` (no alignment).
+
+    With ``until_s`` and an ``Update Rate`` header, only the first
+    ``(until_s + PREFIX_SLACK_S) × rate + PREFIX_SLACK_ROWS`` data lines are parsed (the
+    rows after them are not read, nor checked): what a calibration window that ends at
+    ``until_s`` needs (:func:`ergocap.io.trial.read_trial`).
+    """
     where = str(path)
     lines = read_lines(path)
     h, info = _header(lines)
+    if until_s is not None and (rate := header_rate_hz(info, "Update Rate", where)) is not None:
+        del lines[h + 1 + math.ceil((until_s + PREFIX_SLACK_S) * rate) + PREFIX_SLACK_ROWS:]
     if h >= len(lines):
         raise InputError(f"{where}: no column header after the '//' lines; expected e.g. 'PacketCounter<TAB>…<TAB>Mat[1][1]…'")
     sep = "\t" if "\t" in lines[h] else ("," if "," in lines[h] else ";")

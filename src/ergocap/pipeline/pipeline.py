@@ -217,9 +217,13 @@ class Pipeline:
         return self.calibration
 
     # -- batch --------------------------------------------------------------------------------
-    def read(self, path: str | Path) -> Recording:
-        """Read a take (file or folder) with the suit's reader; its path is kept in ``source``."""
-        rec = read_trial(path, format=self.suit.format)
+    def read(self, path: str | Path, until_s: float | None = None) -> Recording:
+        """Read a take (file or folder) with the suit's reader; its path is kept in ``source``.
+
+        ``until_s``: only the samples up to this time are needed; the reader may stop
+        after them (:func:`ergocap.io.trial.read_trial`).
+        """
+        rec = read_trial(path, format=self.suit.format, until_s=until_s)
         rec.source.setdefault("path", str(path))
         return rec
 
@@ -234,11 +238,16 @@ class Pipeline:
     def _take(self, spec: Any, heading: HeadingSpec, default_window: tuple[float, float] | None,
               kind: str) -> Recording:
         """A calibration trial: read, given its heading treatment over the **whole** take,
-        then cut to its window (a causal heading method must not start at the window)."""
+        then cut to its window (a causal heading method must not start at the window).
+
+        Under heading method ``none`` nothing after the window is used: the take is read
+        up to the window's end only (``read(until_s=...)``), which saves ``calibrate-body``
+        most of its reading; rows after it are not checked."""
         window = default_window
         if isinstance(spec, tuple):
             spec, window = spec
-        rec = spec if isinstance(spec, Recording) else self.read(spec)
+        until = window[1] if window is not None and heading.method == "none" else None
+        rec = spec if isinstance(spec, Recording) else self.read(spec, until_s=until)
         rec, quality = prepare(rec, heading, self.suit)
         where = rec.source.get("path", kind)
         self.notes += [f"{where}: heading: {w}" for w in quality.get("warnings", [])]
