@@ -58,9 +58,10 @@ def test_full_walking_take(shared_data):
     _same_window(cut, whole, 0.0, 1.0)
 
 
-def test_a_window_past_the_end_reads_the_whole_take():
+@pytest.mark.parametrize("past", [5.0, float("inf")])
+def test_a_window_past_the_end_reads_the_whole_take(past):
     whole = read_trial(MT)
-    got = read_trial(MT, until_s=whole.time_s[-1] + 5.0)
+    got = read_trial(MT, until_s=whole.time_s[-1] + past)
     assert "read_until_s" not in got.source and got.n_samples == whole.n_samples
 
 

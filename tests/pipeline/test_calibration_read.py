@@ -32,7 +32,7 @@ def test_static_window_read_up_to_its_end(tmp_path, window, monkeypatch):
     seen = []
     p = Pipeline.from_files(SUIT)
     read = p.read
-    monkeypatch.setattr(p, "read", lambda path, until_s=None: seen.append(until_s) or read(path, until_s))
+    monkeypatch.setattr(p, "read", lambda path, until_s=None: seen.append(until_s) or read(path, until_s=until_s))
     from_path = p.calibrate({"npose": (MT, window)})
     assert seen == [window[1]]
     q = Pipeline.from_files(SUIT)
@@ -44,7 +44,7 @@ def test_heading_methods_over_the_take_read_it_whole(monkeypatch):
     seen = []
     p = Pipeline.from_files(SUIT)
     read = p.read
-    monkeypatch.setattr(p, "read", lambda path, until_s=None: seen.append(until_s) or read(path, until_s))
+    monkeypatch.setattr(p, "read", lambda path, until_s=None: seen.append(until_s) or read(path, until_s=until_s))
     with pytest.raises(InputError, match="needs the raw gyr, mag"):  # the excerpt has no raw gyr/mag: read, then refused
         p.calibrate({"npose": (MT, (0.0, 0.5))}, heading="vqf9d")
     assert seen == [None]

@@ -16,6 +16,7 @@ live          a folder with an ergocap live-recording ``manifest.json`` (``ergoc
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Callable
 
@@ -171,7 +172,7 @@ def _prefix(files: list[Path], kind: str, until_s: float) -> Recording | None:
     window incomplete, or makes the reading fail, are read whole — so every error is
     the whole take's.
     """
-    if kind != "xsens_mt":
+    if kind != "xsens_mt" or not math.isfinite(until_s):
         return None
     _, ecs, extra = _PER_SENSOR[kind]
     try:

@@ -94,7 +94,7 @@ def read_stream(path: str | Path, until_s: float | None = None) -> Stream:
     where = str(path)
     lines = read_lines(path)
     h, info = _header(lines)
-    if until_s is not None and (rate := header_rate_hz(info, "Update Rate", where)) is not None:
+    if until_s is not None and math.isfinite(until_s) and (rate := header_rate_hz(info, "Update Rate", where)) is not None:
         del lines[h + 1 + math.ceil((until_s + PREFIX_SLACK_S) * rate) + PREFIX_SLACK_ROWS:]
     if h >= len(lines):
         raise InputError(f"{where}: no column header after the '//' lines; expected e.g. 'PacketCounter<TAB>…<TAB>Mat[1][1]…'")

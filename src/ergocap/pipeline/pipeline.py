@@ -217,7 +217,7 @@ class Pipeline:
         return self.calibration
 
     # -- batch --------------------------------------------------------------------------------
-    def read(self, path: str | Path, until_s: float | None = None) -> Recording:
+    def read(self, path: str | Path, *, until_s: float | None = None) -> Recording:
         """Read a take (file or folder) with the suit's reader; its path is kept in ``source``.
 
         ``until_s``: only the samples up to this time are needed; the reader may stop
