@@ -9,10 +9,10 @@ reference subjects; they are scaled by ``H / stature_ref``. De Leva has no bread
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass
 from functools import lru_cache
-from importlib import resources
+
+from ..data import read_csv
 
 __all__ = ["MODELS", "Lengths", "segment_lengths"]
 
@@ -62,8 +62,7 @@ class Lengths:
 
 @lru_cache(maxsize=None)
 def _table(name: str) -> dict[str, dict[str, str]]:
-    with resources.files("ergocap.data").joinpath(name).open() as fh:
-        rows = list(csv.DictReader(fh))
+    rows = read_csv(name)
     key = "quantity" if "quantity" in rows[0] else "segment"
     return {r[key]: r for r in rows}
 

@@ -23,15 +23,14 @@ z up), CoM relative to the segment origin (its proximal joint), inertia about th
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass
 from functools import lru_cache
-from importlib import resources
 from typing import Mapping
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ..data import read_csv
 from .model import SEGMENTS, BodyModel, _vectors
 
 __all__ = ["INERTIA_MODELS", "SegmentInertia", "SegmentSpec", "SEGMENT_SPECS", "segment_inertia"]
@@ -134,8 +133,7 @@ _DELEVA_MIDS_MIDH = "trunk_3"
 
 @lru_cache(maxsize=None)
 def _rows(name: str) -> dict[str, dict[str, str]]:
-    with resources.files("ergocap.data").joinpath(name).open() as fh:
-        return {r["segment"]: r for r in csv.DictReader(fh)}
+    return {r["segment"]: r for r in read_csv(name)}
 
 
 def _dl(row: str, col: str, sex: str) -> float:
