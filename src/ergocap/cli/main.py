@@ -9,7 +9,7 @@ in :mod:`ergocap.cli._common`.
 from __future__ import annotations
 
 import contextlib
-from typing import Iterator
+from typing import Iterator, MutableMapping
 
 import typer
 
@@ -68,11 +68,11 @@ def only_invoked(argv: list[str]) -> Iterator[None]:
 BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS")
 
 
-def one_blas_thread(environ: dict[str, str]) -> None:
+def one_blas_thread(environ: MutableMapping[str, str]) -> None:
     """Run numpy's BLAS on one thread in this process (and its children) unless the user chose a count.
 
     OpenBLAS starts one worker thread per further core when numpy is imported, and the
-    workers spin before they sleep: 0.06-0.09 CPU s per command on this project's 2-core
+    workers spin before they sleep: 0.04-0.09 CPU s per command on this project's 2-core
     machine (``docs/performance.md``), for nothing — ergocap's products are 3×3 and 4×4
     per frame, which OpenBLAS runs on the calling thread anyway. A count the user set
     (any of :data:`BLAS_THREAD_VARIABLES`) is left as it is; worker processes (``fleet``)
