@@ -19,17 +19,22 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
 from ..body.model import BodyModel, build_body_model
-from ..calibration import MOVEMENTS, POSES, BodyCalibration, calibrate
+from ..calibration.artifact import BodyCalibration
 from ..calibration.domain import STAGE_METHODS, HeadingSpec, heading_method, prepare, suit_heading
 from ..errors import ConfigError, InputError, UsageError
-from ..io import read_trial
 from ..io.recording import Recording
 from ..io.suit import Suit, load_suit
-from ..kinematics import KinematicsResult, compute_kinematics
-from ..loads import FtPose, LoadsConfig, LoadsResult, WrenchSeries, compute_loads, read_ft_pose, read_wrench_csv
+from ..io.trial import read_trial
+from ..kinematics.motion import KinematicsResult, compute_kinematics
+from ..loads.config import LoadsConfig
+
+if TYPE_CHECKING:  # imported where used: a command that computes no loads does not import the solver
+    from ..live.config import LiveConfig
+    from ..loads.newton_euler import LoadsResult
+    from ..loads.wrench import FtPose, WrenchSeries
 
 __all__ = ["Pipeline", "DEFAULT_HEIGHT_M", "DEFAULT_MASS_KG", "heading_notes", "kinematics_notes"]
 
@@ -42,8 +47,9 @@ DEFAULT_MASS_KG = 75.0
 class _LiveConfigOrDefault:
     """The ``live_config`` field: the one given, else the default :class:`~ergocap.live.LiveConfig`, made on first use.
 
-    Importing ``ergocap.live`` (the whole live engine and, through it, every ergonomic
-    scorer: 0.05-0.07 CPU s) is paid by the commands that use the live configuration,
+    The default configuration's posture zones come from the OCRA tables
+    (``ergocap.live.exposure`` builds ``DEFAULT_ZONES`` from ``ergocap.ergonomics.ocra_tables``
+    when imported): ~0.01 CPU s, paid by the commands that use the live configuration,
     not by every batch command that builds a pipeline.
     """
 
@@ -122,7 +128,7 @@ class Pipeline:
     @classmethod
     def create(cls, suit: Suit, calibration: BodyCalibration | None = None, *, height_m: float | None = None,
                body_model: str | None = None, mass_kg: float | None = None, loads_config: LoadsConfig | None = None,
-               ft_pose: FtPose | None = None, task: Any = None, live_config: Any = None) -> "Pipeline":
+               ft_pose: FtPose | None = None, task: Any = None, live_config: LiveConfig | None = None) -> "Pipeline":
         """Bind a suit (and a calibration) with every default decided here.
 
         Parameters
@@ -197,9 +203,13 @@ class Pipeline:
             from ..live.config import LiveConfig
 
             live = LiveConfig.load(live_config)
+        pose = None
+        if ft_pose is not None:
+            from ..loads.wrench import read_ft_pose
+
+            pose = read_ft_pose(ft_pose)
         return cls.create(s, cal, height_m=height_m, body_model=body_model, mass_kg=mass_kg, loads_config=loads_config,
-                          ft_pose=read_ft_pose(ft_pose) if ft_pose is not None else None, task=task_file,
-                          live_config=live)
+                          ft_pose=pose, task=task_file, live_config=live)
 
     def _need_calibration(self, what: str) -> BodyCalibration:
         if self.calibration is None:
@@ -207,9 +217,13 @@ class Pipeline:
         return self.calibration
 
     # -- batch --------------------------------------------------------------------------------
-    def read(self, path: str | Path) -> Recording:
-        """Read a take (file or folder) with the suit's reader; its path is kept in ``source``."""
-        rec = read_trial(path, format=self.suit.format)
+    def read(self, path: str | Path, *, until_s: float | None = None) -> Recording:
+        """Read a take (file or folder) with the suit's reader; its path is kept in ``source``.
+
+        ``until_s``: only the samples up to this time are needed; the reader may stop
+        after them (:func:`ergocap.io.trial.read_trial`).
+        """
+        rec = read_trial(path, format=self.suit.format, until_s=until_s)
         rec.source.setdefault("path", str(path))
         return rec
 
@@ -224,11 +238,16 @@ class Pipeline:
     def _take(self, spec: Any, heading: HeadingSpec, default_window: tuple[float, float] | None,
               kind: str) -> Recording:
         """A calibration trial: read, given its heading treatment over the **whole** take,
-        then cut to its window (a causal heading method must not start at the window)."""
+        then cut to its window (a causal heading method must not start at the window).
+
+        Under heading method ``none`` nothing after the window is used: the take is read
+        up to the window's end only (``read(until_s=...)``), which saves ``calibrate-body``
+        most of its reading; rows after it are not checked."""
         window = default_window
         if isinstance(spec, tuple):
             spec, window = spec
-        rec = spec if isinstance(spec, Recording) else self.read(spec)
+        until = window[1] if window is not None and heading.method == "none" else None
+        rec = spec if isinstance(spec, Recording) else self.read(spec, until_s=until)
         rec, quality = prepare(rec, heading, self.suit)
         where = rec.source.get("path", kind)
         self.notes += [f"{where}: heading: {w}" for w in quality.get("warnings", [])]
@@ -264,6 +283,8 @@ class Pipeline:
             Its ``domain`` holds the heading method with the session's prior, which every
             later take of the session starts from.
         """
+        from ..calibration.sensor_to_segment import MOVEMENTS, POSES, calibrate
+
         if not static:
             raise UsageError("a body calibration needs at least one static pose (npose, tpose or cpose)")
         bad = [k for k in static if k not in POSES] + [k for k in (functional or {}) if k not in MOVEMENTS]
@@ -315,6 +336,9 @@ class Pipeline:
     def loads(self, recording: Recording | str | Path, wrench: WrenchSeries | str | Path | None = None,
               kinematics: KinematicsResult | None = None) -> LoadsResult:
         """Upper-limb joint moments (Newton-Euler) with an optional hand F/T recording."""
+        from ..loads.newton_euler import compute_loads
+        from ..loads.wrench import read_wrench_csv
+
         cal = self._need_calibration("joint loads")
         rec = recording if isinstance(recording, Recording) else self.read(recording)
         if kinematics is None:
