@@ -486,6 +486,7 @@ class HeadingEstimator:
             if ref_why:
                 ref_why = f"the reference sensor {self.reference}: {ref_why}"
         ref_s.inconsistent = bool(ref_why) and ref_st.M is not None
+        sd_r: float | None = None  # the reference's heading SD: the same for every sensor, computed once
         for j, (st, s) in enumerate(zip(self.fields, self.sensors)):
             if j == self.ref:
                 continue
@@ -509,7 +510,9 @@ class HeadingEstimator:
             noise = self._noise_sd(j)
             s.delta = _wrap(heading_rad(ref_st.M) - heading_rad(st.M))
             sd_j = heading_sd_rad(st.N, s.prior_info, st.M, noise, cfg.hard_iron == "estimate")
-            sd_r = heading_sd_rad(ref_st.N, ref_s.prior_info, ref_st.M, self._noise_sd(self.ref), cfg.hard_iron == "estimate")
+            if sd_r is None:
+                sd_r = heading_sd_rad(ref_st.N, ref_s.prior_info, ref_st.M, self._noise_sd(self.ref),
+                                      cfg.hard_iron == "estimate")
             s.delta_sd = math.hypot(sd_j, sd_r)
             s.trusted = s.ever_trusted = True
             s.reason = ""

@@ -177,6 +177,7 @@ class ScoringAngles:
         # (first-angle column, middle-angle column) of every checked joint whose first DOF is a flexion.
         self.pairs = [(names.index(g.outer[0]), names.index(g.middle))
                       for g in near_gimbal_lock(names, probe, margin_deg) if g.outer[0].endswith("_flexion")]
+        self._mid_cols = [mc for _, mc in self.pairs]
 
     def __call__(self, angles_rad: NDArray[np.float64]) -> NDArray[np.float64]:
         """Angles for scoring, ``(N, D)`` radians: the input itself when no sample is near a lock.
@@ -191,14 +192,17 @@ class ScoringAngles:
             A copy with the first angle replaced by the elevation where the middle angle is
             within the margin of ±90°; NaN samples stay NaN.
         """
-        out = angles_rad
-        for fc, mc in self.pairs:
-            mid = angles_rad[:, mc]
-            with np.errstate(invalid="ignore"):
-                near = np.abs(mid) > self._limit
-            if not near.any():
-                continue
-            if out is angles_rad:
-                out = angles_rad.copy()
-            out[near, fc] = np.arccos(np.clip(np.cos(angles_rad[near, fc]) * np.cos(mid[near]), -1.0, 1.0))
+        if not self.pairs:
+            return angles_rad
+        # One test over every joint's middle angle (the live path calls this every tick and
+        # almost always finds nothing); a NaN compares False, so it is never near.
+        near_all = np.abs(angles_rad[:, self._mid_cols]) > self._limit
+        if not near_all.any():
+            return angles_rad
+        out = angles_rad.copy()
+        for k, (fc, mc) in enumerate(self.pairs):
+            near = near_all[:, k]
+            if near.any():
+                out[near, fc] = np.arccos(np.clip(np.cos(angles_rad[near, fc]) * np.cos(angles_rad[near, mc]),
+                                                  -1.0, 1.0))
         return out
