@@ -180,3 +180,22 @@ def test_a_reference_without_readings_yet_leaves_the_others_waiting(arm):
     assert np.all(np.isnan(res.recording.quat[:150, 1:])) and np.all(res.flags[:150, 1:] & F.NO_EVIDENCE)
     assert any("reference sensor chest" in w.reason for w in res.report.warnings)
     assert np.nanmax(_err(res, arm)) < 0.5
+
+
+def test_normal_equations_of_every_sensor_at_once_are_each_sensors():
+    """The epoch's batched normal equations equal the per-sensor ones (the oracle), zero weights included."""
+    from ergocap.heading.magnetic import normal_equations, normal_equations_many
+    from ergocap.rotations import as_matrix
+
+    rng = np.random.default_rng(4)
+    q = rng.normal(size=(60, 4, 4))
+    R = as_matrix(q / np.linalg.norm(q, axis=-1, keepdims=True))
+    m = rng.normal(size=(60, 4, 3))
+    w = (rng.random((60, 4)) > 0.3).astype(float)
+    w[:, 2] = 0.0  # a sensor without accepted samples this epoch
+    N, g, W, yy = normal_equations_many(R, m, w)
+    for j in range(4):
+        Nj, gj, Wj, yyj = normal_equations(R[:, j], m[:, j], w[:, j])
+        np.testing.assert_allclose(N[j], Nj, rtol=1e-13, atol=1e-12)
+        np.testing.assert_allclose(g[j], gj, rtol=1e-13, atol=1e-12)
+        assert W[j] == Wj and yy[j] == pytest.approx(yyj, rel=1e-13, abs=1e-12)

@@ -35,7 +35,8 @@ from ..frames import EarthFrame
 from ..io.recording import Recording
 from ..rotations import as_matrix, conjugate, multiply, rotate
 from .config import HeadingConfig, config_of
-from .magnetic import FieldState, dip_rad, field_residual, heading_rad, heading_sd_rad, normal_equations, solve_field
+from .magnetic import (FieldState, dip_rad, field_residual, heading_rad, heading_sd_rad, normal_equations,
+                       normal_equations_many, solve_field)
 from .prior import MagnetometerPrior
 from .report import HeadingFlag, HeadingReport, SpanTracker
 
@@ -388,12 +389,17 @@ class HeadingEstimator:
         alpha = 1.0 if math.isinf(cfg.tau_s) else math.exp(-n_ep / (cfg.tau_s * self.rate_hz))
         t_now = self.n_seen / self.rate_hz
         if cfg.uses_magnetometer:
+            # First each sensor's weights (the gate, a restart), then the normal equations of
+            # every sensor in one call (an epoch's cost is mostly small numpy calls per sensor).
+            weights = np.zeros(acc.shape)
+            active = []
             for j in range(self.S):
                 st, s = self.fields[j], self.sensors[j]
                 valid = acc[:, j] | rej[:, j]
                 st.seen_total += int(valid.sum())
                 if not valid.any():
                     continue
+                active.append(j)
                 if alpha != 1.0:
                     st.N *= alpha
                     st.g *= alpha
@@ -416,13 +422,16 @@ class HeadingEstimator:
                     st.reset_data()
                     st.rejected_run = 0
                     w_acc = valid
-                w = w_acc.astype(float)
-                dN, dg, W, yy = normal_equations(R[:, j], m[:, j], w)
-                st.N += dN
-                st.g += dg
-                st.count += W
-                st.yy += yy
-                st.accepted_total += int(W)
+                weights[:, j] = w_acc
+            if active:
+                dN, dg, dW, dyy = normal_equations_many(R.reshape(n_ep, self.S, 3, 3), m, weights)
+            for j in active:
+                st, s = self.fields[j], self.sensors[j]
+                st.N += dN[j]
+                st.g += dg[j]
+                st.count += float(dW[j])
+                st.yy += float(dyy[j])
+                st.accepted_total += int(dW[j])
                 if st.count > 0:
                     st.b, st.M = solve_field(st.N, st.g, s.prior_info, s.prior_b, cfg.hard_iron == "estimate")
         self._refresh_model()

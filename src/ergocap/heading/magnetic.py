@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["FieldState", "normal_equations", "solve_field", "field_residual", "heading_rad", "dip_rad", "heading_sd_rad"]
+__all__ = ["FieldState", "normal_equations", "normal_equations_many", "solve_field", "field_residual", "heading_rad", "dip_rad", "heading_sd_rad"]
 
 Array = NDArray[np.float64]
 
@@ -68,6 +68,35 @@ def normal_equations(R: Array, m: Array, w: Array) -> tuple[Array, Array, float,
     g[:3] = w @ m  # Σ w Rᵀ R m
     g[3:] = w @ y
     return N, g, W, float(w @ np.einsum("ni,ni->n", y, y))
+
+
+def normal_equations_many(R: Array, m: Array, w: Array) -> tuple[Array, Array, Array, Array]:
+    """:func:`normal_equations` of every sensor at once (the online estimator's epoch).
+
+    Parameters
+    ----------
+    R : numpy.ndarray, shape (n, S, 3, 3)
+    m : numpy.ndarray, shape (n, S, 3)
+    w : numpy.ndarray, shape (n, S)
+
+    Returns
+    -------
+    N : (S, 6, 6), g : (S, 6), count : (S,), yy : (S,)
+        Sensor ``j``'s entries are :func:`normal_equations` of its column (a sensor with no
+        weight gets zeros).
+    """
+    S = w.shape[1]
+    W = w.sum(axis=0)
+    y = np.einsum("nsij,nsj->nsi", R, m)
+    St = np.einsum("ns,nsji->sij", w, R)
+    N = np.zeros((S, 6, 6))
+    eye = np.eye(3)
+    N[:, :3, :3] = W[:, None, None] * eye
+    N[:, :3, 3:] = St
+    N[:, 3:, :3] = St.transpose(0, 2, 1)
+    N[:, 3:, 3:] = W[:, None, None] * eye
+    g = np.concatenate([np.einsum("ns,nsi->si", w, m), np.einsum("ns,nsi->si", w, y)], axis=1)
+    return N, g, W, np.einsum("ns,nsi,nsi->s", w, y, y)
 
 
 def solve_field(N: Array, g: Array, prior_info: Array, prior_b: Array, estimate_b: bool) -> tuple[Array, Array]:
