@@ -151,9 +151,9 @@ class ScoringAngles:
     RULA, REBA and OCRA bin the first angle of a ZXY joint (shoulder, hip, trunk, neck
     flexion). Within ``margin_deg`` of the lock (the middle angle near ±90°: for the
     shoulder, the arm raised to the side) that angle is the sagittal projection of a
-    segment pointing nearly sideways: noise and small orientation errors swing it through
-    ±180° (trial 14 shows 130-160° flexion spikes, and as many spikes into extension, at
-    each abduction to 80°). There the scorers read the segment's *elevation* instead, the
+    segment pointing nearly sideways: noise and small orientation errors swing it widely
+    (on trial 14 it reads 50-160° at each abduction to 80°; with 1.5° of noise an arm held
+    at 86° swings by more than 40° and into extension: tests). There the scorers read the segment's *elevation* instead, the
     angle between its long axis and the parent's, ``acos(cos(flexion) · cos(middle))``: it
     depends on the ill-conditioned angle only through ``cos(flexion) · cos(middle)``, whose
     second factor is below ``sin(margin)``, so it is well-conditioned (between 90° ∓ margin
