@@ -14,8 +14,8 @@ stages — RULA, REBA, running OCRA — and default warning rules, no HTTP or so
   tick, exposure, RULA/REBA, OCRA buffering, warning rules, latency histogram) → the
   background OCRA update the service runs after the tick;
 - ``replay`` (``serve --source replay:...``): the bundled upper-limb drinking trial (4
-  IMUs, 120 Hz, magnetometer heading, the drinking task), one packet per tick, through
-  the packet path (``LivePipeline.ingest`` → ``LiveService.flush``).
+  IMUs, 120 Hz, the example suit's heading stage: magnetometer + joint constraints; the
+  drinking task), one packet per tick, through the packet path (``LivePipeline.ingest`` → ``LiveService.flush``).
 
 ``scores`` = from the tick's first byte to the end of ``LiveService.flush`` (what the
 service's latency histogram stamps, minus the time in the socket); ``tick`` = all the
@@ -96,7 +96,9 @@ def _mvn(n: int, n_ticks: int):
 
 
 def _replay(n_ticks: int):
-    """The service on the bundled drinking trial (calibrated as tests/pipeline/test_parity.py does)."""
+    """The service on the bundled drinking trial, calibrated as the README does: the example
+    suit's own heading stage (magnetometer + the elbow's and wrist's joint constraints, the
+    session prior from trials 01-05, 09, 10), what ``ergocap serve`` runs with that calibration."""
     from dataclasses import replace
 
     from ergocap.live.sources.replay import ReplaySource
@@ -107,7 +109,8 @@ def _replay(n_ticks: int):
     p = Pipeline.from_files(EX / "suit.toml", task=EX / "drinking_task.toml")
     p.calibrate({"npose": (t / "01_N_cali", (0.0, 1.0))},
                 {"elbow_flexion": t / "02_eFlexCali", "elbow_pronation": t / "03_eProCali",
-                 "wrist_flexion": t / "04_wFlexCali", "wrist_deviation": t / "05_wDevCali"}, heading="magnetometer")
+                 "wrist_flexion": t / "04_wFlexCali", "wrist_deviation": t / "05_wDevCali"},
+                heading_trials=[t / "09_sEleCali", t / "10_sProCali"])
     trial = t / "18_drinking"
     src = ReplaySource(trial, speed=0, loop=True, format=p.suit.format)
     svc = LiveService(ServiceSettings(suit=EX / "suit.toml", source=f"replay:{trial}", token="bench-token-0123456789"),

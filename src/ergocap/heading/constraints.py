@@ -162,6 +162,11 @@ def hinge_offset(st: Array) -> tuple[float, float, float]:
     return delta, rating, math.sqrt(max(var, 1e-8) / R)
 
 
+#: The 1° grid of :func:`perpendicular_offset`'s first search, with its cosines and sines.
+_GRID = np.radians(np.arange(360.0))
+_GRID_COS, _GRID_SIN = np.cos(_GRID), np.sin(_GRID)
+
+
 def perpendicular_offset(st: Array, near: float) -> tuple[float, float, float]:
     """Heading offset ``Δ`` that makes ``a · Rz(Δ) b = 0`` (2-DoF joint), from :func:`_stats`.
 
@@ -171,23 +176,25 @@ def perpendicular_offset(st: Array, near: float) -> tuple[float, float, float]:
     ``sd`` is the Gauss-Newton standard deviation (inf when the cost is flat: the
     constraint is not excited).
     """
-    n, w2, _, _, _, AA, BB, CC, AB, AC, BC = st
+    n, w2, _, _, _, AA, BB, CC, AB, AC, BC = (float(v) for v in st)
     if n < 3:
         return near, 0.0, math.inf
     rating = math.sqrt(w2 / n)
 
-    def parts(x):
-        c, s = np.cos(x), np.sin(x)
+    def terms(c, s):
         f = c * c * AA + s * s * BB + CC + 2 * c * s * AB + 2 * c * AC + 2 * s * BC
         # Σ r dr and Σ dr² with r = A c + B s + C, dr = −A s + B c.
         g = -c * s * AA + s * c * BB + (c * c - s * s) * AB - s * AC + c * BC
         h = s * s * AA + c * c * BB - 2 * s * c * AB
         return f, g, h
 
-    grid = np.radians(np.arange(360.0))
-    f, _, _ = parts(grid)
-    is_min = (f <= np.roll(f, 1)) & (f <= np.roll(f, -1))
-    cands = grid[is_min]
+    def parts(x: float) -> tuple[float, float, float]:  # one angle: plain floats (the Newton steps)
+        return terms(math.cos(x), math.sin(x))
+
+    f, _, _ = terms(_GRID_COS, _GRID_SIN)
+    fp = np.concatenate([f[-1:], f, f[:1]])  # the grid is periodic: each point's two neighbours
+    is_min = (f <= fp[:-2]) & (f <= fp[2:])
+    cands = _GRID[is_min]
     if cands.size == 0:
         return near, rating, math.inf
     x = float(cands[np.argmin(np.abs(np.angle(np.exp(1j * (cands - near)))))])
