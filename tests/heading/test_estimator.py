@@ -183,7 +183,8 @@ def test_a_reference_without_readings_yet_leaves_the_others_waiting(arm):
 
 
 def test_normal_equations_of_every_sensor_at_once_are_each_sensors():
-    """The epoch's batched normal equations equal the per-sensor ones (the oracle), zero weights included."""
+    """The epoch's batched normal equations, and the one-sensor form built on them, equal the
+    model's per-sample sums (the oracle: Jᵀ J, Jᵀ y and yᵀ y sample by sample), zero weights included."""
     from ergocap.heading.magnetic import normal_equations, normal_equations_many
     from ergocap.rotations import as_matrix
 
@@ -195,7 +196,16 @@ def test_normal_equations_of_every_sensor_at_once_are_each_sensors():
     w[:, 2] = 0.0  # a sensor without accepted samples this epoch
     N, g, W, yy = normal_equations_many(R, m, w)
     for j in range(4):
-        Nj, gj, Wj, yyj = normal_equations(R[:, j], m[:, j], w[:, j])
-        np.testing.assert_allclose(N[j], Nj, rtol=1e-13, atol=1e-12)
-        np.testing.assert_allclose(g[j], gj, rtol=1e-13, atol=1e-12)
-        assert W[j] == Wj and yy[j] == pytest.approx(yyj, rel=1e-13, abs=1e-12)
+        # Residual R (m - b) - M = R m - [R, I] (b, M): per sample J = [R, I], target y = R m.
+        No, go, yo = np.zeros((6, 6)), np.zeros(6), 0.0
+        for k in range(60):
+            J = np.hstack([R[k, j], np.eye(3)])
+            y = R[k, j] @ m[k, j]
+            No += w[k, j] * J.T @ J
+            go += w[k, j] * J.T @ y
+            yo += w[k, j] * y @ y
+        one = normal_equations(R[:, j], m[:, j], w[:, j])
+        for got_N, got_g, got_W, got_yy in ((N[j], g[j], W[j], yy[j]), one):
+            np.testing.assert_allclose(got_N, No, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(got_g, go, rtol=1e-12, atol=1e-12)
+            assert got_W == w[:, j].sum() and got_yy == pytest.approx(yo, rel=1e-12, abs=1e-12)

@@ -424,7 +424,7 @@ class HeadingEstimator:
                     w_acc = valid
                 weights[:, j] = w_acc
             if active:
-                dN, dg, dW, dyy = normal_equations_many(R.reshape(n_ep, self.S, 3, 3), m, weights)
+                dN, dg, dW, dyy = normal_equations_many(R, m, weights)
             for j in active:
                 st, s = self.fields[j], self.sensors[j]
                 st.N += dN[j]

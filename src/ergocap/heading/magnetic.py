@@ -54,20 +54,8 @@ def normal_equations(R: Array, m: Array, w: Array) -> tuple[Array, Array, float,
     yy : float
         Weighted sum of ``|R m|²`` (for the residual variance).
     """
-    W = float(w.sum())
-    N = np.zeros((6, 6))
-    g = np.zeros(6)
-    if W == 0.0:
-        return N, g, 0.0, 0.0
-    y = np.einsum("nij,nj->ni", R, m)
-    St = np.einsum("n,nji->ij", w, R)  # Σ w Rᵀ
-    N[:3, :3] = W * np.eye(3)
-    N[:3, 3:] = St
-    N[3:, :3] = St.T
-    N[3:, 3:] = W * np.eye(3)
-    g[:3] = w @ m  # Σ w Rᵀ R m
-    g[3:] = w @ y
-    return N, g, W, float(w @ np.einsum("ni,ni->n", y, y))
+    N, g, W, yy = normal_equations_many(R[:, None], m[:, None], w[:, None])
+    return N[0], g[0], float(W[0]), float(yy[0])
 
 
 def normal_equations_many(R: Array, m: Array, w: Array) -> tuple[Array, Array, Array, Array]:
@@ -83,7 +71,7 @@ def normal_equations_many(R: Array, m: Array, w: Array) -> tuple[Array, Array, A
     -------
     N : (S, 6, 6), g : (S, 6), count : (S,), yy : (S,)
         Sensor ``j``'s entries are :func:`normal_equations` of its column (a sensor with no
-        weight gets zeros).
+        weight gets zeros); :func:`normal_equations` is this for one sensor.
     """
     S = w.shape[1]
     W = w.sum(axis=0)
