@@ -89,7 +89,7 @@ def assess_cmd(
                                           "(static optimisation; with --wrench the load is on the hand)."),
 ) -> None:
     """Assess a trial against a task: OCRA, checklist, RULA, REBA, as a self-contained HTML report."""
-    from ..ergonomics.report import summary_json, write_html
+    from ..ergonomics.report import summary_json
 
     with errors():
         p = pipeline(suit_path, calibration, task=task_path, ft_pose=ft_pose)
@@ -117,12 +117,7 @@ def assess_cmd(
             for n in ass.torques.get("notes", []) or []:
                 note(f"note: {n}")
         output.parent.mkdir(parents=True, exist_ok=True)
-        extra = ()
-        if ass.muscles:
-            from ..muscles.report import muscles_html
-
-            extra = (muscles_html(ass.muscles),)
-        write_html(ass, output, extra)
+        p.write_report(ass, output)
         to_stdout = summary is not None and str(summary) == "-"
         if summary is not None and not to_stdout:
             summary.parent.mkdir(parents=True, exist_ok=True)

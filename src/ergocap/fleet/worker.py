@@ -3,7 +3,7 @@
 :func:`assess_worker` does what ``ergocap assess`` does for one take — the same
 :class:`~ergocap.pipeline.Pipeline` built from the same files, the same
 :meth:`~ergocap.pipeline.Pipeline.assess`, the same :func:`~ergocap.ergonomics.report.summary_json`
-and :func:`~ergocap.ergonomics.report.write_html` — and returns the texts instead of
+and :meth:`~ergocap.pipeline.Pipeline.write_report` — and returns the texts instead of
 writing them, so an engine whose tasks run on other machines hands them back to the
 driver. ``<name>.json`` is therefore byte for byte what ``assess --json`` writes for the
 same options (``tests/fleet`` checks it).
@@ -117,7 +117,7 @@ def assess_worker(spec: WorkerSpec, *partitions: list[tuple[int, int, Any]]) -> 
         Never raises for what ``assess`` reports as an error: the outcome carries the
         message and exit code (an unreadable file, a bad calibration, too many gaps).
     """
-    from ..ergonomics.report import summary_json, write_html
+    from ..ergonomics.report import summary_json
     from ..pipeline import Pipeline
 
     w0, c0 = time.perf_counter(), time.process_time()
@@ -135,14 +135,9 @@ def assess_worker(spec: WorkerSpec, *partitions: list[tuple[int, int, Any]]) -> 
         if ass.torques is not None:
             out.warnings.extend(f"note: {n}" for n in ass.torques.get("notes", []) or [])
         out.summary_json = summary_json(ass)
-        extra: tuple[str, ...] = ()
-        if ass.muscles:  # as assess --muscles: the muscle section in the report
-            from ..muscles.report import muscles_html
-
-            extra = (muscles_html(ass.muscles),)
         with tempfile.TemporaryDirectory(prefix="ergocap-fleet-") as tmp:
             html = Path(tmp) / "report.html"
-            write_html(ass, html, extra)
+            p.write_report(ass, html)  # as assess writes it (the muscle section included)
             out.report_html = html.read_text(encoding="utf-8")
         import json
 

@@ -418,6 +418,19 @@ class Pipeline:
         ass.notes += kinematics_notes(kin)
         return ass
 
+    @staticmethod
+    def write_report(ass: Any, path: str | Path) -> None:
+        """The assessment's HTML report, with the section of every stage that took part (the
+        muscle activity behind the force multiplier, when :meth:`assess` had ``muscles``)."""
+        from ..ergonomics.report import write_html
+
+        extra: tuple[str, ...] = ()
+        if ass.muscles:
+            from ..muscles.report import muscles_html
+
+            extra = (muscles_html(ass.muscles),)
+        write_html(ass, path, extra)
+
     # -- live ---------------------------------------------------------------------------------
     def ocra_stage_options(self) -> dict[str, Any]:
         """Table version and Table 12 interpolation of the live OCRA stage: the task's, so
