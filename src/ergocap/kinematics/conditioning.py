@@ -56,6 +56,12 @@ class GimbalLock:
     sequence: str
     mask: NDArray[np.bool_]
 
+    @property
+    def elevation(self) -> str | None:
+        """The DOF the ergonomic scorers read as the segment's elevation in the span
+        (:class:`ScoringAngles`): the first angle when it is a flexion, else None."""
+        return self.outer[0] if self.outer[0].endswith("_flexion") else None
+
 
 def near_gimbal_lock(angle_names: Sequence[str], angles_rad: ArrayLike,
                      margin_deg: float = DEFAULT_MARGIN_DEG) -> list[GimbalLock]:
@@ -141,7 +147,7 @@ def gimbal_lock_notes(time_s: ArrayLike, angle_names: Sequence[str], angles_rad:
             f"a degree of orientation error moves each by up to {1.0 / math.sin(math.radians(margin_deg)):.0f}°). "
             f"Their values there are not a robust reading of either motion"
             + (f"; the ergonomic scores read the {g.outer[0].rsplit('_', 1)[1]} there as the segment's elevation "
-               f"({90 - margin_deg:g}-{90 + margin_deg:g}°: raised to the side)." if g.outer[0].endswith("_flexion") else "."))
+               f"({90 - margin_deg:g}-{90 + margin_deg:g}°: raised to the side)." if g.elevation else "."))
     return notes
 
 
@@ -175,8 +181,8 @@ class ScoringAngles:
         self._limit = math.radians(90.0 - margin_deg)
         probe = np.zeros((1, len(names)))
         # (first-angle column, middle-angle column) of every checked joint whose first DOF is a flexion.
-        self.pairs = [(names.index(g.outer[0]), names.index(g.middle))
-                      for g in near_gimbal_lock(names, probe, margin_deg) if g.outer[0].endswith("_flexion")]
+        self.pairs = [(names.index(g.elevation), names.index(g.middle))
+                      for g in near_gimbal_lock(names, probe, margin_deg) if g.elevation]
         self._mid_cols = [mc for _, mc in self.pairs]
 
     def __call__(self, angles_rad: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -309,7 +309,7 @@ class LiveService:
         locks = near_gimbal_lock(names, np.zeros((1, len(names))))
         return {"margin_deg": DEFAULT_MARGIN_DEG,
                 "joints": [{"joint": g.joint, "middle": g.middle, "outer": list(g.outer),
-                            "elevation": g.outer[0] if g.outer[0].endswith("_flexion") else None} for g in locks]}
+                            "elevation": g.elevation} for g in locks]}
 
     def _score_keys(self) -> list[str]:
         """Every score key the stages can write for this suit's arms (for their labels)."""
